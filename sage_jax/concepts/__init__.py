@@ -1,0 +1,1 @@
+"""Analytic Concepts: parametric assets, structural and manipulation blueprints (pure JAX)."""

@@ -1,0 +1,1 @@
+"""SAGE guidance: concept-derived rewards and the kinematic-constraint / alignment losses."""

@@ -1,0 +1,303 @@
+"""Single-instance articulated-object env: `reset(rng) -> State`, `step(state, action) -> State`.
+
+Timing: the control step lasts `control_dt` (default 0.05 s, 20 Hz) = `control_dt / sim_dt`
+physics substeps (default 5 × 0.01 s, implicit-fast integrator). Episodes last
+`episode_steps` control steps; hitting that is *truncation*, kept apart from termination
+(`done = terminated | truncated`). A finished env is reset at once with a fresh random object
+and pose (autoreset), and so is an env whose physics blew up (NaN/inf): that is counted in
+`metrics['blowup']`, treated as a truncation, and never reaches the observation or the reward.
+
+Action (7-D, clipped to [-1, 1]): TCP Δposition (× `max_delta_pos` m, world frame), Δrotation as
+an axis-angle vector (× `max_delta_rot` rad, world frame), gripper (+1 closed, -1 open).
+Targets are relative to the current measured pose and go to position actuators.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from sage_jax.concepts import transforms as tf
+from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params, StructuralParams
+from sage_jax.guidance import rewards
+from sage_jax.sim import camera as cam
+from sage_jax.sim import mjcf
+from sage_jax.types import PyTreeNode
+
+HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "hand_pitch", "hand_roll")
+FINGER_JOINTS = ("finger_left", "finger_right")
+ACTION_SIZE = 7
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """A manipulation task on one concept: which way the part must move and from where.
+
+    `goal_sign` +1 opens (P_k increases), -1 closes; the initial P_k is drawn as a fraction of
+    the joint range from `init_fraction`.
+    """
+
+    name: str
+    blueprint: Blueprint
+    instruction: str
+    goal_sign: float
+    init_fraction: tuple[float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Env settings (CPU-friendly defaults; the GPU uses the same with larger batches)."""
+
+    control_dt: float = 0.05
+    sim_dt: float = 0.01
+    episode_steps: int = 100
+    max_delta_pos: float = 0.03
+    max_delta_rot: float = 0.15
+    start_jitter: float = 0.03
+    solver_iterations: int = 2
+    ls_iterations: int = 6
+    camera: bool = False
+    camera_width: int = 32
+    camera_height: int = 32
+    success_mode: str = "half_range"
+    terminate_on_success: bool = False
+    reward: rewards.RewardConfig = dataclasses.field(default_factory=rewards.RewardConfig)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.control_dt / self.sim_dt))
+
+    def __post_init__(self):
+        n = self.control_dt / self.sim_dt
+        if self.sim_dt <= 0 or self.control_dt <= 0 or abs(n - round(n)) > 1e-6 or n < 1:
+            raise ValueError(f"control_dt ({self.control_dt}) must be a positive multiple of "
+                             f"sim_dt ({self.sim_dt})")
+        if self.episode_steps < 1:
+            raise ValueError(f"episode_steps must be >= 1, got {self.episode_steps}")
+        if self.success_mode not in ("half_range", "absolute"):
+            raise ValueError(f"success_mode '{self.success_mode}' unknown; allowed: "
+                             "half_range, absolute")
+
+
+class EpisodeInfo(PyTreeNode):
+    """Per-env episode bookkeeping: rng [2], step [] int32, the object's free parameters, its
+    model fields, P_s, the initial P_k, the latched success flag []."""
+
+    rng: jax.Array
+    step: jax.Array
+    params: Params
+    fields: mjcf.ModelFields
+    p_s: StructuralParams
+    q0: jax.Array
+    succeeded: jax.Array
+
+
+class State(PyTreeNode):
+    """Env state of one instance (batched with vmap by the caller)."""
+
+    data: mjx.Data
+    obs: dict[str, jax.Array]
+    reward: jax.Array
+    done: jax.Array
+    truncated: jax.Array
+    metrics: dict[str, jax.Array]
+    info: EpisodeInfo
+
+
+def _wrap_angle(x: jax.Array) -> jax.Array:
+    return jnp.mod(x + jnp.pi, 2 * jnp.pi) - jnp.pi
+
+
+class ArticulationEnv:
+    """One task on one concept topology; names are resolved to ids once, here."""
+
+    def __init__(self, task: Task, config: EnvConfig | None = None,
+                 param_ranges: Mapping | None = None):
+        self.task = task
+        self.config = config or EnvConfig()
+        self.blueprint = task.blueprint
+        self.param_ranges = param_ranges or self.blueprint.param_ranges
+        self.scene = mjcf.build(self.blueprint, self.config.solver_iterations,
+                                self.config.ls_iterations, self.config.sim_dt)
+        mj = self.scene.mj_model
+        self.mj_model = mj
+        self.mjx_model = self.scene.mjx_model
+        jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
+        self._hand_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in HAND_JOINTS])
+        self._hand_vadr = np.array([mj.jnt_dofadr[jid(n)] for n in HAND_JOINTS])
+        self._finger_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in FINGER_JOINTS])
+        self._part_qadr = int(mj.jnt_qposadr[jid("part_joint")])
+        self._hand_lo = mj.jnt_range[[jid(n) for n in HAND_JOINTS], 0].astype(np.float32)
+        self._hand_hi = mj.jnt_range[[jid(n) for n in HAND_JOINTS], 1].astype(np.float32)
+        self._finger_open = float(mj.jnt_range[jid("finger_left"), 1])
+        hand = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "hand")
+        site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        # The hinges pivot about the TCP, so TCP = home + slide joint values.
+        self.tcp_home = (mj.body_pos[hand] + mj.site_pos[site]).astype(np.float32)
+        self._ctrl_home = np.zeros(mj.nu, np.float32)
+        self._ctrl_home[-2:] = self._finger_open
+        self._data0 = mjx.make_data(mj)
+        self.camera = (cam.Camera.from_model(mj, "front", self.config.camera_width,
+                                             self.config.camera_height)
+                       if self.config.camera else None)
+
+    # ---- reset -----------------------------------------------------------------------------
+    def reset(self, rng: jax.Array) -> State:
+        """A new random object, initial joint state and gripper pose."""
+        info, data = self._new_episode(rng)
+        obs = self._observe(data, info)
+        zero = jnp.zeros((), jnp.float32)
+        metrics = self._metric_template()
+        return State(data=data, obs=obs, reward=zero, done=jnp.zeros((), bool),
+                     truncated=jnp.zeros((), bool), metrics=metrics, info=info)
+
+    def _new_episode(self, rng: jax.Array) -> tuple[EpisodeInfo, mjx.Data]:
+        """Sample an object and start state; kinematics only (mjx.step runs the rest)."""
+        with jax.named_scope("reset"):
+            rng, k_obj, k_q, k_hand = jax.random.split(rng, 4)
+            params = self.blueprint.sample(k_obj, self.param_ranges)
+            layout = self.blueprint.layout(params)
+            fields = self.scene.fields(layout)
+            p_s = self.blueprint.structural_params(params)
+            lo, hi = self.task.init_fraction
+            frac = jax.random.uniform(k_q, (), jnp.float32, lo, hi)
+            q0 = p_s.joint_range[0] + frac * (p_s.joint_range[1] - p_s.joint_range[0])
+            jitter = self.config.start_jitter * jax.random.uniform(k_hand, (3,), jnp.float32,
+                                                                   -1.0, 1.0)
+            d0 = self._data0
+            qpos = d0.qpos.at[self._part_qadr].set(q0)
+            qpos = qpos.at[self._hand_qadr[:3]].set(jitter)
+            qpos = qpos.at[self._finger_qadr].set(self._finger_open)
+            ctrl = jnp.asarray(self._ctrl_home).at[:3].set(jitter)
+            data = d0.replace(qpos=qpos, ctrl=ctrl)
+            if self.camera is not None:
+                data = mjx.kinematics(fields.apply(self.mjx_model), data)
+            info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
+                               fields=fields, p_s=p_s, q0=q0, succeeded=jnp.zeros((), bool))
+            return info, data
+
+    # ---- step ------------------------------------------------------------------------------
+    def step(self, state: State, action: jax.Array) -> State:
+        """Apply one 7-D action for `substeps` physics steps, score it, autoreset if done."""
+        info = state.info
+        model = info.fields.apply(self.mjx_model)
+        with jax.named_scope("control"):
+            ctrl = self._control(state.data.qpos, action)
+        with jax.named_scope("physics"):
+            data = state.data.replace(ctrl=ctrl)
+            data = jax.lax.fori_loop(0, self.config.substeps,
+                                     lambda _, d: mjx.step(model, d), data)
+        blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        with jax.named_scope("reward"):
+            terms = self.reward_terms(data, info)
+        succeeded = info.succeeded | terms["success"]
+        step = info.step + 1
+        truncated = (step >= self.config.episode_steps) | blowup
+        terminated = (self.config.terminate_on_success & terms["success"]) & ~blowup
+        done = terminated | truncated
+        reward = jnp.where(blowup, 0.0, terms["reward"])
+        metrics = {k: jnp.where(blowup, 0.0, v.astype(jnp.float32)) for k, v in terms.items()}
+        metrics["reward"] = reward
+        metrics["episode_success"] = succeeded.astype(jnp.float32)
+        metrics["blowup"] = blowup.astype(jnp.float32)
+        info = info.replace(step=step, succeeded=succeeded)
+        # Autoreset: a finished env starts a new episode with a fresh object.
+        new_info, new_data = self._new_episode(info.rng)
+        pick = lambda new, old: jnp.where(done, new, old)
+        data = jax.tree.map(pick, new_data, data)
+        info = jax.tree.map(pick, new_info, info)
+        obs = self._observe(data, info)
+        return State(data=data, obs=obs, reward=reward, done=done, truncated=truncated,
+                     metrics=metrics, info=info)
+
+    def _control(self, qpos: jax.Array, action: jax.Array) -> jax.Array:
+        """Actuator targets from a 7-D action and the current joint positions; [nu]."""
+        cfg = self.config
+        a = jnp.clip(jnp.nan_to_num(action, nan=0.0, posinf=0.0, neginf=0.0), -1.0, 1.0)
+        hand = qpos[self._hand_qadr]
+        pos = hand[:3] + cfg.max_delta_pos * a[:3]
+        rot = tf.quat_to_mat(tf.axis_angle_to_quat(cfg.max_delta_rot * a[3:6]))
+        euler = tf.mat_to_euler_zyx(rot @ tf.euler_zyx_to_mat(hand[3], hand[4], hand[5]))
+        euler = hand[3:] + _wrap_angle(euler - hand[3:])  # the nearest equivalent angles
+        target = jnp.clip(jnp.concatenate([pos, euler]), self._hand_lo, self._hand_hi)
+        finger = self._finger_open * 0.5 * (1.0 - a[6])
+        return jnp.concatenate([target, jnp.stack([finger, finger])])
+
+    # ---- observation & reward ----------------------------------------------------------------
+    def tcp_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+        """TCP position [3] and orientation quaternion [4], from the joint positions."""
+        hand = data.qpos[self._hand_qadr]
+        return (jnp.asarray(self.tcp_home) + hand[:3],
+                tf.mat_to_quat(tf.euler_zyx_to_mat(hand[3], hand[4], hand[5])))
+
+    def kinematic_params(self, data: mjx.Data) -> KinematicParams:
+        """Ground-truth P_k^t from the simulator."""
+        return KinematicParams(q=data.qpos[self._part_qadr])
+
+    def grasp_set(self, data: mjx.Data, info: EpisodeInfo):
+        """G_set in the world frame at the current P_k."""
+        return self.blueprint.grasp_set(info.params, info.p_s, self.kinematic_params(data))
+
+    def reward_terms(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
+        """Every raw reward term and the total r_t, from ground-truth P_k^t (bounded terms)."""
+        rc = self.config.reward
+        p_s = info.p_s
+        span = p_s.joint_range[1] - p_s.joint_range[0]
+        dq = self.kinematic_params(data).q - info.q0
+        success = rewards.joint_success(dq, self.task.goal_sign, p_s.joint_range,
+                                        self.config.success_mode)
+        # ΔP_k^goal: the change success requires, as a fraction of the range (module docstring).
+        prog = rewards.phi_prog(dq / span, 0.5 * self.task.goal_sign, rc.sigma)
+        tcp_pos, tcp_quat = self.tcp_pose(data)
+        g = self.grasp_set(data, info)
+        afford = rewards.phi_afford(tcp_pos, tcp_quat, g.pos, g.quat, rc.rho, rc.w_p, rc.w_q)
+        r_ac = rewards.concept_reward(prog, afford, rc.w_prog, rc.w_afford)
+        alpha = 1.0 if rc.mode == "sparse" else rc.alpha
+        reward = rewards.total_reward(success, r_ac, alpha)
+        return {"success": success, "phi_prog": prog, "phi_afford": afford, "r_ac": r_ac,
+                "reward": reward}
+
+    def _metric_template(self) -> dict[str, jax.Array]:
+        names = ("success", "phi_prog", "phi_afford", "r_ac", "reward", "episode_success",
+                 "blowup")
+        return {k: jnp.zeros((), jnp.float32) for k in names}
+
+    def _observe(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
+        """proprio [13]: TCP pos, TCP rotation (first two columns), gripper opening, TCP
+        velocity; privileged [11]: grasp point − TCP, P_k fraction, ΔP_k fraction, axis
+        direction, axis origin − TCP; with the camera: depth [H, W], seg [H, W]."""
+        with jax.named_scope("observe"):
+            tcp_pos, tcp_quat = self.tcp_pose(data)
+            rot = tf.quat_to_mat(tcp_quat)
+            opening = jnp.mean(data.qpos[self._finger_qadr]) / self._finger_open
+            vel = data.qvel[self._hand_vadr[:3]]
+            proprio = jnp.concatenate([tcp_pos, rot[:, :2].T.reshape(-1), opening[None], vel])
+            p_s = info.p_s
+            span = p_s.joint_range[1] - p_s.joint_range[0]
+            q = self.kinematic_params(data).q
+            grasp = self.grasp_set(data, info).pos[0]
+            privileged = jnp.concatenate([
+                grasp - tcp_pos, ((q - p_s.joint_range[0]) / span)[None],
+                ((q - info.q0) / span)[None], p_s.axis_dir, p_s.axis_origin - tcp_pos])
+            obs = {"proprio": proprio, "privileged": privileged}
+            if self.camera is not None:
+                image = self.camera.render(info.fields.apply(self.mjx_model), data)
+                obs["depth"], obs["seg"] = image["depth"], image["seg"]
+            return obs
+
+    @property
+    def observation_size(self) -> dict[str, tuple[int, ...]]:
+        """Shape of every observation entry (via jax.eval_shape, nothing is run)."""
+        obs = jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs
+        return {k: v.shape for k, v in obs.items()}
+
+    @property
+    def action_size(self) -> int:
+        return ACTION_SIZE

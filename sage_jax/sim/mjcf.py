@@ -1,0 +1,197 @@
+"""Blueprint parameters -> MJCF, and -> batched MJX model fields.
+
+One model is compiled per concept topology (scene + gripper + the topology's object template);
+each env then carries its own copy of the few model fields that its object's structural
+parameters change (`ModelFields`), so one jit steps thousands of different objects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import pathlib
+import xml.etree.ElementTree as ET
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from sage_jax.concepts.blueprints import Blueprint, Layout
+from sage_jax.types import PyTreeNode
+
+MJCF_DIR = pathlib.Path(__file__).resolve().parents[2] / "mjcf"
+
+
+class MJCFError(ValueError):
+    """A template file that is missing or does not have the elements the blueprint names."""
+
+
+class ModelFields(PyTreeNode):
+    """The per-instance MJX model fields: [nbody, 3|4], [ngeom, 3|4], [njnt, 3|2]."""
+
+    body_pos: jax.Array
+    body_quat: jax.Array
+    geom_pos: jax.Array
+    geom_quat: jax.Array
+    geom_size: jax.Array
+    geom_rbound: jax.Array
+    jnt_pos: jax.Array
+    jnt_axis: jax.Array
+    jnt_range: jax.Array
+
+    def apply(self, model: mjx.Model) -> mjx.Model:
+        """The MJX model with these fields substituted (the rest shared)."""
+        return model.replace(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+
+
+def _read(path: pathlib.Path) -> ET.Element:
+    """Parse one template, with an error naming the file."""
+    if not path.is_file():
+        raise MJCFError(f"MJCF template not found: {path}")
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise MJCFError(f"malformed MJCF template {path}: {e}") from e
+
+
+def _merge(scene: ET.Element, part: ET.Element) -> None:
+    """Append each top-level section of `part` (worldbody, actuator, ...) into `scene`."""
+    for section in part:
+        if not isinstance(section.tag, str):
+            continue
+        target = scene.find(section.tag)
+        if target is None:
+            target = ET.SubElement(scene, section.tag)
+        target.extend(list(section))
+
+
+def compose(template: str) -> ET.Element:
+    """The scene, the gripper and the object template `template` merged into one MJCF tree."""
+    root = _read(MJCF_DIR / "scene.xml")
+    _merge(root, _read(MJCF_DIR / "gripper.xml"))
+    _merge(root, _read(MJCF_DIR / f"{template}.xml"))
+    return root
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{float(v):.9g}" for v in np.asarray(values).ravel())
+
+
+_SIZE_ENTRIES = {"box": 3, "capsule": 2, "sphere": 1}
+
+
+def write_layout(root: ET.Element, layout: Layout) -> ET.Element:
+    """A copy of the MJCF tree with the layout's poses and sizes written into its elements."""
+    root = ET.fromstring(ET.tostring(root))
+    by_name = {(e.tag, e.get("name")): e for e in root.iter() if e.get("name")}
+
+    def element(tag: str, name: str) -> ET.Element:
+        if (tag, name) not in by_name:
+            raise MJCFError(f"MJCF template has no <{tag} name='{name}'>")
+        return by_name[(tag, name)]
+
+    for name, b in layout.bodies.items():
+        e = element("body", name)
+        e.set("pos", _fmt(b.pos))
+        e.set("quat", _fmt(b.quat))
+    for name, g in layout.geoms.items():
+        e = element("geom", name)
+        n = _SIZE_ENTRIES[e.get("type", "sphere")]
+        e.set("pos", _fmt(g.pos))
+        e.set("quat", _fmt(g.quat))
+        e.set("size", _fmt(np.asarray(g.size)[:n]))
+    for name, j in layout.joints.items():
+        e = element("joint", name)
+        e.set("pos", _fmt(j.pos))
+        e.set("axis", _fmt(j.axis))
+        e.set("range", _fmt(j.range))
+    return root
+
+
+def compile_xml(root: ET.Element) -> mujoco.MjModel:
+    """Compile an MJCF tree (its relative paths resolve against mjcf/)."""
+    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+
+
+def _ids(mj: mujoco.MjModel, obj: mujoco.mjtObj, names) -> np.ndarray:
+    ids = [mujoco.mj_name2id(mj, obj, n) for n in names]
+    missing = [n for n, i in zip(names, ids, strict=True) if i < 0]
+    if missing:
+        raise MJCFError(f"compiled model lacks {obj.name} {missing}")
+    return np.asarray(ids, np.int32)
+
+
+def _rbound(geom_type: np.ndarray, size: jax.Array) -> jax.Array:
+    """Bounding-sphere radius per geom, as MuJoCo's compiler computes it; [G, 3] -> [G]."""
+    box = jnp.linalg.norm(size, axis=-1)
+    capsule = size[:, 0] + size[:, 1]
+    sphere = size[:, 0]
+    return jnp.where(geom_type == mujoco.mjtGeom.mjGEOM_BOX, box,
+                     jnp.where(geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule, sphere))
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneModel:
+    """A compiled topology: the C model (nominal instance), its MJX model, and name -> id maps
+    for the elements the blueprint writes."""
+
+    blueprint: Blueprint
+    tree: ET.Element
+    mj_model: mujoco.MjModel
+    mjx_model: mjx.Model
+    body_ids: np.ndarray
+    geom_ids: np.ndarray
+    joint_ids: np.ndarray
+    layout_names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+
+    def fields(self, layout: Layout) -> ModelFields:
+        """Per-instance model fields for one layout (jit/vmap-able)."""
+        m = self.mjx_model
+        bodies, geoms, joints = self.layout_names
+        stack = lambda d, names, attr: jnp.stack([getattr(d[n], attr) for n in names])
+        size = m.geom_size.at[self.geom_ids].set(stack(layout.geoms, geoms, "size"))
+        return ModelFields(
+            body_pos=m.body_pos.at[self.body_ids].set(stack(layout.bodies, bodies, "pos")),
+            body_quat=m.body_quat.at[self.body_ids].set(stack(layout.bodies, bodies, "quat")),
+            geom_pos=m.geom_pos.at[self.geom_ids].set(stack(layout.geoms, geoms, "pos")),
+            geom_quat=m.geom_quat.at[self.geom_ids].set(stack(layout.geoms, geoms, "quat")),
+            geom_size=size,
+            geom_rbound=_rbound(np.asarray(self.mj_model.geom_type), size),
+            jnt_pos=m.jnt_pos.at[self.joint_ids].set(stack(layout.joints, joints, "pos")),
+            jnt_axis=m.jnt_axis.at[self.joint_ids].set(stack(layout.joints, joints, "axis")),
+            jnt_range=m.jnt_range.at[self.joint_ids].set(stack(layout.joints, joints, "range")),
+        )
+
+    def instance_xml(self, layout: Layout) -> str:
+        """The MJCF of one instance (for C MuJoCo, viewers and export)."""
+        return ET.tostring(write_layout(self.tree, layout), encoding="unicode")
+
+
+def _mid_params(blueprint: Blueprint):
+    return {g: {n: jnp.float32(0.5 * (lo + hi)) for n, (lo, hi) in group.items()}
+            for g, group in blueprint.param_ranges.items()}
+
+
+@functools.lru_cache(maxsize=None)
+def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
+          timestep: float = 0.01) -> SceneModel:
+    """Compile the topology of `blueprint` with its mid-range instance as the nominal model."""
+    tree = compose(blueprint.template)
+    nominal = blueprint.layout(_mid_params(blueprint))
+    mj = compile_xml(write_layout(tree, nominal))
+    mj.opt.iterations = iterations
+    mj.opt.ls_iterations = ls_iterations
+    mj.opt.timestep = timestep
+    names = (tuple(nominal.bodies), tuple(nominal.geoms), tuple(nominal.joints))
+    return SceneModel(
+        blueprint=blueprint,
+        tree=tree,
+        mj_model=mj,
+        mjx_model=mjx.put_model(mj),
+        body_ids=_ids(mj, mujoco.mjtObj.mjOBJ_BODY, names[0]),
+        geom_ids=_ids(mj, mujoco.mjtObj.mjOBJ_GEOM, names[1]),
+        joint_ids=_ids(mj, mujoco.mjtObj.mjOBJ_JOINT, names[2]),
+        layout_names=names,
+    )
