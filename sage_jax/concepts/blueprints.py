@@ -203,6 +203,20 @@ class Blueprint:
             part.pos, part.quat)
 
 
+def interaction_direction(ps: StructuralParams, point: jax.Array,
+                          goal_sign: float | jax.Array = 1.0) -> jax.Array:
+    """v*: unit direction in which `point` (on the part) moves along the joint, signed toward the
+    goal (+1 increasing P_k, -1 decreasing): the slide axis for a prismatic joint, the tangent
+    axis × (point − origin) for a revolute one; [3] -> [3] (zero on a hinge axis)."""
+    if ps.joint_type == PRISMATIC:
+        v = ps.axis_dir
+    else:
+        v = jnp.cross(ps.axis_dir, point - ps.axis_origin)
+    norm_sq = jnp.sum(v * v)
+    safe = norm_sq > 1e-12
+    return goal_sign * v * jnp.where(safe, jax.lax.rsqrt(jnp.where(safe, norm_sq, 1.0)), 0.0)
+
+
 def moved_pose(ps: StructuralParams, pk: KinematicParams, pos: jax.Array,
                quat: jax.Array) -> BodyPose:
     """World pose of a point/frame rigidly attached to the part (given at P_k = 0) at P_k."""

@@ -1,0 +1,1 @@
+"""Rollouts, the scripted expert and the trainers (PPO, GRPO, SFT, CQL)."""

@@ -1,0 +1,29 @@
+"""Shared test setup: persistent compilation cache, small shapes, one jitted env per task."""
+
+from __future__ import annotations
+
+import functools
+import os
+import pathlib
+
+import jax
+import pytest
+
+CACHE = pathlib.Path(os.environ.get("SAGE_JAX_CACHE", pathlib.Path(__file__).parents[1] /
+                                    ".jax_cache"))
+jax.config.update("jax_compilation_cache_dir", str(CACHE))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+@functools.lru_cache(maxsize=None)
+def jitted_env(name: str, **overrides):
+    """(env, jit(vmap(reset)), jit(vmap(step))) for a task, built once per session."""
+    from sage_jax.sim import tasks
+
+    env = tasks.make(name, **overrides)
+    return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+
+@pytest.fixture(scope="session")
+def env_fns():
+    return jitted_env

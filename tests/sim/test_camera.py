@@ -1,0 +1,58 @@
+"""Ray-cast camera against C MuJoCo's mj_ray, and the part point cloud."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from sage_jax.sim import camera as cam
+from sage_jax.sim import tasks
+
+
+@pytest.mark.parametrize("name", ["drawer", "door"])
+def test_depth_and_ids_match_mj_ray(name):
+    env = tasks.make(name)
+    camera = cam.Camera.from_model(env.mj_model, "front", 12, 10)
+    scene = env.scene
+    params = env.blueprint.sample(jax.random.PRNGKey(11))
+    layout = env.blueprint.layout(params)
+    mj = mujoco.MjModel.from_xml_string(scene.instance_xml(layout))
+    data = mujoco.MjData(mj)
+    data.qpos[env._part_qadr] = 0.5 * mj.jnt_range[-1, 1]
+    mujoco.mj_forward(mj, data)
+    m = scene.fields(layout).apply(scene.mjx_model)
+    d = mjx.kinematics(m, mjx.make_data(m).replace(qpos=jnp.asarray(data.qpos, jnp.float32)))
+    dist, geom = jax.jit(camera.cast)(m, d)
+    image = jax.jit(camera.render)(m, d)
+    assert image["depth"].shape == (10, 12) and image["seg"].shape == (10, 12)
+    rng = np.random.default_rng(0)
+    pixels = rng.choice(120, size=40, replace=False)
+    geomid = np.zeros(1, np.int32)
+    labels = set()
+    for p in pixels:
+        ref = mujoco.mj_ray(mj, data, camera.origin.astype(np.float64),
+                            camera.dirs[p].astype(np.float64), None, 1, -1, geomid)
+        assert int(geom[p]) == int(geomid[0])
+        if geomid[0] >= 0:
+            np.testing.assert_allclose(dist[p], ref, atol=1e-4)
+            depth = ref * float(camera.dirs[p] @ camera.forward)
+            np.testing.assert_allclose(image["depth"].reshape(-1)[p], depth, atol=1e-4)
+            labels.add(int(image["seg"].reshape(-1)[p]))
+    assert cam.PART in labels or cam.HANDLE in labels  # the camera sees the object
+
+
+def test_point_cloud_draws_only_target_part_points():
+    seg = jnp.array([[cam.PART, cam.CARCASS], [cam.HANDLE, cam.FLOOR]])
+    points = jnp.arange(12.0).reshape(2, 2, 3)
+    cloud, count = cam.part_point_cloud(jax.random.PRNGKey(0), points, seg, 64)
+    assert cloud.shape == (64, 3) and int(count) == 2
+    allowed = {tuple(points[0, 0].tolist()), tuple(points[1, 0].tolist())}
+    assert {tuple(p) for p in np.asarray(cloud).tolist()} == allowed
+
+
+def test_env_camera_observation_shapes():
+    env = tasks.make("drawer", camera=True, camera_width=8, camera_height=6)
+    sizes = env.observation_size
+    assert sizes["depth"] == (6, 8) and sizes["seg"] == (6, 8)

@@ -1,0 +1,129 @@
+"""Registry smoke tests: every task jits under vmap, has the right shapes, no NaN, isolated
+blow-ups, distinct objects per key, deterministic trajectories, clear errors."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sage_jax.concepts.blueprints import ParameterError
+from sage_jax.sim import tasks
+
+TASKS = tasks.names()
+
+
+def _finite(tree) -> bool:
+    return all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(tree)
+               if jnp.issubdtype(x.dtype, jnp.floating))
+
+
+def test_registry_lists_the_foundation_tasks():
+    assert {"drawer", "drawer_close", "door"} <= set(TASKS)
+
+
+@pytest.mark.parametrize("name", TASKS)
+@pytest.mark.parametrize("batch", [1, 4])
+def test_reset_and_step_under_vmap(env_fns, name, batch):
+    env, reset, step = env_fns(name)
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    state = reset(keys)
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (batch, env.action_size), minval=-1,
+                                 maxval=1)
+    for _ in range(3):
+        state = step(state, actions)
+    sizes = env.observation_size
+    assert set(sizes) == {"proprio", "privileged"}
+    for k, shape in sizes.items():
+        assert state.obs[k].shape == (batch, *shape)
+    assert state.reward.shape == (batch,) and state.done.shape == (batch,)
+    assert state.truncated.dtype == jnp.bool_
+    assert all(v.shape == (batch,) for v in state.metrics.values())
+    assert _finite(state.obs) and _finite(state.reward) and _finite(state.data.qpos)
+    assert not bool(jnp.any(state.done))
+    r = state.metrics
+    for term in ("phi_prog", "phi_afford", "success"):
+        assert bool(jnp.all((r[term] >= 0) & (r[term] <= 1)))
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_blowup_resets_only_that_env(env_fns, name):
+    env, reset, step = env_fns(name)
+    state = reset(jax.random.split(jax.random.PRNGKey(2), 4))
+    actions = jnp.zeros((4, env.action_size))
+    clean = step(state, actions)
+    poisoned = state.replace(data=state.data.replace(qvel=state.data.qvel.at[1].set(jnp.nan)))
+    out = step(poisoned, actions)
+    np.testing.assert_array_equal(out.metrics["blowup"], [0, 1, 0, 0])
+    assert bool(out.done[1]) and bool(out.truncated[1])
+    assert float(out.reward[1]) == 0.0
+    assert int(out.info.step[1]) == 0  # a new episode began
+    assert _finite(out.obs) and _finite(out.data.qpos) and _finite(out.data.qvel)
+    for i in (0, 2, 3):
+        pick = lambda t, i=i: jax.tree.map(lambda x: x[i], t)
+        for a, b in zip(jax.tree.leaves(pick(out.data)), jax.tree.leaves(pick(clean.data)),
+                        strict=True):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(out.reward[i], clean.reward[i])
+    # The reset env got a different object (a real autoreset, not the cached first state).
+    assert not np.allclose(out.info.params["carcass"]["width"][1],
+                           state.info.params["carcass"]["width"][1])
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_keys_give_distinct_objects_and_same_key_same_trajectory(env_fns, name):
+    env, reset, step = env_fns(name)
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    actions = jax.random.uniform(jax.random.PRNGKey(4), (4, env.action_size), minval=-1,
+                                 maxval=1)
+
+    def trajectory():
+        s = reset(keys)
+        out = []
+        for _ in range(3):
+            s = step(s, actions)
+            out.append(s.data.qpos)
+        return s, np.stack(out)
+
+    s1, q1 = trajectory()
+    s2, q2 = trajectory()
+    np.testing.assert_array_equal(q1, q2)
+    sizes = np.asarray(s1.info.fields.geom_size)
+    assert len({sizes[i].tobytes() for i in range(4)}) == 4
+    origins = np.asarray(s1.info.p_s.axis_origin)
+    assert len({np.round(o, 6).tobytes() for o in origins}) == 4
+
+
+def test_episode_truncates_at_its_length(env_fns):
+    env, reset, step = env_fns("drawer", episode_steps=3)
+    state = reset(jax.random.split(jax.random.PRNGKey(5), 2))
+    first = state.info.params["pose"]["x"]
+    flags = []
+    for _ in range(3):
+        state = step(state, jnp.zeros((2, 7)))
+        flags.append((bool(state.done[0]), bool(state.truncated[0])))
+    assert flags == [(False, False), (False, False), (True, True)]
+    assert int(state.info.step[0]) == 0
+    assert not np.allclose(first, state.info.params["pose"]["x"])
+
+
+def test_unknown_task_names_the_allowed_ones():
+    with pytest.raises(tasks.TaskError, match=r"unknown task 'drawr'.*'door'"):
+        tasks.make("drawr")
+
+
+def test_unknown_setting_is_named():
+    with pytest.raises(tasks.TaskError, match=r"\['camra'\].*allowed"):
+        tasks.make("drawer", camra=True)
+
+
+def test_out_of_range_parameter_names_key_and_range():
+    with pytest.raises(ParameterError, match=r"'carcass.width' = 5.0 is outside .*\[0.35, 0.6\]"):
+        tasks.make("drawer", params={"carcass": {"width": 5.0}})
+    with pytest.raises(ParameterError, match=r"unknown parameter 'handle.colour'"):
+        tasks.make("door", params={"handle": {"colour": 1.0}})
+
+
+def test_narrowed_range_is_sampled_from(env_fns):
+    env = tasks.make("drawer", params={"carcass": {"width": 0.4}})
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(6), 3))
+    np.testing.assert_allclose(state.info.params["carcass"]["width"], 0.4, rtol=1e-6)
