@@ -107,10 +107,12 @@ class Blueprint:
         """Draw one instance's free parameters uniformly from `ranges` (default: the full ones)."""
         ranges = self.param_ranges if ranges is None else ranges
         flat = [(g, n, r) for g, group in ranges.items() for n, r in group.items()]
-        keys = jax.random.split(key, len(flat))
+        lo = jnp.asarray([r[0] for _, _, r in flat], jnp.float32)
+        hi = jnp.asarray([r[1] for _, _, r in flat], jnp.float32)
+        u = lo + (hi - lo) * jax.random.uniform(key, (len(flat),), jnp.float32)
         out: Params = {g: {} for g in ranges}
-        for k, (g, n, (lo, hi)) in zip(keys, flat, strict=True):
-            out[g][n] = jax.random.uniform(k, (), jnp.float32, lo, hi)
+        for i, (g, n, _) in enumerate(flat):
+            out[g][n] = u[i]
         return out
 
     def narrow(self, overrides: Mapping[str, Mapping[str, object]]) -> RangeTree:

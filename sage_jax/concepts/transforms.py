@@ -91,6 +91,19 @@ def euler_zyx_to_mat(yaw: jax.Array, pitch: jax.Array, roll: jax.Array) -> jax.A
     ])
 
 
+def euler_zyx_to_quat(yaw: jax.Array, pitch: jax.Array, roll: jax.Array) -> jax.Array:
+    """Quaternion of Rz(yaw) · Ry(pitch) · Rx(roll); [] x3 -> [4]."""
+    cy, sy = jnp.cos(0.5 * yaw), jnp.sin(0.5 * yaw)
+    cp, sp = jnp.cos(0.5 * pitch), jnp.sin(0.5 * pitch)
+    cr, sr = jnp.cos(0.5 * roll), jnp.sin(0.5 * roll)
+    return jnp.stack([
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
+    ])
+
+
 def mat_to_euler_zyx(r: jax.Array) -> jax.Array:
     """(yaw, pitch, roll) with R = Rz·Ry·Rx, pitch in [-π/2, π/2]; [3, 3] -> [3]."""
     pitch = jnp.arcsin(jnp.clip(-r[2, 0], -1.0, 1.0))

@@ -24,7 +24,13 @@ import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts import transforms as tf
-from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params, StructuralParams
+from sage_jax.concepts.blueprints import (
+    Blueprint,
+    KinematicParams,
+    Params,
+    StructuralParams,
+    moved_pose,
+)
 from sage_jax.guidance import rewards
 from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
@@ -151,37 +157,46 @@ class ArticulationEnv:
     # ---- reset -----------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
         """A new random object, initial joint state and gripper pose."""
-        info, data = self._new_episode(rng)
-        obs = self._observe(data, info)
+        info, qpos, ctrl = self._new_episode(rng)
+        data = self._start(self._data0, info, qpos, ctrl, jnp.ones((), bool))
         zero = jnp.zeros((), jnp.float32)
-        metrics = self._metric_template()
-        return State(data=data, obs=obs, reward=zero, done=jnp.zeros((), bool),
-                     truncated=jnp.zeros((), bool), metrics=metrics, info=info)
+        return State(data=data, obs=self._observe(data, info), reward=zero,
+                     done=jnp.zeros((), bool), truncated=jnp.zeros((), bool),
+                     metrics=self._metric_template(), info=info)
 
-    def _new_episode(self, rng: jax.Array) -> tuple[EpisodeInfo, mjx.Data]:
-        """Sample an object and start state; kinematics only (mjx.step runs the rest)."""
+    def _new_episode(self, rng: jax.Array) -> tuple[EpisodeInfo, jax.Array, jax.Array]:
+        """Sample an object and start state: its info, qpos [nq] and ctrl [nu]."""
         with jax.named_scope("reset"):
             rng, k_obj, k_q, k_hand = jax.random.split(rng, 4)
             params = self.blueprint.sample(k_obj, self.param_ranges)
-            layout = self.blueprint.layout(params)
-            fields = self.scene.fields(layout)
+            fields = self.scene.fields(self.blueprint.layout(params))
             p_s = self.blueprint.structural_params(params)
             lo, hi = self.task.init_fraction
             frac = jax.random.uniform(k_q, (), jnp.float32, lo, hi)
             q0 = p_s.joint_range[0] + frac * (p_s.joint_range[1] - p_s.joint_range[0])
             jitter = self.config.start_jitter * jax.random.uniform(k_hand, (3,), jnp.float32,
                                                                    -1.0, 1.0)
-            d0 = self._data0
-            qpos = d0.qpos.at[self._part_qadr].set(q0)
+            qpos = self._data0.qpos.at[self._part_qadr].set(q0)
             qpos = qpos.at[self._hand_qadr[:3]].set(jitter)
             qpos = qpos.at[self._finger_qadr].set(self._finger_open)
             ctrl = jnp.asarray(self._ctrl_home).at[:3].set(jitter)
-            data = d0.replace(qpos=qpos, ctrl=ctrl)
-            if self.camera is not None:
-                data = mjx.kinematics(fields.apply(self.mjx_model), data)
             info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
                                fields=fields, p_s=p_s, q0=q0, succeeded=jnp.zeros((), bool))
-            return info, data
+            return info, qpos, ctrl
+
+    def _start(self, data: mjx.Data, info: EpisodeInfo, qpos: jax.Array, ctrl: jax.Array,
+               new: jax.Array) -> mjx.Data:
+        """Where `new`, the data restarted at qpos/ctrl at rest (only the fields mjx.step reads
+        from the previous step); with the camera, kinematics for the image."""
+        pick = lambda a, b: jnp.where(new, a, b)
+        data = data.replace(
+            qpos=pick(qpos, data.qpos), qvel=pick(jnp.zeros_like(data.qvel), data.qvel),
+            ctrl=pick(ctrl, data.ctrl), act=pick(jnp.zeros_like(data.act), data.act),
+            qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
+            time=pick(jnp.zeros_like(data.time), data.time))
+        if self.camera is not None:
+            data = mjx.kinematics(info.fields.apply(self.mjx_model), data)
+        return data
 
     # ---- step ------------------------------------------------------------------------------
     def step(self, state: State, action: jax.Array) -> State:
@@ -209,10 +224,9 @@ class ArticulationEnv:
         metrics["blowup"] = blowup.astype(jnp.float32)
         info = info.replace(step=step, succeeded=succeeded)
         # Autoreset: a finished env starts a new episode with a fresh object.
-        new_info, new_data = self._new_episode(info.rng)
-        pick = lambda new, old: jnp.where(done, new, old)
-        data = jax.tree.map(pick, new_data, data)
-        info = jax.tree.map(pick, new_info, info)
+        new_info, qpos, ctrl = self._new_episode(info.rng)
+        info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, info)
+        data = self._start(data, info, qpos, ctrl, done)
         obs = self._observe(data, info)
         return State(data=data, obs=obs, reward=reward, done=done, truncated=truncated,
                      metrics=metrics, info=info)
@@ -235,7 +249,7 @@ class ArticulationEnv:
         """TCP position [3] and orientation quaternion [4], from the joint positions."""
         hand = data.qpos[self._hand_qadr]
         return (jnp.asarray(self.tcp_home) + hand[:3],
-                tf.mat_to_quat(tf.euler_zyx_to_mat(hand[3], hand[4], hand[5])))
+                tf.euler_zyx_to_quat(hand[3], hand[4], hand[5]))
 
     def kinematic_params(self, data: mjx.Data) -> KinematicParams:
         """Ground-truth P_k^t from the simulator."""
@@ -271,7 +285,7 @@ class ArticulationEnv:
 
     def _observe(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
         """proprio [13]: TCP pos, TCP rotation (first two columns), gripper opening, TCP
-        velocity; privileged [11]: grasp point − TCP, P_k fraction, ΔP_k fraction, axis
+        velocity; privileged [11]: handle frame origin − TCP, P_k fraction, ΔP_k fraction, axis
         direction, axis origin − TCP; with the camera: depth [H, W], seg [H, W]."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
@@ -282,9 +296,10 @@ class ArticulationEnv:
             p_s = info.p_s
             span = p_s.joint_range[1] - p_s.joint_range[0]
             q = self.kinematic_params(data).q
-            grasp = self.grasp_set(data, info).pos[0]
+            handle = moved_pose(p_s, self.kinematic_params(data), p_s.handle_pos,
+                                p_s.handle_quat).pos
             privileged = jnp.concatenate([
-                grasp - tcp_pos, ((q - p_s.joint_range[0]) / span)[None],
+                handle - tcp_pos, ((q - p_s.joint_range[0]) / span)[None],
                 ((q - info.q0) / span)[None], p_s.axis_dir, p_s.axis_origin - tcp_pos])
             obs = {"proprio": proprio, "privileged": privileged}
             if self.camera is not None:

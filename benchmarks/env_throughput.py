@@ -1,0 +1,121 @@
+"""Env throughput: control-steps/s of the `drawer` env (reset/step/autoreset, random actions)
+beside bare `mjx.step` physics replaying the same actuator targets on the same model with the
+same substeps, in the same run; with and without the camera.
+
+    python benchmarks/env_throughput.py --batch 64 256 1024           # CPU
+    python benchmarks/env_throughput.py --batch 4096 16384 32768      # GPU
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from sage_jax.sim import tasks
+
+
+def _time(fn, *args, repeats: int) -> float:
+    """Seconds per call of a jitted fn after one warm-up (compile) call."""
+    jax.block_until_ready(fn(*args))
+    start = time.perf_counter()
+    for _ in range(repeats):
+        out = fn(*args)
+    jax.block_until_ready(out)
+    return (time.perf_counter() - start) / repeats
+
+
+def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Array, object]:
+    """Control-steps/s of jit(scan(vmap(env.step))) with random actions; also the actuator
+    targets it applied [T, B, nu] and the start state, for the physics replay."""
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+
+    @jax.jit
+    def run(state, key):
+        def body(carry, _):
+            s, k = carry
+            k, sub = jax.random.split(k)
+            a = jax.random.uniform(sub, (batch, env.action_size), minval=-1, maxval=1)
+            s = jax.vmap(env.step)(s, a)
+            return (s, k), s.data.ctrl
+
+        (state, _), ctrls = jax.lax.scan(body, (state, key), None, length=steps)
+        return state, ctrls
+
+    seconds = _time(run, state, jax.random.PRNGKey(1), repeats=repeats)
+    _, ctrls = run(state, jax.random.PRNGKey(1))
+    return batch * steps / seconds, ctrls, state
+
+
+def physics_rate(env, state, ctrls: jax.Array, repeats: int) -> float:
+    """Control-steps/s of bare mjx.step replaying the env's own actuator targets [T, B, nu]
+    from the same start: the same model, per-env fields, substeps and trajectory (so the
+    solver works as hard), with no action mapping, reward, observation, bookkeeping or reset."""
+    substeps = env.config.substeps
+    steps, batch = ctrls.shape[:2]
+
+    @jax.jit
+    def run(fields, data, ctrls):
+        def one(f, d, c):
+            m = f.apply(env.mjx_model)
+
+            def control_step(d, ctrl):
+                d = jax.lax.fori_loop(0, substeps, lambda _, x: mjx.step(m, x),
+                                      d.replace(ctrl=ctrl))
+                return d, None
+
+            return jax.lax.scan(control_step, d, c)[0]
+
+        return jax.vmap(one, in_axes=(0, 0, 1))(fields, data, ctrls)
+
+    return batch * steps / _time(run, state.info.fields, state.data, ctrls, repeats=repeats)
+
+
+def type_value(text: str):
+    """'4' -> 4, '0.01' -> 0.01, 'true' -> True, else the text."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--batch", type=int, nargs="+", default=[64, 256, 1024])
+    parser.add_argument("--steps", type=int, default=20, help="control steps per timed call")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--camera", choices=["off", "on", "both"], default="both")
+    parser.add_argument("--json", default=None, help="write the rows to this file")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="env settings, e.g. sim_dt=0.0125 ls_iterations=4")
+    args = parser.parse_args()
+    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    device = jax.devices()[0].device_kind
+    overrides = {k: type_value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    rows = []
+    cams = {"off": [False], "on": [True], "both": [False, True]}[args.camera]
+    for camera in cams:
+        env = tasks.make("drawer", camera=camera, **overrides)
+        for batch in args.batch:
+            full, ctrls, start = env_rate(env, batch, args.steps, args.repeats)
+            bare = physics_rate(env, start, ctrls, args.repeats)
+            row = {"device": device, "camera": camera, "batch": batch, **overrides,
+                   "substeps": env.config.substeps, "env_steps_per_s": round(full),
+                   "physics_steps_per_s": round(bare), "ratio": round(full / bare, 3)}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

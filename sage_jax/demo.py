@@ -1,0 +1,62 @@
+"""Rollout demo of every task: the scripted expert and a random policy, one episode on B random
+objects each, with what happened printed (success, return, blow-ups, control-steps/s)."""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.algos import demos
+from sage_jax.sim import tasks
+from sage_jax.sim.env import ArticulationEnv
+
+
+def random_rollout(env: ArticulationEnv, keys: jax.Array) -> dict[str, jax.Array]:
+    """Per-step metrics [T, B] of uniform random actions for one episode."""
+
+    def body(carry, _):
+        state, key = carry
+        key, sub = jax.random.split(key)
+        action = jax.random.uniform(sub, (keys.shape[0], env.action_size), minval=-1, maxval=1)
+        state = jax.vmap(env.step)(state, action)
+        return (state, key), state.metrics
+
+    @jax.jit
+    def rollout(keys):
+        state = jax.vmap(env.reset)(keys)
+        _, metrics = jax.lax.scan(body, (state, keys[0]), None, length=env.config.episode_steps)
+        return metrics
+
+    return rollout(keys)
+
+
+def summarise(metrics: dict[str, jax.Array]) -> dict[str, float]:
+    """Episode success rate, mean return and blow-up count from per-step metrics [T, B]."""
+    return {
+        "success": float(jnp.mean(metrics["episode_success"][-1])),
+        "return": float(jnp.mean(jnp.sum(metrics["reward"], axis=0))),
+        "blowups": int(jnp.sum(metrics["blowup"])),
+    }
+
+
+def run(task_names: list[str], num_envs: int, seed: int) -> list[dict]:
+    """Run both policies on every task and print one line each."""
+    rows = []
+    for name in task_names:
+        env = tasks.make(name)
+        keys = jax.random.split(jax.random.PRNGKey(seed), num_envs)
+        for policy, fn in (("scripted expert", lambda e, k: demos.run_expert(e, k)[1]),
+                           ("random", random_rollout)):
+            jax.block_until_ready(fn(env, keys))  # compile
+            start = time.perf_counter()
+            metrics = jax.block_until_ready(fn(env, keys))
+            elapsed = time.perf_counter() - start
+            row = {"task": name, "policy": policy, **summarise(metrics),
+                   "steps_per_s": num_envs * env.config.episode_steps / elapsed}
+            rows.append(row)
+            print(f"{name:>13} | {policy:<15} | '{env.task.instruction}' | success "
+                  f"{row['success']:6.1%} | return {row['return']:7.2f} | blow-ups "
+                  f"{row['blowups']} | {row['steps_per_s']:8.0f} control-steps/s", flush=True)
+    return rows
