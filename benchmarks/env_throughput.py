@@ -13,7 +13,6 @@ import json
 import time
 
 import jax
-import jax.numpy as jnp
 from mujoco import mjx
 
 from sage_jax.sim import tasks

@@ -174,7 +174,7 @@ def _mid_params(blueprint: Blueprint):
             for g, group in blueprint.param_ranges.items()}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
           timestep: float = 0.01) -> SceneModel:
     """Compile the topology of `blueprint` with its mid-range instance as the nominal model."""

@@ -127,3 +127,12 @@ def test_narrowed_range_is_sampled_from(env_fns):
     env = tasks.make("drawer", params={"carcass": {"width": 0.4}})
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(6), 3))
     np.testing.assert_allclose(state.info.params["carcass"]["width"], 0.4, rtol=1e-6)
+
+
+def test_sparse_reward_is_the_success_indicator(env_fns):
+    env, reset, step = env_fns("drawer_close", reward=(("mode", "sparse"),))
+    state = reset(jax.random.split(jax.random.PRNGKey(8), 4))
+    for _ in range(2):
+        state = step(state, jnp.zeros((4, 7)).at[:, 0].set(1.0))
+    np.testing.assert_array_equal(state.reward, state.metrics["success"])
+    assert bool(jnp.all(state.metrics["phi_afford"] > 0))  # the raw terms are still logged

@@ -1,0 +1,108 @@
+"""Structural and manipulation blueprints: sampling, P_s, G_set and v*."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mujoco import mjx
+
+from sage_jax.concepts import blueprints as bp
+from sage_jax.concepts import library
+from sage_jax.concepts import transforms as tf
+from sage_jax.sim import mjcf
+
+CONCEPTS = sorted(library.CONCEPTS)
+seeds = st.integers(0, 2**31 - 1)
+
+
+@pytest.mark.parametrize("concept", CONCEPTS)
+def test_sampling_is_deterministic_within_range(concept):
+    b = library.get(concept)
+    p1, p2 = b.sample(jax.random.PRNGKey(3)), b.sample(jax.random.PRNGKey(3))
+    for g, group in b.param_ranges.items():
+        for n, (lo, hi) in group.items():
+            assert float(p1[g][n]) == float(p2[g][n])
+            assert lo <= float(p1[g][n]) <= hi
+
+
+@pytest.mark.parametrize("concept", CONCEPTS)
+def test_grasp_set_shapes_units_and_motion(concept):
+    b = library.get(concept)
+    p = b.sample(jax.random.PRNGKey(4))
+    ps = b.structural_params(p)
+    g0 = b.grasp_set(p, ps, bp.KinematicParams(q=jnp.float32(0.0)))
+    assert g0.pos.shape == (6, 3) and g0.quat.shape == (6, 4)
+    np.testing.assert_allclose(jnp.linalg.norm(g0.quat, axis=-1), 1.0, atol=1e-5)
+    # Every grasp approaches the handle against its outward normal.
+    normal = tf.quat_to_mat(ps.handle_quat)[:, 0]
+    approach = jax.vmap(lambda q: tf.quat_to_mat(q)[:, 0])(g0.quat)
+    np.testing.assert_allclose(approach @ normal, -1.0, atol=1e-5)
+    q1 = jnp.float32(0.5 * ps.joint_range[1])
+    g1 = b.grasp_set(p, ps, bp.KinematicParams(q=q1))
+    moved = jnp.linalg.norm(g1.pos - g0.pos, axis=-1)
+    assert bool(jnp.all(moved > 0.05))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seeds, st.sampled_from(CONCEPTS), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
+def test_v_star_unit_and_constrained(seed, concept, dx, dy, dz):
+    b = library.get(concept)
+    ps = b.structural_params(b.sample(jax.random.PRNGKey(seed)))
+    point = ps.handle_pos + 0.1 * jnp.array([dx, dy, dz])
+    v = bp.interaction_direction(ps, point, 1.0)
+    radius = point - ps.axis_origin
+    radial = radius - jnp.dot(radius, ps.axis_dir) * ps.axis_dir
+    if ps.joint_type == bp.REVOLUTE and float(jnp.linalg.norm(radial)) < 1e-3:
+        return  # on the hinge axis v* is undefined (zero)
+    assert float(jnp.linalg.norm(v)) == pytest.approx(1.0, abs=1e-5)
+    if ps.joint_type == bp.PRISMATIC:
+        assert float(jnp.abs(jnp.dot(v, ps.axis_dir))) == pytest.approx(1.0, abs=1e-5)
+    else:
+        assert float(jnp.dot(v, ps.axis_dir)) == pytest.approx(0.0, abs=1e-5)
+        assert float(jnp.dot(v, radial)) == pytest.approx(0.0, abs=1e-4)
+    # Opening and closing point opposite ways.
+    np.testing.assert_allclose(bp.interaction_direction(ps, point, -1.0), -v, atol=1e-6)
+
+
+@pytest.mark.parametrize("concept", CONCEPTS)
+def test_v_star_is_the_grasp_point_velocity_in_mjx(concept):
+    """v* equals the (central) finite difference of the grasp point when MJX moves the joint."""
+    b = library.get(concept)
+    scene = mjcf.build(b)
+    part = scene.body_ids[list(scene.layout_names[0]).index("part")]
+    joint_adr = int(scene.mj_model.jnt_qposadr[scene.joint_ids[0]])
+
+    @jax.jit
+    def part_pose(fields, q):
+        m = fields.apply(scene.mjx_model)
+        d = mjx.make_data(m)
+        d = mjx.kinematics(m, d.replace(qpos=d.qpos.at[joint_adr].set(q)))
+        return d.xpos[part], d.xquat[part]
+
+    for seed in range(3):
+        p = b.sample(jax.random.PRNGKey(seed))
+        ps = b.structural_params(p)
+        fields = scene.fields(b.layout(p))
+        q = 0.3 * ps.joint_range[1]
+        grasp = b.grasp_set(p, ps, bp.KinematicParams(q=q)).pos[0]
+        pos, quat = part_pose(fields, q)
+        local = tf.quat_rotate(tf.quat_conj(quat), grasp - pos)
+        eps = 1e-2
+
+        def world(dq, fields=fields, q=q, local=local):
+            x, r = part_pose(fields, q + dq)
+            return x + tf.quat_rotate(r, local)
+
+        fd = (world(eps) - world(-eps)) / (2 * eps)
+        v = bp.interaction_direction(ps, grasp, 1.0)
+        np.testing.assert_allclose(fd / jnp.linalg.norm(fd), v, atol=1e-3)
+
+
+def test_v_star_jit_vmap():
+    b = library.get("revolute_door")
+    ps = jax.vmap(lambda k: b.structural_params(b.sample(k)))(
+        jax.random.split(jax.random.PRNGKey(0), 8))
+    v = jax.jit(jax.vmap(bp.interaction_direction, in_axes=(0, 0, None)))(ps, ps.handle_pos, 1.0)
+    assert v.shape == (8, 3)
