@@ -27,6 +27,6 @@
     <light name="sun" pos="0 0 2" dir="0.2 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.05" material="matte"/>
     <!-- Looks from behind and above the gripper at the object (front faces -x). -->
-    <camera name="front" pos="-0.45 0 0.85" xyaxes="0 -1 0 0.5 0 0.866" fovy="58"/>
+    <camera name="front" pos="-0.3 0 0.8" xyaxes="0 -1 0 0.559 0 0.829" fovy="50"/>
   </worldbody>
 </mujoco>

@@ -40,7 +40,9 @@ def test_depth_and_ids_match_mj_ray(name):
             depth = ref * float(camera.dirs[p] @ camera.forward)
             np.testing.assert_allclose(image["depth"].reshape(-1)[p], depth, atol=1e-4)
             labels.add(int(image["seg"].reshape(-1)[p]))
-    assert cam.PART in labels or cam.HANDLE in labels  # the camera sees the object
+    assert cam.CARCASS in labels  # the sampled pixels hit the object, not only the floor
+    seen = set(np.unique(np.asarray(image["seg"])).tolist())
+    assert {cam.PART, cam.HANDLE} <= seen  # the moving part and its handle are in view
 
 
 def test_point_cloud_draws_only_target_part_points():

@@ -1,0 +1,73 @@
+"""Evaluate a policy on a task: `python eval.py task=drawer policy=expert episodes=256`.
+
+Policies available: `expert` (the scripted manipulation-blueprint expert) and `random`.
+Prints success with a 95 % Wilson interval, mean return and the mean of every reward term, and
+writes them as JSON (`out=...`)."""
+
+import json
+import math
+import sys
+
+import jax
+import numpy as np
+
+from sage_jax import demo
+from sage_jax.algos import demos
+from sage_jax.sim import tasks
+
+POLICIES = ("expert", "random")
+DEFAULTS = {"task": "drawer", "policy": "expert", "episodes": "64", "seed": "0", "out": ""}
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def parse(argv: list[str]) -> dict[str, str]:
+    """key=value arguments over DEFAULTS; an unknown key or value stops with its name."""
+    args = dict(DEFAULTS)
+    for item in argv:
+        key, sep, value = item.partition("=")
+        if not sep or key not in DEFAULTS:
+            raise SystemExit(f"eval.py: bad argument '{item}'; allowed keys: {sorted(DEFAULTS)}")
+        args[key] = value
+    if args["policy"] not in POLICIES:
+        raise SystemExit(f"eval.py: unknown policy '{args['policy']}'; allowed: {POLICIES}")
+    if args["task"] not in tasks.names():
+        raise SystemExit(f"eval.py: unknown task '{args['task']}'; allowed: {tasks.names()}")
+    return args
+
+
+def main(argv: list[str]) -> dict:
+    args = parse(argv)
+    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    env = tasks.make(args["task"])
+    keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), int(args["episodes"]))
+    if args["policy"] == "expert":
+        metrics = demos.run_expert(env, keys)[1]
+    else:
+        metrics = demo.random_rollout(env, keys)
+    n = int(args["episodes"])
+    wins = int(np.sum(np.asarray(metrics["episode_success"][-1])))
+    lo, hi = wilson_interval(wins, n)
+    summary = {"task": args["task"], "policy": args["policy"], "episodes": n,
+               "success": wins / n, "success_ci95": [lo, hi], **demo.summarise(metrics),
+               "terms": {k: float(np.mean(v)) for k, v in metrics.items()}}
+    print(f"{args['task']} / {args['policy']}: success {wins}/{n} = {wins / n:.1%} "
+          f"(95 % CI {lo:.1%}–{hi:.1%}), return {summary['return']:.2f}")
+    for k, v in summary["terms"].items():
+        print(f"  mean {k:<16} {v:.4f}")
+    if args["out"]:
+        with open(args["out"], "w") as f:
+            json.dump(summary, f, indent=1)
+    return summary
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
