@@ -161,34 +161,21 @@ class JointFrame(PyTreeNode):
 
 
 @dataclasses.dataclass(frozen=True)
-class SlideTrack(Asset):
-    """A prismatic joint: the part translates along the axis by P_k metres."""
+class JointAsset(Asset):
+    """A one-DoF joint with range [0, p['range']]: `slide` (the part translates by P_k metres
+    along the axis) or `hinge` (it rotates by P_k radians about the axis through the anchor)."""
 
-    name: str = "slide"
-    param_ranges: dict[str, Range] = dataclasses.field(default_factory=lambda: {
-        "range": (0.20, 0.30)})
     geom_types: dict[str, str] = dataclasses.field(default_factory=dict)
     mj_type: str = "slide"
 
     @staticmethod
-    def joint(axis: jax.Array, p: Params) -> JointFrame:
-        """The slide joint along `axis` with range [0, p['range']]."""
-        return JointFrame(pos=jnp.zeros(3), axis=axis, range=jnp.stack([0.0 * p["range"],
-                                                                         p["range"]]))
-
-
-@dataclasses.dataclass(frozen=True)
-class Hinge(Asset):
-    """A revolute joint: the part rotates about the axis through the anchor by P_k radians."""
-
-    name: str = "hinge"
-    param_ranges: dict[str, Range] = dataclasses.field(default_factory=lambda: {
-        "range": (1.4, 1.9)})
-    geom_types: dict[str, str] = dataclasses.field(default_factory=dict)
-    mj_type: str = "hinge"
-
-    @staticmethod
     def joint(anchor: jax.Array, axis: jax.Array, p: Params) -> JointFrame:
-        """The hinge about `axis` through `anchor` with range [0, p['range']]."""
+        """The joint frame in its body frame."""
         return JointFrame(pos=anchor, axis=axis, range=jnp.stack([0.0 * p["range"],
                                                                   p["range"]]))
+
+
+# The prismatic joint asset (drawer slides) and the revolute one (door hinges).
+SLIDE_TRACK = JointAsset(name="slide_track", param_ranges={"range": (0.20, 0.30)},
+                         mj_type="slide")
+HINGE = JointAsset(name="hinge", param_ranges={"range": (1.4, 1.9)}, mj_type="hinge")

@@ -245,7 +245,7 @@ class PrismaticDrawer(Blueprint):
         "carcass": {"width": (0.35, 0.60), "height": (0.16, 0.30), "depth": (0.35, 0.50),
                     **_CARCASS},
         "front": {"thickness": (0.015, 0.025)},
-        "joint": assets.SlideTrack().param_ranges,
+        "joint": assets.SLIDE_TRACK.param_ranges,
         "handle": assets.BarHandle().param_ranges,
         "pose": _POSE,
     })
@@ -254,7 +254,7 @@ class PrismaticDrawer(Blueprint):
         c, t = p["carcass"], p["front"]["thickness"]
         body = BodyPose(pos=jnp.stack([0.0 * t, 0.0 * t, 0.5 * c["height"]]),
                         quat=jnp.asarray(assets.IDENTITY_QUAT))
-        joint = assets.SlideTrack.joint(jnp.array([-1.0, 0.0, 0.0]), p["joint"])
+        joint = assets.JointAsset.joint(jnp.zeros(3), jnp.array([-1.0, 0.0, 0.0]), p["joint"])
         extents = jnp.stack([0.5 * t, 0.5 * c["width"] - c["wall"], 0.5 * c["height"] - c["wall"]])
         return body, joint, extents
 
@@ -298,7 +298,7 @@ class RevoluteDoor(Blueprint):
         "carcass": {"width": (0.30, 0.45), "height": (0.30, 0.45), "depth": (0.30, 0.45),
                     **_CARCASS},
         "front": {"thickness": (0.015, 0.025), "handle_margin": (0.04, 0.06)},
-        "joint": {**assets.Hinge().param_ranges, "hinge_side": (-1.0, 1.0)},
+        "joint": {**assets.HINGE.param_ranges, "hinge_side": (-1.0, 1.0)},
         "handle": assets.LHandle().param_ranges,
         "pose": _POSE,
     })
@@ -313,7 +313,8 @@ class RevoluteDoor(Blueprint):
         body = BodyPose(pos=jnp.stack([0.0 * t, -s * 0.5 * c["width"], 0.5 * c["height"]]),
                         quat=jnp.asarray(assets.IDENTITY_QUAT))
         # The free edge swings toward -x for a positive angle about s·z.
-        joint = assets.Hinge.joint(jnp.zeros(3), jnp.stack([0.0 * s, 0.0 * s, s]), p["joint"])
+        joint = assets.JointAsset.joint(jnp.zeros(3), jnp.stack([0.0 * s, 0.0 * s, s]),
+                                        p["joint"])
         extents = jnp.stack([0.5 * t, 0.5 * c["width"], 0.5 * c["height"]])
         return body, joint, extents
 

@@ -1,0 +1,42 @@
+"""The action distribution: a diagonal Gaussian whose samples the env clips to [-1, 1]
+("clipped normal"); log-probabilities and entropy are those of the unclipped Gaussian."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.types import PyTreeNode
+
+_LOG_2PI = jnp.log(2.0 * jnp.pi)
+
+
+class DiagNormal(PyTreeNode):
+    """N(mean, diag(exp(log_std))²): mean [..., A], log_std [..., A]."""
+
+    mean: jax.Array
+    log_std: jax.Array
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        """One reparameterised sample; [..., A]."""
+        return self.mean + jnp.exp(self.log_std) * jax.random.normal(key, self.mean.shape)
+
+    def log_prob(self, x: jax.Array) -> jax.Array:
+        """log density summed over the action axis; [..., A] -> [...]."""
+        z = (x - self.mean) * jnp.exp(-self.log_std)
+        return jnp.sum(-0.5 * z * z - self.log_std - 0.5 * _LOG_2PI, axis=-1)
+
+    def entropy(self) -> jax.Array:
+        """Differential entropy summed over the action axis; [...]."""
+        return jnp.sum(self.log_std + 0.5 * (1.0 + _LOG_2PI), axis=-1)
+
+    def mode(self) -> jax.Array:
+        """The most likely action (the mean); [..., A]."""
+        return self.mean
+
+    def kl(self, other: DiagNormal) -> jax.Array:
+        """KL(self ‖ other) summed over the action axis; [...]."""
+        var_ratio = jnp.exp(2 * (self.log_std - other.log_std))
+        diff = (self.mean - other.mean) * jnp.exp(-other.log_std)
+        return jnp.sum(0.5 * (var_ratio + diff * diff - 1.0) - (self.log_std - other.log_std),
+                       axis=-1)
