@@ -1,21 +1,40 @@
-"""Entry point: `python train.py [key=value ...]` (Hydra). Until the trainer lands it runs the
-rollout demo: the scripted expert and a random policy on every task, printing what happened."""
+"""`python train.py task=drawer algo=grpo [key=value ...]` (Hydra; `-m` sweeps)."""
+
+import json
+import pathlib
 
 import hydra
 import jax
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from sage_jax import demo
-from sage_jax.sim import tasks
+from sage_jax.algos import loop
 
 
 @hydra.main(config_path="sage_jax/configs", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     jax.config.update("jax_compilation_cache_dir", cfg.cache_dir)
-    unknown = [t for t in cfg.tasks if t not in tasks.names()]
-    if unknown:
-        raise SystemExit(f"unknown task(s) {unknown}; allowed: {tasks.names()}")
-    demo.run(list(cfg.tasks), int(cfg.num_envs), int(cfg.seed))
+    if cfg.resume:
+        run_dir = pathlib.Path(cfg.resume)
+        saved = run_dir / "config.json"
+        if not saved.is_file():
+            raise SystemExit(f"resume={cfg.resume}: no config.json there (not a run directory)")
+        resolved = json.loads(saved.read_text())
+    else:
+        resolved = OmegaConf.to_container(cfg, resolve=True)
+        resolved.pop("hydra", None)
+    try:
+        train_cfg = loop.train_config(resolved)
+    except loop.ConfigError as e:
+        raise SystemExit(f"config error: {e}") from None
+    run_dir = (pathlib.Path(cfg.resume) if cfg.resume else
+               pathlib.Path(cfg.run_dir) if cfg.run_dir else loop.default_run_dir(train_cfg))
+    rows = loop.run(train_cfg, run_dir, resolved, resume=bool(cfg.resume),
+                    checkpoint_every=int(resolved["checkpoint_every"]),
+                    keep_checkpoints=int(resolved["keep_checkpoints"]),
+                    max_iterations=cfg.max_iterations)
+    last = rows[-1] if rows else {}
+    print(f"run: {run_dir} | iterations {len(rows)} | success {last.get('success')} | "
+          f"reward {last.get('reward/reward')}")
 
 
 if __name__ == "__main__":

@@ -1,12 +1,33 @@
-# Top-level config. Until the trainer lands, train.py runs the rollout demo of these tasks.
-tasks: [drawer, drawer_close, door]
-num_envs: 32
+# python train.py task=drawer algo=grpo [key=value ...]
+defaults:
+  - algo: ppo
+  - _self_
+
+task: drawer
 seed: 0
+num_envs: 64
+total_steps: 2000000
+env: {}            # EnvConfig overrides, e.g. env.episode_steps=80
+sage:
+  reward: concept  # or sparse (success only, the baseline)
+  kcs: true        # λ_k·L_kcs on the action mean's translation
+  lambda_kcs: 0.5
+policy:
+  hidden: [128, 128]
+  init_log_std: -0.5
+
+run_dir: null      # default runs/<task>-<algo>-<time>
+resume: null       # a run directory to continue from its last checkpoint
+checkpoint_every: 10
+keep_checkpoints: 3
+max_iterations: null
 cache_dir: .jax_cache
 
 hydra:
   run:
-    dir: outputs/${now:%Y-%m-%d_%H-%M-%S}
+    dir: .
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
   output_subdir: null
   job:
     chdir: false

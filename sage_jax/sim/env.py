@@ -29,6 +29,7 @@ from sage_jax.concepts.blueprints import (
     KinematicParams,
     Params,
     StructuralParams,
+    interaction_direction,
     moved_pose,
 )
 from sage_jax.guidance import rewards
@@ -73,6 +74,7 @@ class EnvConfig:
     camera_height: int = 32
     success_mode: str = "half_range"
     terminate_on_success: bool = False
+    engage_distance: float = 0.03
     reward: rewards.RewardConfig = dataclasses.field(default_factory=rewards.RewardConfig)
 
     @property
@@ -258,6 +260,20 @@ class ArticulationEnv:
     def grasp_set(self, data: mjx.Data, info: EpisodeInfo):
         """G_set in the world frame at the current P_k."""
         return self.blueprint.grasp_set(info.params, info.p_s, self.kinematic_params(data))
+
+    def kcs_target(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
+        """v*_t at the handle (its frame origin at the current P_k), signed toward the goal [3],
+        and whether the TCP is engaged with the part (within `engage_distance` of a grasp of
+        G_set) []: L_kcs supervises the action only there, where pushing or pulling along the
+        joint is what the task needs (on approach, the direction to the handle is)."""
+        p_s = info.p_s
+        pk = self.kinematic_params(data)
+        handle = moved_pose(p_s, pk, p_s.handle_pos, p_s.handle_quat)
+        tcp_pos, _ = self.tcp_pose(data)
+        grasps = self.blueprint.grasp_set(info.params, p_s, pk)
+        near = jnp.min(jnp.sum((grasps.pos - tcp_pos) ** 2, axis=-1))
+        engaged = near < self.config.engage_distance ** 2
+        return interaction_direction(p_s, handle.pos, self.task.goal_sign), engaged
 
     def reward_terms(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
         """Every raw reward term and the total r_t, from ground-truth P_k^t (bounded terms)."""

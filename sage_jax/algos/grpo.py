@@ -1,0 +1,71 @@
+"""GRPO: groups of G envs start from the identical object and state; each trajectory's
+advantage is its return standardised within its group, broadcast over its steps; a clipped
+ratio objective, an optional KL to a frozen reference policy (β, default 0), no critic."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.algos.ppo import Batch, masked_mean
+from sage_jax.algos.rollout import PolicyApply
+from sage_jax.guidance.losses import kcs_loss
+
+
+@dataclasses.dataclass(frozen=True)
+class GRPOConfig:
+    """GRPO hyper-parameters; one iteration rolls out one fixed-horizon episode per env."""
+
+    learning_rate: float = 3e-4
+    anneal_lr: bool = True
+    group_size: int = 8
+    epochs: int = 4
+    minibatches: int = 4
+    clip_eps: float = 0.2
+    kl_beta: float = 0.0
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    eps: float = 1e-6
+
+
+def group_keys(key: jax.Array, num_envs: int, group_size: int) -> jax.Array:
+    """Reset keys [B, 2] where each consecutive run of `group_size` envs shares one key."""
+    if num_envs % group_size:
+        raise ValueError(f"num_envs ({num_envs}) must be a multiple of grpo group_size "
+                         f"({group_size})")
+    keys = jax.random.split(key, num_envs // group_size)
+    return jnp.repeat(keys, group_size, axis=0)
+
+
+def group_advantages(returns: jax.Array, group_size: int, eps: float = 1e-6) -> jax.Array:
+    """(R_i − mean_group) / (std_group + ε) for returns [B] in consecutive groups -> [B]."""
+    r = returns.reshape(-1, group_size)
+    adv = (r - r.mean(axis=1, keepdims=True)) / (r.std(axis=1, keepdims=True) + eps)
+    return adv.reshape(-1)
+
+
+def grpo_loss(params: dict, apply: PolicyApply, batch: Batch, cfg: GRPOConfig,
+              ref_params: dict | None = None,
+              lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """L = −clipped surrogate + β·KL(π ‖ π_ref) − c_e·entropy + λ_k·L_kcs; [] and metrics."""
+    dist, _ = apply(params, batch.obs)
+    log_ratio = dist.log_prob(batch.action) - batch.log_prob
+    ratio = jnp.exp(log_ratio)
+    adv = batch.advantage
+    surrogate = jnp.minimum(ratio * adv,
+                            jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv)
+    policy_loss = -jnp.mean(surrogate)
+    kl_ref = jnp.zeros(())
+    if ref_params is not None and cfg.kl_beta > 0:
+        ref_dist, _ = apply(jax.lax.stop_gradient(ref_params), batch.obs)
+        kl_ref = jnp.mean(dist.kl(ref_dist))
+    entropy = jnp.mean(dist.entropy())
+    kcs = masked_mean(kcs_loss(dist.mean[..., :3], batch.v_star), batch.kcs_mask)  # L_kcs
+    loss = policy_loss + cfg.kl_beta * kl_ref - cfg.entropy_coef * entropy + lambda_kcs * kcs
+    return loss, {
+        "loss": loss, "policy_loss": policy_loss, "kl_ref": kl_ref, "entropy": entropy,
+        "loss_kcs": kcs, "approx_kl": jnp.mean((ratio - 1) - log_ratio),
+        "clip_fraction": jnp.mean(jnp.abs(ratio - 1) > cfg.clip_eps),
+    }

@@ -1,0 +1,80 @@
+"""PPO (clipped surrogate, value loss, entropy bonus, normalised advantages) with the SAGE
+kinematic-constraint term λ_k·L_kcs on the action mean's translation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.algos.rollout import PolicyApply
+from sage_jax.guidance.losses import kcs_loss
+from sage_jax.types import PyTreeNode
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters (CleanRL/brax-style defaults)."""
+
+    learning_rate: float = 3e-4
+    anneal_lr: bool = True
+    rollout_steps: int = 20
+    epochs: int = 4
+    minibatches: int = 4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    value_coef: float = 0.5
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    normalize_advantages: bool = True
+
+
+class Batch(PyTreeNode):
+    """A flattened minibatch of [N] samples."""
+
+    obs: dict[str, jax.Array]
+    action: jax.Array
+    log_prob: jax.Array
+    advantage: jax.Array
+    target: jax.Array
+    value: jax.Array
+    v_star: jax.Array
+    kcs_mask: jax.Array
+
+
+def ppo_loss(params: dict, apply: PolicyApply, batch: Batch, cfg: PPOConfig,
+             lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """L = −clipped surrogate + c_v·(value loss) − c_e·entropy + λ_k·L_kcs; [] and metrics."""
+    dist, value = apply(params, batch.obs)
+    log_prob = dist.log_prob(batch.action)
+    log_ratio = log_prob - batch.log_prob
+    ratio = jnp.exp(log_ratio)
+    adv = batch.advantage
+    if cfg.normalize_advantages:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    surrogate = jnp.minimum(ratio * adv,
+                            jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv)
+    policy_loss = -jnp.mean(surrogate)
+    value_loss = 0.5 * jnp.mean((value - batch.target) ** 2)
+    entropy = jnp.mean(dist.entropy())
+    kcs = masked_mean(kcs_loss(dist.mean[..., :3], batch.v_star), batch.kcs_mask)  # L_kcs
+    loss = (policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+            + lambda_kcs * kcs)
+    return loss, {
+        "loss": loss, "policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy,
+        "loss_kcs": kcs, "approx_kl": jnp.mean((ratio - 1) - log_ratio),
+        "clip_fraction": jnp.mean(jnp.abs(ratio - 1) > cfg.clip_eps),
+    }
+
+
+def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """Mean of x where mask (0 where the mask is empty); [N], [N] -> []."""
+    m = mask.astype(x.dtype)
+    return jnp.sum(x * m) / jnp.maximum(jnp.sum(m), 1.0)
+
+
+def explained_variance(pred: jax.Array, target: jax.Array) -> jax.Array:
+    """1 − Var[target − pred] / Var[target]; [N], [N] -> []."""
+    return 1.0 - jnp.var(target - pred) / (jnp.var(target) + 1e-8)

@@ -1,0 +1,11 @@
+name: grpo
+learning_rate: 3.0e-4
+anneal_lr: true
+group_size: 8
+epochs: 4
+minibatches: 4
+clip_eps: 0.2
+kl_beta: 0.0
+entropy_coef: 0.0
+max_grad_norm: 0.5
+eps: 1.0e-6

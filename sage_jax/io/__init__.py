@@ -1,0 +1,1 @@
+"""Checkpoints, metrics logs, MCAP rollout logs, plots and videos."""

@@ -1,0 +1,57 @@
+"""Atomic checkpoints of a pytree (leaves as .npz, structure from a template), last K kept."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import re
+import tempfile
+
+import jax
+import numpy as np
+
+_NAME = re.compile(r"^ckpt_(\d{8})\.npz$")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, unreadable or does not fit the run."""
+
+
+def save(directory: str | os.PathLike, step: int, tree, keep: int = 3) -> pathlib.Path:
+    """Write `tree` as ckpt_<step>.npz atomically (temp file + rename); keep the newest `keep`."""
+    directory = pathlib.Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
+    path = directory / f"ckpt_{step:08d}.npz"
+    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
+    with os.fdopen(fd, "wb") as f:
+        np.savez(f, step=np.int64(step), **{f"leaf_{i}": x for i, x in enumerate(leaves)})
+    os.replace(tmp, path)
+    for old in list_checkpoints(directory)[:-keep]:
+        old.unlink()
+    return path
+
+
+def list_checkpoints(directory: str | os.PathLike) -> list[pathlib.Path]:
+    """Checkpoint files in `directory`, oldest first."""
+    directory = pathlib.Path(directory)
+    if not directory.is_dir():
+        return []
+    return sorted(p for p in directory.iterdir() if _NAME.match(p.name))
+
+
+def load(path: str | os.PathLike, template) -> tuple[int, object]:
+    """(step, tree) from a checkpoint, shaped like `template` (a tree of the same structure)."""
+    path = pathlib.Path(path)
+    try:
+        with np.load(path) as f:
+            step = int(f["step"])
+            leaves = [f[f"leaf_{i}"] for i in range(len(f.files) - 1)]
+    except (OSError, ValueError, KeyError) as e:
+        raise CheckpointError(f"cannot read checkpoint {path}: {e}") from e
+    ref, treedef = jax.tree.flatten(template)
+    if len(leaves) != len(ref) or any(a.shape != np.shape(b) for a, b in zip(leaves, ref,
+                                                                           strict=True)):
+        raise CheckpointError(f"checkpoint {path} does not match this run's configuration "
+                              f"({len(leaves)} arrays, expected {len(ref)} of the same shapes)")
+    return step, jax.tree.unflatten(treedef, [jax.numpy.asarray(x) for x in leaves])

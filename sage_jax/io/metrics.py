@@ -1,0 +1,36 @@
+"""Per-iteration metrics as JSON lines (one object a line), resumable."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+
+
+def _clean(value):
+    value = float(value)
+    return None if math.isnan(value) or math.isinf(value) else value
+
+
+class MetricsLog:
+    """Appends one JSON object per iteration to `path`; `truncate(n)` keeps iterations < n."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = pathlib.Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(self, row: dict) -> None:
+        with open(self.path, "a") as f:
+            f.write(json.dumps({k: _clean(v) if not isinstance(v, str) else v
+                                for k, v in row.items()}) + "\n")
+
+    def read(self) -> list[dict]:
+        if not self.path.exists():
+            return []
+        return [json.loads(line) for line in self.path.read_text().splitlines() if line]
+
+    def truncate(self, iterations: int) -> None:
+        """Drop rows from iteration `iterations` on (work lost since the last checkpoint)."""
+        rows = [r for r in self.read() if r["iteration"] < iterations]
+        self.path.write_text("".join(json.dumps(r) + "\n" for r in rows))

@@ -1,0 +1,48 @@
+"""Actor-critic on privileged low-dimensional state (`obs=state`): an MLP torso shared by a
+Gaussian action head (7-D mean, state-independent log-std) and a value head."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.nn import layers
+from sage_jax.nn.distributions import DiagNormal
+
+STATE_KEYS = ("proprio", "privileged")
+
+
+@dataclasses.dataclass(frozen=True)
+class StatePolicyConfig:
+    """Hidden widths of the torso and the initial action standard deviation."""
+
+    hidden: tuple[int, ...] = (128, 128)
+    init_log_std: float = -0.5
+
+
+def state_features(obs: dict[str, jax.Array]) -> jax.Array:
+    """Concatenated state observation; {proprio [..., 13], privileged [..., 11]} -> [..., 24]."""
+    return jnp.concatenate([obs[k] for k in STATE_KEYS], axis=-1)
+
+
+def init(key: jax.Array, obs_dim: int, action_dim: int,
+         config: StatePolicyConfig = StatePolicyConfig()) -> dict:
+    """Parameters of the torso, the action mean and value heads, and the log-std."""
+    kt, ka, kv = jax.random.split(key, 3)
+    width = config.hidden[-1]
+    return {
+        "torso": layers.mlp_init(kt, (obs_dim, *config.hidden)),
+        "action": layers.linear_init(ka, width, action_dim, scale=0.01),
+        "value": layers.linear_init(kv, width, 1, scale=1.0),
+        "log_std": jnp.full((action_dim,), config.init_log_std, jnp.float32),
+    }
+
+
+def apply(params: dict, obs: dict[str, jax.Array]) -> tuple[DiagNormal, jax.Array]:
+    """Action distribution [..., A] and value estimate [...] for a state observation."""
+    h = jax.nn.tanh(layers.mlp(params["torso"], state_features(obs), jax.nn.tanh))
+    mean = layers.linear(params["action"], h)
+    log_std = jnp.broadcast_to(params["log_std"], mean.shape)
+    return DiagNormal(mean=mean, log_std=log_std), layers.linear(params["value"], h)[..., 0]

@@ -1,0 +1,144 @@
+"""PPO/GRPO losses on hand-made batches, GRPO groups, and tiny end-to-end runs that write
+metrics and checkpoints and resume to identical metrics."""
+
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sage_jax.algos import grpo, loop, ppo
+from sage_jax.algos.trainer import TrainConfig, Trainer
+from sage_jax.io import checkpoint
+from sage_jax.nn.distributions import DiagNormal
+
+
+def _apply(mean, log_std=0.0, value=0.0):
+    def apply(params, obs):
+        n = obs["x"].shape[0]
+        return (DiagNormal(mean=jnp.broadcast_to(params["m"] * mean, (n, 7)),
+                           log_std=jnp.full((n, 7), log_std)), jnp.full((n,), value))
+    return apply
+
+
+def _batch(n=4, adv=None, action=None, log_prob=None, v_star=None, mask=None):
+    action = jnp.zeros((n, 7)) if action is None else action
+    dist = DiagNormal(mean=jnp.zeros((n, 7)), log_std=jnp.zeros((n, 7)))
+    return ppo.Batch(obs={"x": jnp.zeros((n, 1))}, action=action,
+                     log_prob=dist.log_prob(action) if log_prob is None else log_prob,
+                     advantage=jnp.ones(n) if adv is None else adv, target=jnp.ones(n),
+                     value=jnp.zeros(n),
+                     v_star=jnp.tile(jnp.array([1.0, 0, 0]), (n, 1)) if v_star is None else v_star,
+                     kcs_mask=jnp.ones(n, bool) if mask is None else mask)
+
+
+def test_ppo_loss_hand_values_at_ratio_one():
+    cfg = ppo.PPOConfig(normalize_advantages=False, value_coef=0.5, entropy_coef=0.0)
+    loss, m = ppo.ppo_loss({"m": jnp.float32(1.0)}, _apply(jnp.zeros(7)), _batch(), cfg)
+    # ratio 1 -> surrogate = A = 1 -> policy loss −1; value loss 0.5·(0 − 1)² = 0.5
+    assert float(m["policy_loss"]) == pytest.approx(-1.0)
+    assert float(m["value_loss"]) == pytest.approx(0.5)
+    assert float(loss) == pytest.approx(-1.0 + 0.5 * 0.5)
+    assert float(m["approx_kl"]) == pytest.approx(0.0, abs=1e-7)
+
+
+def test_ppo_clips_the_ratio():
+    cfg = ppo.PPOConfig(normalize_advantages=False, clip_eps=0.2)
+    # Old log-prob lower by 1 -> ratio e ≈ 2.718 > 1.2; positive advantage -> clipped to 1.2
+    b = _batch()
+    b = b.replace(log_prob=b.log_prob - 1.0)
+    _, m = ppo.ppo_loss({"m": jnp.float32(1.0)}, _apply(jnp.zeros(7)), b, cfg)
+    assert float(m["policy_loss"]) == pytest.approx(-1.2, abs=1e-5)
+    assert float(m["clip_fraction"]) == 1.0
+
+
+def test_kcs_term_only_where_engaged():
+    cfg = ppo.PPOConfig(normalize_advantages=False)
+    mean = jnp.array([-1.0, 0, 0, 0, 0, 0, 0])  # opposite to v* = +x: L_kcs = 2
+    mask = jnp.array([True, False, False, False])
+    _, m = ppo.ppo_loss({"m": jnp.float32(1.0)}, _apply(mean), _batch(mask=mask), cfg, 0.5)
+    assert float(m["loss_kcs"]) == pytest.approx(2.0)
+    _, m0 = ppo.ppo_loss({"m": jnp.float32(1.0)}, _apply(mean),
+                         _batch(mask=jnp.zeros(4, bool)), cfg, 0.5)
+    assert float(m0["loss_kcs"]) == 0.0
+
+
+def test_grpo_advantages_standardised_within_groups():
+    returns = jnp.array([1.0, 3.0, 10.0, 10.0, 0.0, 4.0])
+    adv = grpo.group_advantages(returns, 2)
+    # group (1, 3): mean 2, std 1 -> (−1, 1); (10, 10): 0; (0, 4): (−1, 1)
+    np.testing.assert_allclose(adv, [-1, 1, 0, 0, -1, 1], atol=1e-5)
+    np.testing.assert_allclose(adv.reshape(-1, 2).sum(1), 0, atol=1e-6)
+
+
+def test_grpo_loss_hand_value_and_reference_kl():
+    cfg = grpo.GRPOConfig(kl_beta=0.1)
+    adv = jnp.array([1.0, -1.0, 2.0, 0.0])
+    loss, m = grpo.grpo_loss({"m": jnp.float32(1.0)}, _apply(jnp.ones(7)), _batch(adv=adv),
+                             cfg, ref_params={"m": jnp.float32(0.0)})
+    # the policy mean moved from 0 to 1 on every dim: KL to the reference = 7 · 0.5 = 3.5
+    assert float(m["kl_ref"]) == pytest.approx(3.5, abs=1e-5)
+    assert np.isfinite(float(loss))
+
+
+def test_group_keys_require_whole_groups():
+    keys = grpo.group_keys(jax.random.PRNGKey(0), 8, 4)
+    np.testing.assert_array_equal(keys[0], keys[3])
+    assert not np.array_equal(keys[3], keys[4])
+    with pytest.raises(ValueError, match="multiple of grpo group_size"):
+        grpo.group_keys(jax.random.PRNGKey(0), 6, 4)
+
+
+TINY = dict(num_envs=8, env={"episode_steps": 10})
+
+
+def test_grpo_groups_share_their_initial_state():
+    trainer = Trainer(TrainConfig(algo="grpo", total_steps=160, grpo=grpo.GRPOConfig(
+        group_size=4, epochs=1, minibatches=2), **TINY))
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    qpos = np.asarray(runner.env_state.data.qpos)
+    width = np.asarray(runner.env_state.info.params["carcass"]["width"])
+    np.testing.assert_array_equal(qpos[0], qpos[3])
+    np.testing.assert_array_equal(width[:4], width[0])
+    assert width[0] != width[4]
+    runner, metrics = jax.jit(trainer.iteration)(runner)
+    assert int(metrics["episodes"]) == 8  # one fixed-horizon episode per env
+    assert np.isfinite(float(metrics["loss"]))
+
+
+@pytest.mark.parametrize("algo", ["ppo", "grpo"])
+def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, algo):
+    cfg = TrainConfig(algo=algo, total_steps=4 * 8 * 10,
+                      ppo=ppo.PPOConfig(rollout_steps=10, epochs=1, minibatches=2),
+                      grpo=grpo.GRPOConfig(group_size=4, epochs=1, minibatches=2), **TINY)
+    whole = loop.run(cfg, tmp_path / "whole", {}, checkpoint_every=2, progress=False)
+    assert len(whole) == 4
+    assert len(checkpoint.list_checkpoints(tmp_path / "whole" / "checkpoints")) == 2
+    for key in ("success", "reward/reward", "reward/phi_afford", "approx_kl", "entropy"):
+        assert key in whole[-1]
+    loop.run(cfg, tmp_path / "cut", {}, checkpoint_every=2, max_iterations=3, progress=False)
+    resumed = loop.run(cfg, tmp_path / "cut", {}, resume=True, checkpoint_every=2,
+                       progress=False)
+    assert [r["iteration"] for r in resumed] == [0, 1, 2, 3]
+    for a, b in zip(whole, resumed, strict=True):
+        for k in a:
+            if k != "steps_per_s" and a[k] is not None:
+                assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
+
+
+def test_config_errors_name_the_key():
+    with pytest.raises(loop.ConfigError, match=r"algo.learning_rat"):
+        loop.train_config({"algo": {"name": "ppo", "learning_rat": 1.0}})
+    with pytest.raises(loop.ConfigError, match=r"'sage.kcs' must be true or false"):
+        loop.train_config({"sage": {"kcs": "yes"}})
+    with pytest.raises(loop.ConfigError, match=r"algo 'sac' unknown"):
+        loop.train_config({"algo": {"name": "sac"}})
+
+
+def test_cli_rejects_an_unknown_key():
+    out = subprocess.run([sys.executable, "train.py", "num_envz=8"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode != 0
+    assert "num_envz" in out.stderr
