@@ -60,3 +60,15 @@ def run(task_names: list[str], num_envs: int, seed: int) -> list[dict]:
                   f"{row['success']:6.1%} | return {row['return']:7.2f} | blow-ups "
                   f"{row['blowups']} | {row['steps_per_s']:8.0f} control-steps/s", flush=True)
     return rows
+
+
+if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=tasks.names())
+    parser.add_argument("--num-envs", type=int, default=32)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    run(args.tasks, args.num_envs, args.seed)

@@ -94,8 +94,8 @@ class Camera:
                     "seg": seg.reshape(shape), "points": points.reshape(*shape, 3)}
 
 
-def part_point_cloud(key: jax.Array, points: jax.Array, seg: jax.Array, num_points: int,
-                     noise_std: float = 0.0) -> tuple[jax.Array, jax.Array]:
+def part_point_cloud(key: jax.Array, points: jax.Array, seg: jax.Array,
+                     num_points: int = 2048, noise_std: float = 0.0) -> tuple[jax.Array, jax.Array]:
     """N points of the target part (labels part + handle) drawn from a point map, with Gaussian
     sensor noise; [H, W, 3], [H, W] -> points [N, 3], count of visible part pixels [].
 

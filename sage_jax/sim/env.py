@@ -323,6 +323,15 @@ class ArticulationEnv:
                 obs["depth"], obs["seg"] = image["depth"], image["seg"]
             return obs
 
+    def part_point_cloud(self, state: State, key: jax.Array, num_points: int = 2048,
+                         resolution: int = 64, noise_std: float = 0.0):
+        """The target part's point cloud as the front camera sees it at `resolution`², with
+        self-occlusion: points [N, 3] and the count of visible part pixels []."""
+        camera = cam.Camera.from_model(self.mj_model, "front", resolution, resolution)
+        model = state.info.fields.apply(self.mjx_model)
+        image = camera.render(model, mjx.kinematics(model, state.data))
+        return cam.part_point_cloud(key, image["points"], image["seg"], num_points, noise_std)
+
     @property
     def observation_size(self) -> dict[str, tuple[int, ...]]:
         """Shape of every observation entry (via jax.eval_shape, nothing is run)."""

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
+from sage_jax.concepts import transforms as tf
 from sage_jax.sim import camera as cam
 from sage_jax.sim import tasks
 
@@ -62,3 +63,19 @@ def test_env_camera_observation_shapes():
     env = tasks.make("drawer", camera=True, camera_width=8, camera_height=6)
     sizes = env.observation_size
     assert sizes["depth"] == (6, 8) and sizes["seg"] == (6, 8)
+
+
+def test_env_part_point_cloud_lies_on_the_part():
+    env = tasks.make("door")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(12))
+    cloud, count = jax.jit(env.part_point_cloud, static_argnums=(2, 3))(
+        state, jax.random.PRNGKey(0), 2048, 48)
+    assert cloud.shape == (2048, 3) and int(count) > 50
+    # Every point is within the door panel's box (plus the handle's standoff) in the world.
+    ps = state.info.p_s
+    part = env.blueprint.part_pose(ps, env.kinematic_params(state.data))  # at the current P_k
+    rot = np.asarray(tf.quat_to_mat(part.quat))
+    local = (np.asarray(cloud) - np.asarray(part.pos)) @ rot  # world -> part frame
+    half = np.asarray(ps.part_extents)
+    centre = np.array([-half[0], np.sign(local[:, 1].mean()) * half[1], 0.0])
+    assert np.all(np.abs(local - centre) <= half + np.array([0.07, 0.01, 0.01]))
