@@ -1,6 +1,6 @@
 # python train.py task=drawer algo=grpo [key=value ...]
 defaults:
-  - algo: ppo
+  - algo: grpo
   - _self_
 
 task: drawer
