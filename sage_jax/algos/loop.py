@@ -75,8 +75,14 @@ def train_config(cfg: Mapping) -> TrainConfig:
 
 
 def default_run_dir(cfg: TrainConfig, root: str = "runs") -> pathlib.Path:
+    """runs/<task>-<algo>-<time>, with a -<n> suffix when that exists (sweeps start runs
+    within the same second)."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return pathlib.Path(root) / f"{cfg.task}-{cfg.algo}-{stamp}"
+    base = pathlib.Path(root) / f"{cfg.task}-{cfg.algo}-{stamp}"
+    path, n = base, 1
+    while path.exists():
+        path, n = base.with_name(f"{base.name}-{n}"), n + 1
+    return path
 
 
 def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = False,

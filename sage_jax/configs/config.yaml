@@ -7,7 +7,21 @@ task: drawer
 seed: 0
 num_envs: 64
 total_steps: 2000000
-env: {}            # EnvConfig overrides, e.g. env.episode_steps=80
+env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10 ms)
+  control_dt: 0.05
+  sim_dt: 0.01
+  episode_steps: 100
+  max_delta_pos: 0.03
+  max_delta_rot: 0.15
+  start_jitter: 0.03
+  solver_iterations: 2
+  ls_iterations: 6
+  camera: false
+  camera_width: 32
+  camera_height: 32
+  success_mode: half_range   # or absolute (the paper's looser motion > 0.01)
+  terminate_on_success: false
+  engage_distance: 0.03
 sage:
   reward: concept  # or sparse (success only, the baseline)
   kcs: true        # λ_k·L_kcs on the action mean's translation

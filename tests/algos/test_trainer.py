@@ -142,3 +142,25 @@ def test_cli_rejects_an_unknown_key():
                          text=True, timeout=120)
     assert out.returncode != 0
     assert "num_envz" in out.stderr
+
+
+def test_default_run_dirs_are_unique_within_a_second(tmp_path):
+    cfg = TrainConfig()
+    first = loop.default_run_dir(cfg, str(tmp_path))
+    first.mkdir(parents=True)
+    second = loop.default_run_dir(cfg, str(tmp_path))
+    assert second != first and second.name.startswith(first.name)
+
+
+def test_config_yaml_env_section_matches_env_config_defaults():
+    import dataclasses
+    import pathlib
+
+    import yaml
+
+    from sage_jax.sim.env import EnvConfig
+
+    cfg = yaml.safe_load((pathlib.Path(__file__).parents[2] / "sage_jax/configs/config.yaml")
+                         .read_text())
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name != "reward"}
+    assert cfg["env"] == defaults
