@@ -20,9 +20,10 @@ from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
 from sage_jax.io import checkpoint
 from sage_jax.io.metrics import MetricsLog
 from sage_jax.policy.state_policy import StatePolicyConfig
+from sage_jax.policy.vla import VLAConfig
 
 _SECTIONS = {"sage": SageConfig, "ppo": ppo.PPOConfig, "grpo": grpo.GRPOConfig,
-             "policy": StatePolicyConfig}
+             "policy": StatePolicyConfig, "vla": VLAConfig}
 
 
 class ConfigError(ValueError):

@@ -13,6 +13,7 @@ from sage_jax.algos import grpo, ppo
 from sage_jax.algos.gae import gae
 from sage_jax.algos.rollout import Transition, rollout
 from sage_jax.policy import state_policy
+from sage_jax.policy.vla import VLA, VLAConfig
 from sage_jax.sim import tasks
 from sage_jax.types import PyTreeNode
 
@@ -42,6 +43,7 @@ class TrainConfig:
     ppo: ppo.PPOConfig = ppo.PPOConfig()
     grpo: grpo.GRPOConfig = grpo.GRPOConfig()
     policy: state_policy.StatePolicyConfig = state_policy.StatePolicyConfig()
+    vla: VLAConfig = VLAConfig()
 
     def __post_init__(self):
         if self.algo not in ALGOS:
@@ -80,15 +82,27 @@ class Trainer:
               else a.learning_rate)
         self.optimizer = optax.chain(optax.clip_by_global_norm(a.max_grad_norm),
                                      optax.adam(lr, eps=1e-5))
-        self.obs_dim = sum(self.env.observation_size[k][0] for k in state_policy.STATE_KEYS)
         self.lambda_kcs = cfg.sage.lambda_kcs if cfg.sage.kcs else 0.0
-        self.apply = state_policy.apply
+        sizes = self.env.observation_size
+        if cfg.policy.kind == "vla":
+            self.vla = VLA(cfg.vla, self.env.task.instruction, sizes, self.env.action_size)
+            self._init_params = self.vla.init
+            self.apply = self._vla_apply
+        else:
+            obs_dim = sum(sizes[k][0] for k in state_policy.STATE_KEYS)
+            self._init_params = lambda k: state_policy.init(k, obs_dim, self.env.action_size,
+                                                            cfg.policy)
+            self.apply = state_policy.apply
+
+    def _vla_apply(self, params: dict, obs: dict[str, jax.Array]):
+        """The VLA on a batch of observations [N, ...]: (distribution [N, A], value [N])."""
+        dist, value, _ = jax.vmap(self.vla.apply, in_axes=(None, 0))(params, obs)
+        return dist, value
 
     def init(self, key: jax.Array) -> RunnerState:
         """Fresh parameters, optimiser state and envs."""
         k_params, k_env, key = jax.random.split(key, 3)
-        params = state_policy.init(k_params, self.obs_dim, self.env.action_size,
-                                   self.cfg.policy)
+        params = self._init_params(k_params)
         env_state = jax.vmap(self.env.reset)(self._reset_keys(k_env))
         return RunnerState(params=params, opt_state=self.optimizer.init(params),
                            env_state=env_state, key=key, iteration=jnp.zeros((), jnp.int32))

@@ -27,7 +27,17 @@ sage:
   kcs: true        # λ_k·L_kcs on the action mean's translation
   lambda_kcs: 0.5
 policy:
+  kind: state      # or vla: the VLA stand-in (set env.camera=true for its image tokens)
   hidden: [128, 128]
+  init_log_std: -0.5
+vla:               # sage_jax.policy.vla.VLAConfig
+  dim: 64
+  depth: 2
+  heads: 4
+  patch: 8
+  feature_layer: 1
+  instruction_length: 8
+  condition_on_v_star: false
   init_log_std: -0.5
 
 run_dir: null      # default runs/<task>-<algo>-<time>

@@ -14,12 +14,21 @@ from sage_jax.nn.distributions import DiagNormal
 STATE_KEYS = ("proprio", "privileged")
 
 
+POLICY_KINDS = ("state", "vla")
+
+
 @dataclasses.dataclass(frozen=True)
 class StatePolicyConfig:
-    """Hidden widths of the torso and the initial action standard deviation."""
+    """`kind`: this MLP on the state ("state") or the VLA stand-in ("vla", configured in
+    VLAConfig); hidden widths of the torso and the initial action standard deviation."""
 
+    kind: str = "state"
     hidden: tuple[int, ...] = (128, 128)
     init_log_std: float = -0.5
+
+    def __post_init__(self):
+        if self.kind not in POLICY_KINDS:
+            raise ValueError(f"policy kind '{self.kind}' unknown; allowed: {POLICY_KINDS}")
 
 
 def state_features(obs: dict[str, jax.Array]) -> jax.Array:

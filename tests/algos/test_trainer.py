@@ -164,3 +164,39 @@ def test_config_yaml_env_section_matches_env_config_defaults():
                          .read_text())
     defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name != "reward"}
     assert cfg["env"] == defaults
+
+
+def test_vla_policy_trains_on_camera_observations():
+    from sage_jax.policy.state_policy import StatePolicyConfig
+    from sage_jax.policy.vla import VLAConfig
+
+    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 5,
+                      env={"episode_steps": 10, "camera": True, "camera_width": 16,
+                           "camera_height": 16},
+                      policy=StatePolicyConfig(kind="vla"),
+                      vla=VLAConfig(dim=16, depth=2, heads=2, patch=8),
+                      ppo=ppo.PPOConfig(rollout_steps=5, epochs=1, minibatches=2))
+    trainer = Trainer(cfg)
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    after, metrics = jax.jit(trainer.iteration)(runner)
+    assert np.isfinite(float(metrics["loss"]))
+    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), runner.params, after.params)
+    assert max(jax.tree.leaves(moved)) > 0
+    assert "patches" in after.params  # image tokens were used
+
+
+def test_config_yaml_policy_sections_match_their_defaults():
+    import dataclasses
+    import pathlib
+
+    import yaml
+
+    from sage_jax.policy.state_policy import StatePolicyConfig
+    from sage_jax.policy.vla import VLAConfig
+
+    cfg = yaml.safe_load((pathlib.Path(__file__).parents[2] / "sage_jax/configs/config.yaml")
+                         .read_text())
+    assert cfg["vla"] == dataclasses.asdict(VLAConfig())
+    policy = dataclasses.asdict(StatePolicyConfig())
+    policy["hidden"] = list(policy["hidden"])
+    assert cfg["policy"] == policy

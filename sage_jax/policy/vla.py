@@ -1,0 +1,123 @@
+"""The VLA stand-in (π0 / OpenVLA-OFT are not runnable here): depth + segmentation image
+patches, instruction words and the proprio state become tokens; a transformer mixes them;
+F_VLA is the token stream after a configurable middle layer (what the concept expert's Adapter
+reads); an action head (optionally conditioned on v*, the paper's action expert) gives the
+7-D Gaussian and a value head the critic. With no camera, the privileged state is one token."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.nn import attention, layers
+from sage_jax.nn.distributions import DiagNormal
+from sage_jax.policy.tokenizer import PAD, VOCABULARY, tokenize
+from sage_jax.sim.camera import LABEL_NAMES
+
+NUM_LABELS = len(LABEL_NAMES)
+
+
+@dataclasses.dataclass(frozen=True)
+class VLAConfig:
+    """Sizes of the stand-in (small CPU defaults); `feature_layer` picks F_VLA (1-based)."""
+
+    dim: int = 64
+    depth: int = 2
+    heads: int = 4
+    patch: int = 8
+    feature_layer: int = 1
+    instruction_length: int = 8
+    condition_on_v_star: bool = False
+    init_log_std: float = -0.5
+
+    def __post_init__(self):
+        if not 1 <= self.feature_layer <= self.depth:
+            raise ValueError(f"vla feature_layer must be in [1, depth={self.depth}], got "
+                             f"{self.feature_layer}")
+        if self.dim % self.heads:
+            raise ValueError(f"vla dim {self.dim} is not divisible by heads {self.heads}")
+
+
+def _patches(obs: dict[str, jax.Array], patch: int) -> jax.Array:
+    """Per-patch features: depth pixels and the segmentation one-hot histogram;
+    depth [H, W], seg [H, W] -> [H/p · W/p, p² + NUM_LABELS]."""
+    depth, seg = obs["depth"], obs["seg"]
+    h, w = depth.shape
+    grid = lambda x: x.reshape(h // patch, patch, w // patch, patch, *x.shape[2:]).swapaxes(1, 2)
+    d = grid(depth).reshape(-1, patch * patch)
+    onehot = jax.nn.one_hot(seg, NUM_LABELS)
+    s = grid(onehot).reshape(-1, patch * patch, NUM_LABELS).mean(axis=1)
+    return jnp.concatenate([d, s], axis=-1)
+
+
+class VLA:
+    """init/apply for one observation (vmap adds the batch); the instruction is fixed per task."""
+
+    def __init__(self, config: VLAConfig, instruction: str, obs_shapes: dict[str, tuple],
+                 action_dim: int = 7):
+        self.config = config
+        self.tokens = jnp.asarray(tokenize(instruction, config.instruction_length))
+        self.vision = "depth" in obs_shapes
+        self.obs_shapes = obs_shapes
+        self.action_dim = action_dim
+        if self.vision:
+            h, w = obs_shapes["depth"]
+            if h % config.patch or w % config.patch:
+                raise ValueError(f"camera {h}x{w} is not divisible into {config.patch}x"
+                                 f"{config.patch} patches (set vla patch or the camera size)")
+            self.num_patches = (h // config.patch) * (w // config.patch)
+        self.num_tokens = (self.num_patches if self.vision else 1) + config.instruction_length + 1
+
+    def init(self, key: jax.Array) -> dict:
+        c = self.config
+        keys = iter(jax.random.split(key, 8 + c.depth))
+        params = {
+            "words": 0.02 * jax.random.normal(next(keys), (len(VOCABULARY), c.dim)),
+            "position": 0.02 * jax.random.normal(next(keys), (self.num_tokens, c.dim)),
+            "proprio": layers.linear_init(next(keys), self.obs_shapes["proprio"][0], c.dim),
+            "blocks": [attention.transformer_block_init(next(keys), c.dim)
+                       for _ in range(c.depth)],
+            "norm": layers.layer_norm_init(c.dim),
+            "action": layers.mlp_init(next(keys), (c.dim + 3 * c.condition_on_v_star, c.dim,
+                                                   self.action_dim), final_scale=0.01),
+            "value": layers.mlp_init(next(keys), (c.dim, c.dim, 1)),
+            "log_std": jnp.full((self.action_dim,), c.init_log_std, jnp.float32),
+        }
+        if self.vision:
+            params["patches"] = layers.linear_init(next(keys), c.patch ** 2 + NUM_LABELS, c.dim)
+        else:
+            params["state"] = layers.linear_init(next(keys), self.obs_shapes["privileged"][0],
+                                                 c.dim)
+        return params
+
+    def features(self, params: dict, obs: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
+        """(F_VLA [N, D] after layer `feature_layer`, final tokens [N, D]) for one observation."""
+        c = self.config
+        scene = (layers.linear(params["patches"], _patches(obs, c.patch)) if self.vision
+                 else layers.linear(params["state"], obs["privileged"])[None])
+        words = params["words"][self.tokens]
+        proprio = layers.linear(params["proprio"], obs["proprio"])[None]
+        x = jnp.concatenate([scene, words, proprio]) + params["position"]
+        keep = jnp.concatenate([jnp.ones(scene.shape[0], bool), self.tokens != PAD,
+                                jnp.ones(1, bool)])
+        mask = jnp.broadcast_to(keep[None, :], (x.shape[0], x.shape[0]))
+        f_vla = x
+        for i, block in enumerate(params["blocks"]):
+            x = attention.transformer_block(block, x, c.heads, mask=mask)
+            if i + 1 == c.feature_layer:
+                f_vla = x
+        return f_vla, layers.layer_norm(params["norm"], x)
+
+    def apply(self, params: dict, obs: dict[str, jax.Array],
+              v_star: jax.Array | None = None) -> tuple[DiagNormal, jax.Array, jax.Array]:
+        """Action distribution [A], value [], F_VLA [N, D] for one observation."""
+        f_vla, tokens = self.features(params, obs)
+        pooled = tokens.mean(axis=0)
+        head_in = pooled
+        if self.config.condition_on_v_star:
+            head_in = jnp.concatenate([pooled, jnp.zeros(3) if v_star is None else v_star])
+        mean = layers.mlp(params["action"], head_in, jax.nn.gelu)
+        value = layers.mlp(params["value"], pooled, jax.nn.gelu)[0]
+        return DiagNormal(mean=mean, log_std=params["log_std"]), value, f_vla

@@ -1,0 +1,75 @@
+"""The VLA stand-in: tokens, shapes under vmap, F_VLA from the middle layer, v* conditioning."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sage_jax.policy import tokenizer
+from sage_jax.policy.vla import VLA, VLAConfig
+
+SHAPES_VISION = {"proprio": (13,), "privileged": (11,), "depth": (16, 16), "seg": (16, 16)}
+SHAPES_STATE = {"proprio": (13,), "privileged": (11,)}
+
+
+def _obs(shapes, batch, key=0):
+    keys = jax.random.split(jax.random.PRNGKey(key), len(shapes))
+    out = {}
+    for k, (name, shape) in zip(keys, sorted(shapes.items()), strict=True):
+        if name == "seg":
+            out[name] = jax.random.randint(k, (batch, *shape), 0, 6)
+        else:
+            out[name] = jax.random.normal(k, (batch, *shape))
+    return out
+
+
+def test_tokenizer_pads_and_marks_unknown_words():
+    ids = tokenizer.tokenize("Open the lower drawer, please", 8)
+    words = [tokenizer.VOCABULARY[i] for i in ids]
+    assert words[:5] == ["open", "the", "lower", "drawer", "<unk>"]
+    assert list(ids[5:]) == [tokenizer.PAD] * 3
+
+
+@pytest.mark.parametrize("shapes", [SHAPES_VISION, SHAPES_STATE], ids=["vision", "state"])
+def test_shapes_under_vmap(shapes):
+    cfg = VLAConfig(dim=32, depth=3, heads=4, patch=4, feature_layer=2)
+    vla = VLA(cfg, "open the drawer", shapes)
+    params = vla.init(jax.random.PRNGKey(0))
+    dist, value, f_vla = jax.jit(jax.vmap(lambda o: vla.apply(params, o)))(_obs(shapes, 3))
+    assert dist.mean.shape == (3, 7) and value.shape == (3,)
+    assert f_vla.shape == (3, vla.num_tokens, 32)
+    assert bool(jnp.all(jnp.isfinite(dist.mean)))
+
+
+def test_f_vla_is_the_chosen_middle_layer():
+    shapes = SHAPES_STATE
+    obs = jax.tree.map(lambda x: x[0], _obs(shapes, 1))
+    vla1 = VLA(VLAConfig(dim=32, depth=3, feature_layer=1), "open the door", shapes)
+    vla3 = VLA(VLAConfig(dim=32, depth=3, feature_layer=3), "open the door", shapes)
+    params = vla1.init(jax.random.PRNGKey(1))
+    f1, _ = vla1.features(params, obs)
+    f3, final = vla3.features(params, obs)
+    assert not np.allclose(f1, f3)
+    # The last layer's F_VLA is the final stream before the closing norm.
+    np.testing.assert_allclose(jax.vmap(lambda t: (t - t.mean()) / jnp.sqrt(t.var() + 1e-5))(f3),
+                               final, atol=1e-4)
+
+
+def test_action_expert_conditions_on_v_star_and_gradients_flow():
+    shapes = SHAPES_VISION
+    vla = VLA(VLAConfig(dim=32, patch=4, condition_on_v_star=True), "open the drawer", shapes)
+    params = vla.init(jax.random.PRNGKey(2))
+    params["action"]["layer1"]["w"] = params["action"]["layer1"]["w"] * 100  # visible effect
+    obs = jax.tree.map(lambda x: x[0], _obs(shapes, 1))
+    a, _, _ = vla.apply(params, obs, jnp.array([1.0, 0, 0]))
+    b, _, _ = vla.apply(params, obs, jnp.array([0.0, 1, 0]))
+    assert not np.allclose(a.mean, b.mean)
+    grads = jax.grad(lambda p: vla.apply(p, obs, jnp.ones(3))[0].mean.sum())(params)
+    assert float(jnp.abs(grads["patches"]["w"]).sum()) > 0
+
+
+def test_bad_config_is_named():
+    with pytest.raises(ValueError, match="feature_layer must be in"):
+        VLAConfig(depth=2, feature_layer=3)
+    with pytest.raises(ValueError, match="not divisible into 5x5 patches"):
+        VLA(VLAConfig(patch=5), "open", SHAPES_VISION)
