@@ -9,9 +9,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from sage_jax.algos.ppo import Batch, masked_mean
+from sage_jax.algos.ppo import Batch, policy_terms
 from sage_jax.algos.rollout import PolicyApply
-from sage_jax.guidance.losses import kcs_loss
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,21 +50,11 @@ def grpo_loss(params: dict, apply: PolicyApply, batch: Batch, cfg: GRPOConfig,
               lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
     """L = −clipped surrogate + β·KL(π ‖ π_ref) − c_e·entropy + λ_k·L_kcs; [] and metrics."""
     dist, _ = apply(params, batch.obs)
-    log_ratio = dist.log_prob(batch.action) - batch.log_prob
-    ratio = jnp.exp(log_ratio)
-    adv = batch.advantage
-    surrogate = jnp.minimum(ratio * adv,
-                            jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv)
-    policy_loss = -jnp.mean(surrogate)
+    terms = policy_terms(dist, batch, batch.advantage, cfg.clip_eps)
     kl_ref = jnp.zeros(())
     if ref_params is not None and cfg.kl_beta > 0:
         ref_dist, _ = apply(jax.lax.stop_gradient(ref_params), batch.obs)
         kl_ref = jnp.mean(dist.kl(ref_dist))
-    entropy = jnp.mean(dist.entropy())
-    kcs = masked_mean(kcs_loss(dist.mean[..., :3], batch.v_star), batch.kcs_mask)  # L_kcs
-    loss = policy_loss + cfg.kl_beta * kl_ref - cfg.entropy_coef * entropy + lambda_kcs * kcs
-    return loss, {
-        "loss": loss, "policy_loss": policy_loss, "kl_ref": kl_ref, "entropy": entropy,
-        "loss_kcs": kcs, "approx_kl": jnp.mean((ratio - 1) - log_ratio),
-        "clip_fraction": jnp.mean(jnp.abs(ratio - 1) > cfg.clip_eps),
-    }
+    loss = (terms["policy_loss"] + cfg.kl_beta * kl_ref - cfg.entropy_coef * terms["entropy"]
+            + lambda_kcs * terms["loss_kcs"])
+    return loss, {"loss": loss, "kl_ref": kl_ref, **terms}
