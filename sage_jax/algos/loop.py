@@ -1,5 +1,5 @@
-"""The outer training loop (Python): config → Trainer, progress bar, JSONL metrics,
-checkpoints every N iterations, resume from a run directory."""
+"""The outer training loop (Python): config → Trainer, progress bar, JSONL and TensorBoard
+metrics, checkpoints every N iterations, resume from a run directory, a learning-curve PNG."""
 
 from __future__ import annotations
 
@@ -17,8 +17,9 @@ from tqdm import tqdm
 
 from sage_jax.algos import grpo, ppo
 from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
-from sage_jax.io import checkpoint
+from sage_jax.io import checkpoint, plots
 from sage_jax.io.metrics import MetricsLog
+from sage_jax.io.tensorboard import ScalarWriter
 from sage_jax.policy.state_policy import StatePolicyConfig
 from sage_jax.policy.vla import VLAConfig
 
@@ -94,6 +95,7 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
     trainer = Trainer(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     log = MetricsLog(run_dir / "metrics.jsonl")
+    board = ScalarWriter(run_dir / "tensorboard")
     iteration_fn = jax.jit(trainer.iteration)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(cfg.seed))
     start = 0
@@ -119,8 +121,12 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
                "steps_per_s": trainer.steps_per_iteration / seconds,
                **{k: float(np.asarray(v)) for k, v in metrics.items()}}
         log.write(row)
+        board.write(it, {k: v for k, v in row.items() if k != "iteration"})
         bar.set_postfix(sps=f"{row['steps_per_s']:.0f}", success=f"{row['success']:.2f}",
                         reward=f"{row['reward/reward']:.3f}")
         if (it + 1) % checkpoint_every == 0 or it + 1 == trainer.num_iterations:
             checkpoint.save(ckpt_dir, it + 1, runner, keep_checkpoints)
-    return log.read()
+    rows = log.read()
+    if rows and stop == trainer.num_iterations:
+        plots.learning_curve(rows, run_dir / "learning_curve.png", f"{cfg.task} / {cfg.algo}")
+    return rows

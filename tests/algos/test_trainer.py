@@ -116,6 +116,8 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, a
     whole = loop.run(cfg, tmp_path / "whole", {}, checkpoint_every=2, progress=False)
     assert len(whole) == 4
     assert len(checkpoint.list_checkpoints(tmp_path / "whole" / "checkpoints")) == 2
+    assert (tmp_path / "whole" / "learning_curve.png").is_file()
+    assert list((tmp_path / "whole" / "tensorboard").glob("events.out.tfevents.*"))
     for key in ("success", "reward/reward", "reward/phi_afford", "approx_kl", "entropy"):
         assert key in whole[-1]
     loop.run(cfg, tmp_path / "cut", {}, checkpoint_every=2, max_iterations=3, progress=False)

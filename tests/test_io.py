@@ -1,0 +1,71 @@
+"""TensorBoard writer framing, checkpoint errors, metrics log, learning-curve PNG."""
+
+import struct
+
+import jax.numpy as jnp
+import pytest
+
+from sage_jax.io import checkpoint, plots, tensorboard
+from sage_jax.io.metrics import MetricsLog
+
+
+def test_crc32c_known_vector():
+    assert tensorboard.crc32c(b"123456789") == 0xE3069283
+
+
+def _read_records(path):
+    data = path.read_bytes()
+    out, i = [], 0
+    while i < len(data):
+        (n,) = struct.unpack("<Q", data[i:i + 8])
+        assert struct.unpack("<I", data[i + 8:i + 12])[0] == tensorboard._masked(data[i:i + 8])
+        body = data[i + 12:i + 12 + n]
+        assert struct.unpack("<I", data[i + 12 + n:i + 16 + n])[0] == tensorboard._masked(body)
+        out.append(body)
+        i += 16 + n
+    return out
+
+
+def test_scalar_writer_frames_events(tmp_path):
+    w = tensorboard.ScalarWriter(tmp_path)
+    w.write(7, {"success": 0.5, "skipped": None})
+    records = _read_records(w.path)
+    assert len(records) == 2 and b"brain.Event:2" in records[0]
+    event = records[1]
+    assert b"success" in event and struct.pack("<f", 0.5) in event
+    assert b"\x10\x07" in event  # field 2 (step), varint 7
+
+
+def test_checkpoint_errors_are_clear(tmp_path):
+    path = checkpoint.save(tmp_path, 3, {"a": jnp.ones(2)})
+    with pytest.raises(checkpoint.CheckpointError, match="does not match"):
+        checkpoint.load(path, {"a": jnp.ones(3)})
+    bad = tmp_path / "ckpt_00000009.npz"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(checkpoint.CheckpointError, match="cannot read checkpoint"):
+        checkpoint.load(bad, {"a": jnp.ones(2)})
+
+
+def test_checkpoints_keep_the_last_k(tmp_path):
+    for step in range(5):
+        checkpoint.save(tmp_path, step, {"a": jnp.full(2, step)}, keep=2)
+    names = [p.name for p in checkpoint.list_checkpoints(tmp_path)]
+    assert names == ["ckpt_00000003.npz", "ckpt_00000004.npz"]
+    step, tree = checkpoint.load(tmp_path / names[-1], {"a": jnp.zeros(2)})
+    assert step == 4 and float(tree["a"][0]) == 4
+
+
+def test_metrics_log_truncates_for_resume(tmp_path):
+    log = MetricsLog(tmp_path / "m.jsonl")
+    for i in range(4):
+        log.write({"iteration": i, "x": float("nan") if i == 1 else i})
+    log.truncate(2)
+    assert [r["iteration"] for r in log.read()] == [0, 1]
+    assert log.read()[1]["x"] is None
+
+
+def test_learning_curve_png(tmp_path):
+    rows = [{"env_steps": i * 100, "success": None if i % 2 else i / 10,
+             "reward/reward": 0.1 * i} for i in range(10)]
+    plots.learning_curve(rows, tmp_path / "curve.png", "drawer / grpo")
+    assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
