@@ -49,10 +49,9 @@ def main(argv: list[str]) -> dict:
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
     env = tasks.make(args["task"])
     keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), int(args["episodes"]))
-    if args["policy"] == "expert":
-        metrics = demos.run_expert(env, keys)[1]
-    else:
-        metrics = demo.random_rollout(env, keys)
+    policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
+              else demos.random_policy(env))
+    _, metrics = demos.episode_rollout(env, policy)(keys)
     n = int(args["episodes"])
     wins = int(np.sum(np.asarray(metrics["episode_success"][-1])))
     lo, hi = wilson_interval(wins, n)

@@ -10,26 +10,6 @@ import jax.numpy as jnp
 
 from sage_jax.algos import demos
 from sage_jax.sim import tasks
-from sage_jax.sim.env import ArticulationEnv
-
-
-def random_rollout(env: ArticulationEnv, keys: jax.Array) -> dict[str, jax.Array]:
-    """Per-step metrics [T, B] of uniform random actions for one episode."""
-
-    def body(carry, _):
-        state, key = carry
-        key, sub = jax.random.split(key)
-        action = jax.random.uniform(sub, (keys.shape[0], env.action_size), minval=-1, maxval=1)
-        state = jax.vmap(env.step)(state, action)
-        return (state, key), state.metrics
-
-    @jax.jit
-    def rollout(keys):
-        state = jax.vmap(env.reset)(keys)
-        _, metrics = jax.lax.scan(body, (state, keys[0]), None, length=env.config.episode_steps)
-        return metrics
-
-    return rollout(keys)
 
 
 def summarise(metrics: dict[str, jax.Array]) -> dict[str, float]:
@@ -47,11 +27,12 @@ def run(task_names: list[str], num_envs: int, seed: int) -> list[dict]:
     for name in task_names:
         env = tasks.make(name)
         keys = jax.random.split(jax.random.PRNGKey(seed), num_envs)
-        for policy, fn in (("scripted expert", lambda e, k: demos.run_expert(e, k)[1]),
-                           ("random", random_rollout)):
-            jax.block_until_ready(fn(env, keys))  # compile
+        for policy, fn in (("scripted expert", demos.expert_policy(demos.ScriptedExpert(env))),
+                           ("random", demos.random_policy(env))):
+            rollout = demos.episode_rollout(env, fn)
+            jax.block_until_ready(rollout(keys))  # compile
             start = time.perf_counter()
-            metrics = jax.block_until_ready(fn(env, keys))
+            _, metrics = jax.block_until_ready(rollout(keys))
             elapsed = time.perf_counter() - start
             row = {"task": name, "policy": policy, **summarise(metrics),
                    "steps_per_s": num_envs * env.config.episode_steps / elapsed}

@@ -5,6 +5,7 @@ v*_t recomputed from the current P_k^t every step. The demonstration source for 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -54,24 +55,47 @@ class ScriptedExpert:
         ])
 
 
-def run_expert(env: ArticulationEnv, keys: jax.Array, num_steps: int | None = None,
-               expert: ScriptedExpert | None = None) -> tuple[State, dict[str, jax.Array]]:
-    """Roll the expert out on B envs (one per key) for one episode; returns the final state and
-    per-step metrics [T, B]. jit-compiled as one scan."""
-    expert = expert or ScriptedExpert(env)
+BatchPolicy = Callable[[State, jax.Array], jax.Array]
+
+
+def episode_rollout(env: ArticulationEnv, policy: BatchPolicy, num_steps: int | None = None):
+    """A jitted `rollout(keys) -> (final state, per-step metrics [T, B])` of `policy`
+    (batched state [B], key -> actions [B, 7]) from fresh resets, one scan. Build it once and
+    call it as often as needed: each call of a new one compiles."""
     num_steps = num_steps or env.config.episode_steps
 
-    def body(state, _):
-        action = jax.vmap(expert.act)(state)
-        nxt = jax.vmap(env.step)(state, action)
-        return nxt, nxt.metrics
+    def body(carry, _):
+        state, key = carry
+        key, sub = jax.random.split(key)
+        nxt = jax.vmap(env.step)(state, policy(state, sub))
+        return (nxt, key), nxt.metrics
 
     @jax.jit
     def rollout(keys):
         state = jax.vmap(env.reset)(keys)
-        return jax.lax.scan(body, state, None, length=num_steps)
+        (state, _), metrics = jax.lax.scan(body, (state, keys[0]), None, length=num_steps)
+        return state, metrics
 
-    return rollout(keys)
+    return rollout
+
+
+def expert_policy(expert: ScriptedExpert) -> BatchPolicy:
+    """The scripted expert as a batched policy (it ignores the key)."""
+    return lambda state, key: jax.vmap(expert.act)(state)
+
+
+def random_policy(env: ArticulationEnv) -> BatchPolicy:
+    """Uniform random actions in [-1, 1]."""
+    return lambda state, key: jax.random.uniform(key, (state.reward.shape[0], env.action_size),
+                                                 minval=-1, maxval=1)
+
+
+def run_expert(env: ArticulationEnv, keys: jax.Array, num_steps: int | None = None,
+               expert: ScriptedExpert | None = None) -> tuple[State, dict[str, jax.Array]]:
+    """Roll the expert out on B envs (one per key) for one episode; returns the final state and
+    per-step metrics [T, B]."""
+    policy = expert_policy(expert or ScriptedExpert(env))
+    return episode_rollout(env, policy, num_steps)(keys)
 
 
 def expert_success_rate(env: ArticulationEnv, keys: jax.Array) -> jax.Array:
