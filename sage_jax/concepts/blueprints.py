@@ -177,7 +177,7 @@ class Blueprint:
         obj = self.object_pose(p)
         part, joint, extents = self.part_frame(p)
         part_pos, part_quat = tf.compose(obj.pos, obj.quat, part.pos, part.quat)
-        origin, _ = tf.compose(part_pos, part_quat, joint.pos, part_quat)
+        origin = part_pos + tf.quat_rotate(part_quat, joint.pos)
         mount = self.handle_mount(p)
         handle_pos, handle_quat = tf.compose(part_pos, part_quat, mount.pos, mount.quat)
         return StructuralParams(

@@ -261,19 +261,23 @@ class ArticulationEnv:
         """G_set in the world frame at the current P_k."""
         return self.blueprint.grasp_set(info.params, info.p_s, self.kinematic_params(data))
 
+    def handle_position(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
+        """World position of the handle frame's origin at the current P_k; [3]."""
+        p_s = info.p_s
+        return moved_pose(p_s, self.kinematic_params(data), p_s.handle_pos, p_s.handle_quat).pos
+
     def kcs_target(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
         """v*_t at the handle (its frame origin at the current P_k), signed toward the goal [3],
         and whether the TCP is engaged with the part (within `engage_distance` of a grasp of
         G_set) []: L_kcs supervises the action only there, where pushing or pulling along the
         joint is what the task needs (on approach, the direction to the handle is)."""
-        p_s = info.p_s
-        pk = self.kinematic_params(data)
-        handle = moved_pose(p_s, pk, p_s.handle_pos, p_s.handle_quat)
         tcp_pos, _ = self.tcp_pose(data)
-        grasps = self.blueprint.grasp_set(info.params, p_s, pk)
+        grasps = self.grasp_set(data, info)
         near = jnp.min(jnp.sum((grasps.pos - tcp_pos) ** 2, axis=-1))
         engaged = near < self.config.engage_distance ** 2
-        return interaction_direction(p_s, handle.pos, self.task.goal_sign), engaged
+        v_star = interaction_direction(info.p_s, self.handle_position(data, info),
+                                       self.task.goal_sign)
+        return v_star, engaged
 
     def reward_terms(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
         """Every raw reward term and the total r_t, from ground-truth P_k^t (bounded terms)."""
@@ -312,10 +316,8 @@ class ArticulationEnv:
             p_s = info.p_s
             span = p_s.joint_range[1] - p_s.joint_range[0]
             q = self.kinematic_params(data).q
-            handle = moved_pose(p_s, self.kinematic_params(data), p_s.handle_pos,
-                                p_s.handle_quat).pos
             privileged = jnp.concatenate([
-                handle - tcp_pos, ((q - p_s.joint_range[0]) / span)[None],
+                self.handle_position(data, info) - tcp_pos, ((q - p_s.joint_range[0]) / span)[None],
                 ((q - info.q0) / span)[None], p_s.axis_dir, p_s.axis_origin - tcp_pos])
             obs = {"proprio": proprio, "privileged": privileged}
             if self.camera is not None:
