@@ -29,11 +29,16 @@ class GRPOConfig:
     eps: float = 1e-6
 
 
-def group_keys(key: jax.Array, num_envs: int, group_size: int) -> jax.Array:
-    """Reset keys [B, 2] where each consecutive run of `group_size` envs shares one key."""
+def check_groups(num_envs: int, group_size: int) -> None:
+    """Raise unless the envs split into whole groups."""
     if num_envs % group_size:
         raise ValueError(f"num_envs ({num_envs}) must be a multiple of grpo group_size "
                          f"({group_size})")
+
+
+def group_keys(key: jax.Array, num_envs: int, group_size: int) -> jax.Array:
+    """Reset keys [B, 2] where each consecutive run of `group_size` envs shares one key."""
+    check_groups(num_envs, group_size)
     keys = jax.random.split(key, num_envs // group_size)
     return jnp.repeat(keys, group_size, axis=0)
 

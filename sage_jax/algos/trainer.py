@@ -50,6 +50,8 @@ class TrainConfig:
             raise ValueError(f"algo '{self.algo}' unknown; allowed: {ALGOS}")
         if self.num_envs < 1 or self.total_steps < 1:
             raise ValueError("num_envs and total_steps must be >= 1")
+        if self.algo == "grpo":
+            grpo.check_groups(self.num_envs, self.grpo.group_size)
 
 
 class RunnerState(PyTreeNode):
@@ -72,8 +74,6 @@ class Trainer:
         self.algo_cfg = cfg.ppo if cfg.algo == "ppo" else cfg.grpo
         self.rollout_steps = (cfg.ppo.rollout_steps if cfg.algo == "ppo"
                               else self.env.config.episode_steps)
-        if cfg.algo == "grpo":
-            grpo.group_keys(jax.random.PRNGKey(0), cfg.num_envs, cfg.grpo.group_size)
         self.steps_per_iteration = cfg.num_envs * self.rollout_steps
         self.num_iterations = max(1, cfg.total_steps // self.steps_per_iteration)
         a = self.algo_cfg
@@ -177,7 +177,7 @@ class Trainer:
 
     @staticmethod
     def _rollout_metrics(traj: Transition) -> dict[str, jax.Array]:
-        """Mean of every reward term per step, and success / return over finished episodes."""
+        """Mean of every reward term per step, and success over the episodes that finished."""
         out = {f"reward/{k}": jnp.mean(v) for k, v in traj.metrics.items()}
         done = traj.done.astype(jnp.float32)
         finished = jnp.sum(done)
