@@ -1,6 +1,7 @@
 # python train.py task=drawer algo=grpo [key=value ...]
 defaults:
   - algo: grpo
+  - override hydra/job_logging: stdout   # log to the terminal, no train.log in the cwd
   - _self_
 
 task: drawer
