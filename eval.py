@@ -1,8 +1,10 @@
-"""Evaluate a policy on a task: `python eval.py task=drawer policy=expert episodes=256`.
+"""Evaluate a policy: `python eval.py run=runs/<id> episodes=256` (a trained run's last
+checkpoint, or `checkpoint=<path>`; its own task and config), or
+`python eval.py task=drawer policy=expert|random`.
 
-Policies available: `expert` (the scripted manipulation-blueprint expert) and `random`.
-Prints success with a 95 % Wilson interval, mean return and the mean of every reward term, and
-writes them as JSON (`out=...`)."""
+A trained policy acts with its mean action, on fresh random instances. Prints success with a
+95 % Wilson interval, mean return and the mean of every reward term, and writes them as JSON
+(`out=...`)."""
 
 import json
 import math
@@ -12,11 +14,13 @@ import jax
 import numpy as np
 
 from sage_jax import demo
-from sage_jax.algos import demos
+from sage_jax.algos import demos, loop
+from sage_jax.io.checkpoint import CheckpointError
 from sage_jax.sim import tasks
 
 POLICIES = ("expert", "random")
-DEFAULTS = {"task": "drawer", "policy": "expert", "episodes": "64", "seed": "0", "out": ""}
+DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "checkpoint": "",
+            "episodes": "64", "seed": "0", "out": ""}
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -44,21 +48,36 @@ def parse(argv: list[str]) -> dict[str, str]:
     return args
 
 
+def policy_under_test(args: dict[str, str]):
+    """(env, batched policy, name) for the arguments: a trained run's mean action, or a
+    reference policy on a task."""
+    if args["run"] or args["checkpoint"]:
+        try:
+            trainer, params, step = loop.load_trained(args["run"] or None,
+                                                      args["checkpoint"] or None)
+        except (loop.ConfigError, CheckpointError) as e:
+            raise SystemExit(f"eval.py: {e}") from None
+        policy = lambda state, key: trainer.apply(params, state.obs)[0].mode()
+        return trainer.env, policy, f"{trainer.cfg.algo} iteration {step}"
+    env = tasks.make(args["task"])
+    policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
+              else demos.random_policy(env))
+    return env, policy, args["policy"]
+
+
 def main(argv: list[str]) -> dict:
     args = parse(argv)
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
-    env = tasks.make(args["task"])
+    env, policy, name = policy_under_test(args)
     keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), int(args["episodes"]))
-    policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
-              else demos.random_policy(env))
     _, metrics = demos.episode_rollout(env, policy)(keys)
     n = int(args["episodes"])
     wins = int(np.sum(np.asarray(metrics["episode_success"][-1])))
     lo, hi = wilson_interval(wins, n)
-    summary = {"task": args["task"], "policy": args["policy"], "episodes": n,
+    summary = {"task": env.task.name, "policy": name, "episodes": n,
                "success": wins / n, "success_ci95": [lo, hi], **demo.summarise(metrics),
                "terms": {k: float(np.mean(v)) for k, v in metrics.items()}}
-    print(f"{args['task']} / {args['policy']}: success {wins}/{n} = {wins / n:.1%} "
+    print(f"{env.task.name} / {name}: success {wins}/{n} = {wins / n:.1%} "
           f"(95 % CI {lo:.1%}–{hi:.1%}), return {summary['return']:.2f}")
     for k, v in summary["terms"].items():
         print(f"  mean {k:<16} {v:.4f}")

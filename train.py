@@ -7,11 +7,12 @@ import hydra
 import jax
 from omegaconf import DictConfig, OmegaConf
 
-from sage_jax.algos import loop
+from sage_jax.algos import distributed, loop
 
 
 @hydra.main(config_path="sage_jax/configs", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    distributed.initialize_from_environment()  # multi-host: one process per host
     jax.config.update("jax_compilation_cache_dir", cfg.cache_dir)
     if cfg.resume:
         run_dir = pathlib.Path(cfg.resume)
@@ -31,7 +32,7 @@ def main(cfg: DictConfig) -> None:
     rows = loop.run(train_cfg, run_dir, resolved, resume=bool(cfg.resume),
                     checkpoint_every=int(resolved["checkpoint_every"]),
                     keep_checkpoints=int(resolved["keep_checkpoints"]),
-                    max_iterations=cfg.max_iterations)
+                    max_iterations=cfg.max_iterations, devices=cfg.devices)
     last = rows[-1] if rows else {}
     print(f"run: {run_dir} | iterations {len(rows)} | success {last.get('success')} | "
           f"reward {last.get('reward/reward')}")

@@ -27,3 +27,17 @@ def jitted_env(name: str, reward: tuple | dict | None = None, **overrides):
 @pytest.fixture(scope="session")
 def env_fns():
     return jitted_env
+
+
+def pytest_addoption(parser):
+    parser.addoption("--runslow", action="store_true",
+                     help="also run the full-size learning checks marked slow")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--runslow"):
+        return
+    skip = pytest.mark.skip(reason="full-size learning check: run with --runslow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

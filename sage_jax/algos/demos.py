@@ -1,6 +1,9 @@
-"""Scripted expert that executes a concept's manipulation blueprint: go to the nearest grasp of
-G_set (pre-grasp first, along the grasp's approach axis), close the fingers, then move along
-v*_t recomputed from the current P_k^t every step. The demonstration source for SFT."""
+"""Scripted expert that executes a concept's manipulation blueprint: approach the nearest grasp
+of G_set down a funnel along its approach axis, close the fingers once there, then move along
+v*_t recomputed from the current P_k^t every step. The demonstration source for SFT.
+
+The expert is reactive: every decision is a function of the current state (no clock), so a
+policy can imitate it from its observation and it recovers when a grasp slips."""
 
 from __future__ import annotations
 
@@ -12,19 +15,23 @@ import jax.numpy as jnp
 
 from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.blueprints import interaction_direction
-from sage_jax.guidance.rewards import pose_distance
 from sage_jax.sim.env import ArticulationEnv, State
 
 
 @dataclasses.dataclass(frozen=True)
 class ScriptedExpert:
-    """Phase timing in control steps; `pull_speed` in m per control step along v*."""
+    """Distances in m, angles in rad, `pull_speed` in m per control step along v*.
+
+    The approach target stands off the grasp by `pregrasp_distance` along its approach axis,
+    shrinking to 0 as the lateral error falls below `funnel_radius` and the orientation error
+    below `funnel_angle`; the fingers close within `close_radius` of the grasp, and the pull
+    starts once the env says the gripper holds the part (`env.holding`)."""
 
     env: ArticulationEnv
-    approach_steps: int = 20
-    insert_steps: int = 12
-    close_steps: int = 6
     pregrasp_distance: float = 0.07
+    funnel_radius: float = 0.02
+    funnel_angle: float = 0.2
+    close_radius: float = 0.012
     pull_speed: float = 0.02
     hold_gain: float = 0.5
 
@@ -32,26 +39,25 @@ class ScriptedExpert:
         """The 7-D action for one env state; [7]."""
         env, info, data = self.env, state.info, state.data
         tcp_pos, tcp_quat = env.tcp_pose(data)
-        grasps = env.grasp_set(data, info)
-        dist = jax.vmap(lambda p, q: pose_distance(tcp_pos, tcp_quat, p, q))(grasps.pos,
-                                                                              grasps.quat)
-        k = jnp.argmin(dist)
-        g_pos, g_quat = grasps.pos[k], grasps.quat[k]
+        g_pos, g_quat = env.nearest_grasp(data, info)
         approach = tf.quat_to_mat(g_quat)[:, 0]
-        t = info.step
-        v_star = interaction_direction(info.p_s, g_pos, env.task.goal_sign)
-        pulling = t >= self.approach_steps + self.insert_steps + self.close_steps
-        target = jnp.where(
-            t < self.approach_steps, g_pos - self.pregrasp_distance * approach,
-            jnp.where(pulling, tcp_pos + self.pull_speed * v_star
-                      + self.hold_gain * (g_pos - tcp_pos), g_pos))
-        closed = t >= self.approach_steps + self.insert_steps
         rot = tf.quat_to_axis_angle(tf.quat_mul(g_quat, tf.quat_conj(tcp_quat)))
+        offset = tcp_pos - g_pos
+        lateral = jnp.linalg.norm(offset - jnp.dot(offset, approach) * approach)
+        misalignment = jnp.maximum(lateral / self.funnel_radius,
+                                   jnp.linalg.norm(rot) / self.funnel_angle)
+        standoff = self.pregrasp_distance * jnp.clip(misalignment, 0.0, 1.0)
+        at_grasp = jnp.linalg.norm(offset) < self.close_radius
+        holding = at_grasp & env.holding(data, info)
+        v_star = interaction_direction(info.p_s, g_pos, env.task.goal_sign)
+        target = jnp.where(holding,
+                           tcp_pos + self.pull_speed * v_star + self.hold_gain * (g_pos - tcp_pos),
+                           g_pos - standoff * approach)
         cfg = env.config
         return jnp.concatenate([
             jnp.clip((target - tcp_pos) / cfg.max_delta_pos, -1.0, 1.0),
             jnp.clip(rot / cfg.max_delta_rot, -1.0, 1.0),
-            jnp.where(closed, 1.0, -1.0)[None],
+            jnp.where(at_grasp, 1.0, -1.0)[None],
         ])
 
 

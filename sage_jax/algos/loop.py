@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
+import os
 import pathlib
 import time
 import typing
@@ -15,16 +16,16 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from sage_jax.algos import grpo, ppo
+from sage_jax.algos import distributed, grpo, ppo, sft
 from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
-from sage_jax.io import checkpoint, plots
+from sage_jax.io import checkpoint
 from sage_jax.io.metrics import MetricsLog
 from sage_jax.io.tensorboard import ScalarWriter
 from sage_jax.policy.state_policy import StatePolicyConfig
 from sage_jax.policy.vla import VLAConfig
 
 _SECTIONS = {"sage": SageConfig, "ppo": ppo.PPOConfig, "grpo": grpo.GRPOConfig,
-             "policy": StatePolicyConfig, "vla": VLAConfig}
+             "sft": sft.SFTConfig, "policy": StatePolicyConfig, "vla": VLAConfig}
 
 
 class ConfigError(ValueError):
@@ -63,7 +64,7 @@ def train_config(cfg: Mapping) -> TrainConfig:
     cfg = dict(cfg)
     algo = dict(cfg.pop("algo", {"name": "ppo"}))
     name = algo.pop("name", "ppo")
-    top = {k: cfg[k] for k in ("task", "seed", "num_envs", "total_steps") if k in cfg}
+    top = {k: cfg[k] for k in ("task", "warmup", "seed", "num_envs", "total_steps") if k in cfg}
     sections = {"env": dict(cfg.get("env") or {})}
     for key, cls in _SECTIONS.items():
         if key in cfg and key not in ("ppo", "grpo"):
@@ -88,16 +89,25 @@ def default_run_dir(cfg: TrainConfig, root: str = "runs") -> pathlib.Path:
 
 
 def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = False,
-        checkpoint_every: int = 10, keep_checkpoints: int = 3,
-        max_iterations: int | None = None, progress: bool = True) -> list[dict]:
+        checkpoint_every: int | None = 10, keep_checkpoints: int = 3,
+        max_iterations: int | None = None, progress: bool = True,
+        plot: bool = True, devices: str | int = "auto") -> list[dict]:
     """Train; returns the metric rows. `resume` continues from the run dir's last checkpoint
-    (the metrics then equal an uninterrupted run's); `max_iterations` stops early (tests)."""
-    trainer = Trainer(cfg)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    log = MetricsLog(run_dir / "metrics.jsonl")
-    board = ScalarWriter(run_dir / "tensorboard")
-    iteration_fn = jax.jit(trainer.iteration)
-    runner = jax.jit(trainer.init)(jax.random.PRNGKey(cfg.seed))
+    (the metrics then equal an uninterrupted run's, on any number of devices); checkpoints
+    every `checkpoint_every` iterations, at the warm-up's end and at the end (None: never);
+    `max_iterations` stops early; `plot` draws the learning-curve PNG at the end (matplotlib);
+    `devices` ("auto": all, or N) are the data-parallel mesh. Only process 0 writes files."""
+    mesh = distributed.make_mesh(devices)
+    trainer = Trainer(cfg, mesh)
+    main = distributed.is_main_process()
+    log = MetricsLog(run_dir / "metrics.jsonl") if main else None
+    board = ScalarWriter(run_dir / "tensorboard") if main else None
+    key = jax.random.PRNGKey(cfg.seed)
+    shardings = distributed.runner_shardings(jax.eval_shape(trainer.init, key), mesh)
+    jit = lambda f: jax.jit(f, out_shardings=(shardings, distributed.replicated(mesh)))
+    iteration_fn, sft_fn = jit(trainer.iteration), jit(trainer.sft_iteration)
+    start_rl = jax.jit(trainer.start_rl, out_shardings=shardings)
+    runner = jax.jit(trainer.init, out_shardings=shardings)(key)
     start = 0
     ckpt_dir = run_dir / "checkpoints"
     if resume:
@@ -105,28 +115,69 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
         if not found:
             raise checkpoint.CheckpointError(f"nothing to resume: no checkpoint in {ckpt_dir}")
         start, runner = checkpoint.load(found[-1], runner)
-        log.truncate(start)
-    else:
+        runner = jax.device_put(runner, shardings)
+        if main:
+            log.truncate(start)
+    elif main:
         (run_dir / "config.json").write_text(json.dumps(resolved, indent=1))
-    stop = trainer.num_iterations if max_iterations is None else min(trainer.num_iterations,
-                                                                      max_iterations)
-    bar = tqdm(range(start, stop), initial=start, total=trainer.num_iterations,
-               disable=not progress, desc=f"{cfg.task}/{cfg.algo}")
+    total = trainer.total_iterations
+    stop = total if max_iterations is None else min(total, max_iterations)
+    bar = tqdm(range(start, stop), initial=start, total=total, disable=not (progress and main),
+               desc=f"{cfg.task}/{cfg.algo}")
+    rows = []
     for it in bar:
+        warm = it < trainer.sft_iterations
+        if it == trainer.sft_iterations > 0:
+            runner = start_rl(runner)
         tick = time.perf_counter()
-        runner, metrics = iteration_fn(runner)
-        metrics = jax.device_get(metrics)
+        runner, metrics = (sft_fn if warm else iteration_fn)(runner)
+        metrics = distributed.gather_to_host(metrics)
         seconds = time.perf_counter() - tick
-        row = {"iteration": it, "env_steps": (it + 1) * trainer.steps_per_iteration,
-               "steps_per_s": trainer.steps_per_iteration / seconds,
+        row = {"iteration": it, "env_steps": trainer.env_steps(it + 1),
+               "steps_per_s": (trainer.env_steps(it + 1) - trainer.env_steps(it)) / seconds,
                **{k: float(np.asarray(v)) for k, v in metrics.items()}}
-        log.write(row)
-        board.write(it, {k: v for k, v in row.items() if k != "iteration"})
-        bar.set_postfix(sps=f"{row['steps_per_s']:.0f}", success=f"{row['success']:.2f}",
-                        reward=f"{row['reward/reward']:.3f}")
-        if (it + 1) % checkpoint_every == 0 or it + 1 == trainer.num_iterations:
-            checkpoint.save(ckpt_dir, it + 1, runner, keep_checkpoints)
+        rows.append(row)
+        if main:
+            log.write(row)
+            board.write(it, {k: v for k, v in row.items() if k != "iteration"})
+        phase = f"sft β={row['sft_beta']:.2f}" if warm else cfg.algo
+        bar.set_postfix(phase=phase, sps=f"{row['steps_per_s']:.0f}",
+                        success=f"{row['success']:.2f}", reward=f"{row['reward/reward']:.3f}")
+        if checkpoint_every and ((it + 1) % checkpoint_every == 0
+                                 or it + 1 in (trainer.sft_iterations, total)):
+            state = distributed.gather_to_host(runner)  # every process joins the gather
+            if main:
+                checkpoint.save(ckpt_dir, it + 1, state, keep_checkpoints)
+    if not main:
+        return rows
     rows = log.read()
-    if rows and stop == trainer.num_iterations:
+    if plot and rows and stop == total:
+        from sage_jax.io import plots  # matplotlib only where a figure is drawn
+
         plots.learning_curve(rows, run_dir / "learning_curve.png", f"{cfg.task} / {cfg.algo}")
     return rows
+
+
+def load_trained(run_dir: str | os.PathLike | None = None,
+                 checkpoint_path: str | os.PathLike | None = None) -> tuple[Trainer, dict, int]:
+    """(trainer, policy params, iteration) of a run: its config.json and its last checkpoint,
+    or `checkpoint_path` (whose run dir, when not given, is the one it lies in)."""
+    if run_dir is None and checkpoint_path is None:
+        raise ConfigError("give a run directory or a checkpoint")
+    if run_dir is None:
+        run_dir = pathlib.Path(checkpoint_path).resolve().parent.parent
+    run_dir = pathlib.Path(run_dir)
+    config_file = run_dir / "config.json"
+    if not config_file.is_file():
+        raise ConfigError(f"{run_dir}: not a run directory (no config.json)")
+    trainer = Trainer(train_config(json.loads(config_file.read_text())))
+    if checkpoint_path is None:
+        found = checkpoint.list_checkpoints(run_dir / "checkpoints")
+        if not found:
+            raise checkpoint.CheckpointError(f"{run_dir}: no checkpoint in checkpoints/")
+        checkpoint_path = found[-1]
+    if not pathlib.Path(checkpoint_path).is_file():
+        raise checkpoint.CheckpointError(f"checkpoint {checkpoint_path} does not exist")
+    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    step, runner = checkpoint.load(checkpoint_path, template)
+    return trainer, runner.params, step

@@ -1,5 +1,6 @@
 """`Trainer(cfg)`: one jitted training iteration (rollout → advantages → minibatch epochs) for
-PPO or GRPO on one task, with the SAGE switches. Python only runs the outer loop (train.py)."""
+PPO or GRPO on one task, with the SAGE switches, after an optional SFT warm-up (one jitted
+iteration too). Python only runs the outer loop (loop.py)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,12 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from sage_jax.algos import grpo, ppo
+from sage_jax.algos import distributed, grpo, ppo, sft
+from sage_jax.algos.demos import ScriptedExpert
 from sage_jax.algos.gae import gae
 from sage_jax.algos.rollout import Transition, rollout
+from sage_jax.expert import alignment
+from sage_jax.guidance.losses import align_loss, align_weight
 from sage_jax.policy import state_policy
 from sage_jax.policy.vla import VLA, VLAConfig
 from sage_jax.sim import tasks
@@ -22,11 +26,16 @@ ALGOS = ("ppo", "grpo")
 
 @dataclasses.dataclass(frozen=True)
 class SageConfig:
-    """SAGE switches: the concept reward (else `sparse`: success only) and λ_k·L_kcs."""
+    """SAGE switches: the concept reward (else `sparse`: success only), λ_k·L_kcs, and
+    λ_a(t)·L_align (VLA with the camera only), λ_a decaying to 0 over `align_horizon` of the RL
+    iterations."""
 
     reward: str = "concept"
     kcs: bool = True
     lambda_kcs: float = 0.5
+    align: bool = False
+    lambda_align: float = 0.5
+    align_horizon: float = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,24 +43,31 @@ class TrainConfig:
     """Everything one training run needs (typed, frozen; built from the Hydra config)."""
 
     task: str = "drawer"
-    algo: str = "ppo"
+    algo: str = "grpo"
+    warmup: str = "sft"
     seed: int = 0
     num_envs: int = 64
-    total_steps: int = 1_000_000
+    total_steps: int = 2_000_000
     env: dict = dataclasses.field(default_factory=dict)
     sage: SageConfig = SageConfig()
     ppo: ppo.PPOConfig = ppo.PPOConfig()
     grpo: grpo.GRPOConfig = grpo.GRPOConfig()
+    sft: sft.SFTConfig = sft.SFTConfig()
     policy: state_policy.StatePolicyConfig = state_policy.StatePolicyConfig()
     vla: VLAConfig = VLAConfig()
 
     def __post_init__(self):
         if self.algo not in ALGOS:
             raise ValueError(f"algo '{self.algo}' unknown; allowed: {ALGOS}")
+        if self.warmup not in sft.WARMUPS:
+            raise ValueError(f"warmup '{self.warmup}' unknown; allowed: {sft.WARMUPS}")
         if self.num_envs < 1 or self.total_steps < 1:
             raise ValueError("num_envs and total_steps must be >= 1")
         if self.algo == "grpo":
             grpo.check_groups(self.num_envs, self.grpo.group_size)
+        if self.sage.align and (self.policy.kind != "vla" or not self.env.get("camera")):
+            raise ValueError("sage.align=true aligns the VLA's image-patch tokens: it needs "
+                             "policy.kind=vla and env.camera=true")
 
 
 class RunnerState(PyTreeNode):
@@ -65,34 +81,60 @@ class RunnerState(PyTreeNode):
 
 
 class Trainer:
-    """Builds the env, policy and optimiser for a TrainConfig; `iteration` is pure and jitted."""
+    """Builds the env, policy and optimiser for a TrainConfig; `iteration` is pure and jitted.
+    With a `mesh`, the envs are split over its `data` axis (algos/distributed.py)."""
 
-    def __init__(self, cfg: TrainConfig):
+    def __init__(self, cfg: TrainConfig, mesh=None):
         self.cfg = cfg
+        self.mesh = mesh
+        if mesh is not None:
+            distributed.check_batch(cfg.num_envs, mesh,
+                                    cfg.grpo.group_size if cfg.algo == "grpo" else None)
         reward = {"mode": "sparse"} if cfg.sage.reward == "sparse" else {"mode": "concept"}
         self.env = tasks.make(cfg.task, reward=reward, **cfg.env)
         self.algo_cfg = cfg.ppo if cfg.algo == "ppo" else cfg.grpo
         self.rollout_steps = (cfg.ppo.rollout_steps if cfg.algo == "ppo"
                               else self.env.config.episode_steps)
         self.steps_per_iteration = cfg.num_envs * self.rollout_steps
-        self.num_iterations = max(1, cfg.total_steps // self.steps_per_iteration)
+        self.sft_iterations = cfg.sft.iterations if cfg.warmup == "sft" else 0
+        self.sft_steps_per_iteration = cfg.num_envs * self.env.config.episode_steps
+        rl_steps = cfg.total_steps - self.sft_iterations * self.sft_steps_per_iteration
+        self.num_iterations = max(0, rl_steps) // self.steps_per_iteration
+        if self.sft_iterations + self.num_iterations == 0:
+            raise ValueError(f"total_steps ({cfg.total_steps}) is less than one iteration "
+                             f"({self.steps_per_iteration} env steps)")
         a = self.algo_cfg
-        updates = self.num_iterations * a.epochs * a.minibatches
+        updates = max(1, self.num_iterations * a.epochs * a.minibatches)
         lr = (optax.linear_schedule(a.learning_rate, 0.0, updates) if a.anneal_lr
-              else a.learning_rate)
-        self.optimizer = optax.chain(optax.clip_by_global_norm(a.max_grad_norm),
-                                     optax.adam(lr, eps=1e-5))
+              else optax.constant_schedule(a.learning_rate))
+        self.optimizer = _adam(lr, a.max_grad_norm)
+        # Same optimiser structure (a schedule either way), so one RunnerState fits both phases.
+        self.sft_optimizer = _adam(optax.constant_schedule(cfg.sft.learning_rate),
+                                   cfg.sft.max_grad_norm)
+        self.expert = ScriptedExpert(self.env)
         self.lambda_kcs = cfg.sage.lambda_kcs if cfg.sage.kcs else 0.0
         sizes = self.env.observation_size
+        self.obs_dim = obs_dim = sum(sizes[k][0] for k in state_policy.STATE_KEYS)
         if cfg.policy.kind == "vla":
             self.vla = VLA(cfg.vla, self.env.task.instruction, sizes, self.env.action_size)
-            self._init_params = self.vla.init
+            self._init_params = self._vla_init
             self.apply = self._vla_apply
         else:
-            obs_dim = sum(sizes[k][0] for k in state_policy.STATE_KEYS)
             self._init_params = lambda k: state_policy.init(k, obs_dim, self.env.action_size,
                                                             cfg.policy)
             self.apply = state_policy.apply
+        self.align = cfg.sage.align
+        if self.align:
+            self.teacher = alignment.teacher_init(3 * cfg.vla.patch ** 2, cfg.vla.dim)
+
+    def _vla_init(self, key: jax.Array) -> dict:
+        """VLA parameters, the state statistics and (with sage.align) the Adapter."""
+        k_vla, k_adapter = jax.random.split(key)
+        params = state_policy.with_obs_norm(self.vla.init(k_vla), self.obs_dim, self.cfg.policy)
+        if self.cfg.sage.align:
+            params["adapter"] = alignment.adapter_init(k_adapter, self.cfg.vla.dim,
+                                                       self.cfg.vla.dim)
+        return params
 
     def _vla_apply(self, params: dict, obs: dict[str, jax.Array]):
         """The VLA on a batch of observations [N, ...]: (distribution [N, A], value [N])."""
@@ -103,9 +145,14 @@ class Trainer:
         """Fresh parameters, optimiser state and envs."""
         k_params, k_env, key = jax.random.split(key, 3)
         params = self._init_params(k_params)
-        env_state = jax.vmap(self.env.reset)(self._reset_keys(k_env))
-        return RunnerState(params=params, opt_state=self.optimizer.init(params),
+        env_state = self._reset(self._reset_keys(k_env))
+        optimizer = self.sft_optimizer if self.sft_iterations else self.optimizer
+        return RunnerState(params=params, opt_state=optimizer.init(params),
                            env_state=env_state, key=key, iteration=jnp.zeros((), jnp.int32))
+
+    def _reset(self, keys: jax.Array):
+        """Fresh envs [B], one per key, split over the mesh's devices when there is one."""
+        return distributed.constrain_envs(jax.vmap(self.env.reset)(keys), self.mesh)
 
     def _reset_keys(self, key: jax.Array) -> jax.Array:
         if self.cfg.algo == "grpo":
@@ -118,7 +165,7 @@ class Trainer:
         env_state = runner.env_state
         if self.cfg.algo == "grpo":
             # Every group restarts together on one fresh object: returns are comparable.
-            env_state = jax.vmap(self.env.reset)(self._reset_keys(k_reset))
+            env_state = self._reset(self._reset_keys(k_reset))
         with jax.named_scope("rollout"):
             env_state, traj, last_value = rollout(self.env, self.apply, runner.params,
                                                   env_state, k_roll, self.rollout_steps)
@@ -129,9 +176,14 @@ class Trainer:
                           v_star=traj.v_star, kcs_mask=traj.kcs_mask)
         batch = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
         with jax.named_scope("update"):
-            params, opt_state, loss_metrics = self._update(runner.params, runner.opt_state,
-                                                           batch, k_update)
-        metrics = {**loss_metrics, **self._rollout_metrics(traj)}
+            # The state statistics take in this batch before the update (as brax does).
+            params = state_policy.update_obs_norm(runner.params, traj.obs)
+            lambda_align = self.align_weight(runner.iteration)
+            loss = lambda p, b: self._loss(p, b, lambda_align)
+            params, opt_state, loss_metrics = minibatch_epochs(
+                loss, self.optimizer, params, runner.opt_state, batch, k_update,
+                self.algo_cfg.epochs, self.algo_cfg.minibatches)
+        metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
         if self.cfg.algo == "ppo":
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
         runner = RunnerState(params=params, opt_state=opt_state, env_state=env_state, key=key,
@@ -148,40 +200,115 @@ class Trainer:
         adv = jnp.broadcast_to(adv, traj.reward.shape)
         return adv, jnp.zeros_like(adv)
 
-    def _loss(self, params, batch):
+    def _loss(self, params, batch, lambda_align: jax.Array):
         if self.cfg.algo == "ppo":
-            return ppo.ppo_loss(params, self.apply, batch, self.cfg.ppo, self.lambda_kcs)
-        return grpo.grpo_loss(params, self.apply, batch, self.cfg.grpo, None, self.lambda_kcs)
+            loss, metrics = ppo.ppo_loss(params, self.apply, batch, self.cfg.ppo,
+                                         self.lambda_kcs)
+        else:
+            loss, metrics = grpo.grpo_loss(params, self.apply, batch, self.cfg.grpo, None,
+                                           self.lambda_kcs)
+        if self.align:
+            l_align = self._align_loss(params, batch.obs)
+            loss = loss + lambda_align * l_align
+            metrics = {**metrics, "loss": loss, "loss_align": l_align,
+                       "lambda_align": lambda_align}
+        return loss, metrics
 
-    def _update(self, params, opt_state, batch: ppo.Batch, key: jax.Array):
-        a = self.algo_cfg
-        n = batch.action.shape[0]
-        size = n // a.minibatches
-        grad_fn = jax.value_and_grad(self._loss, has_aux=True)
+    def _align_loss(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
+        """L_align between Adapter(F_VLA) of the patch tokens and the frozen teacher's features
+        of the same patches' point maps, over a batch of observations [N, ...]; []."""
+        f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
+        patches = f_vla[:, : self.vla.num_patches].reshape(-1, f_vla.shape[-1])
+        maps = jax.vmap(lambda d: alignment.patch_point_maps(self.env.camera, d,
+                                                             self.cfg.vla.patch))(obs["depth"])
+        teacher = alignment.teacher_features(self.teacher, maps.reshape(patches.shape[0], -1))
+        return align_loss(alignment.adapter(params["adapter"], patches), teacher)
 
-        def minibatch_step(carry, mb):
-            params, opt_state = carry
-            (_, metrics), grads = grad_fn(params, mb)
-            updates, opt_state = self.optimizer.update(grads, opt_state, params)
-            return (optax.apply_updates(params, updates), opt_state), metrics
+    def align_weight(self, iteration: jax.Array) -> jax.Array:
+        """λ_a(t) at a (global) iteration, t counted from the start of RL; []."""
+        c = self.cfg.sage
+        if not self.align:
+            return jnp.zeros((), jnp.float32)
+        horizon = max(1.0, c.align_horizon * self.num_iterations)
+        return align_weight(iteration - self.sft_iterations, c.lambda_align, horizon)
 
-        def epoch(carry, k):
-            perm = jax.random.permutation(k, n)[: size * a.minibatches]
-            shuffled = jax.tree.map(
-                lambda x: x[perm].reshape(a.minibatches, size, *x.shape[1:]), batch)
-            return jax.lax.scan(minibatch_step, carry, shuffled)
+    @property
+    def total_iterations(self) -> int:
+        """SFT warm-up iterations followed by RL iterations."""
+        return self.sft_iterations + self.num_iterations
 
-        (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state),
-                                                    jax.random.split(key, a.epochs))
-        return params, opt_state, jax.tree.map(jnp.mean, metrics)
+    def env_steps(self, iterations: int) -> int:
+        """Env steps taken by the first `iterations` iterations (warm-up included)."""
+        warm = min(iterations, self.sft_iterations)
+        return (warm * self.sft_steps_per_iteration
+                + (iterations - warm) * self.steps_per_iteration)
 
-    @staticmethod
-    def _rollout_metrics(traj: Transition) -> dict[str, jax.Array]:
-        """Mean of every reward term per step, and success over the episodes that finished."""
-        out = {f"reward/{k}": jnp.mean(v) for k, v in traj.metrics.items()}
-        done = traj.done.astype(jnp.float32)
-        finished = jnp.sum(done)
-        out["episodes"] = finished
-        out["success"] = jnp.where(
-            finished > 0, jnp.sum(traj.metrics["episode_success"] * done) / finished, jnp.nan)
-        return out
+    def sft_iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
+        """One warm-up iteration: one episode per env of the β-mixture of expert and student
+        from fresh resets, labelled by the expert, then `epochs` × `minibatches` SFT steps."""
+        c = self.cfg.sft
+        key, k_reset, k_roll, k_update = jax.random.split(runner.key, 4)
+        env_state = self._reset(jax.random.split(k_reset, self.cfg.num_envs))
+        beta = sft.expert_share(runner.iteration, c)
+        with jax.named_scope("demonstrations"):
+            env_state, demo = sft.collect(self.env, self.expert, self.apply, runner.params,
+                                          env_state, k_roll, self.env.config.episode_steps,
+                                          beta, c.expert_noise, self.cfg.ppo.gamma)
+        value_coef = self.cfg.ppo.value_coef if self.cfg.algo == "ppo" else 0.0
+        loss = lambda p, b: sft.sft_loss(p, self.apply, b, value_coef, self.lambda_kcs)
+        flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), demo)
+        with jax.named_scope("update"):
+            params = state_policy.update_obs_norm(runner.params, demo.obs)
+            params, opt_state, loss_metrics = minibatch_epochs(
+                loss, self.sft_optimizer, params, runner.opt_state, flat, k_update,
+                c.epochs, c.minibatches)
+        metrics = {**loss_metrics, **rollout_metrics(demo.metrics, demo.done),
+                   "sft_beta": beta, "warmup": 1.0}
+        runner = RunnerState(params=params, opt_state=opt_state, env_state=env_state, key=key,
+                             iteration=runner.iteration + 1)
+        return runner, metrics
+
+    def start_rl(self, runner: RunnerState) -> RunnerState:
+        """Hand over from the warm-up to RL: a fresh RL optimiser state, same parameters."""
+        return runner.replace(opt_state=self.optimizer.init(runner.params))
+
+
+def _adam(schedule: optax.Schedule, max_grad_norm: float) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(schedule, eps=1e-5))
+
+
+def minibatch_epochs(loss_fn, optimizer: optax.GradientTransformation, params: dict,
+                     opt_state, batch, key: jax.Array, epochs: int, minibatches: int):
+    """`epochs` passes of `minibatches` gradient steps of `loss_fn(params, minibatch) ->
+    (loss, metrics)` over a shuffled flat batch [N, ...]; params, opt_state, mean metrics."""
+    n = jax.tree.leaves(batch)[0].shape[0]
+    size = n // minibatches
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+
+    def minibatch_step(carry, mb):
+        params, opt_state = carry
+        (_, metrics), grads = grad_fn(params, mb)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), metrics
+
+    def epoch(carry, k):
+        perm = jax.random.permutation(k, n)[: size * minibatches]
+        shuffled = jax.tree.map(lambda x: x[perm].reshape(minibatches, size, *x.shape[1:]),
+                                batch)
+        return jax.lax.scan(minibatch_step, carry, shuffled)
+
+    (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state),
+                                                jax.random.split(key, epochs))
+    return params, opt_state, jax.tree.map(jnp.mean, metrics)
+
+
+def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array) -> dict[str, jax.Array]:
+    """Mean of every reward term per step [T, B], and success over the episodes that
+    finished."""
+    out = {f"reward/{k}": jnp.mean(v) for k, v in metrics.items()}
+    done = done.astype(jnp.float32)
+    finished = jnp.sum(done)
+    out["episodes"] = finished
+    out["success"] = jnp.where(
+        finished > 0, jnp.sum(metrics["episode_success"] * done) / finished, jnp.nan)
+    return out

@@ -5,6 +5,7 @@ defaults:
   - _self_
 
 task: drawer
+warmup: sft        # or none: DAgger-style SFT on the scripted expert first (section sft)
 seed: 0
 num_envs: 64
 total_steps: 2000000
@@ -23,14 +24,27 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   success_mode: half_range   # or absolute (the paper's looser motion > 0.01)
   terminate_on_success: false
   engage_distance: 0.03
+  grasp_opening: 0.6
 sage:
   reward: concept  # or sparse (success only, the baseline)
   kcs: true        # λ_k·L_kcs on the action mean's translation
   lambda_kcs: 0.5
+  align: false     # λ_a(t)·L_align (needs policy.kind=vla env.camera=true)
+  lambda_align: 0.5
+  align_horizon: 1.0 # λ_a reaches 0 after this fraction of the RL iterations
+sft:               # sage_jax.algos.sft.SFTConfig
+  iterations: 40
+  epochs: 8
+  minibatches: 4
+  learning_rate: 1.0e-3
+  max_grad_norm: 1.0
+  expert_noise: 0.1
+  expert_fraction: 0.5
 policy:
   kind: state      # or vla: the VLA stand-in (set env.camera=true for its image tokens)
   hidden: [128, 128]
   init_log_std: -0.5
+  normalize_obs: true
 vla:               # sage_jax.policy.vla.VLAConfig
   dim: 64
   depth: 2
@@ -46,6 +60,7 @@ resume: null       # a run directory to continue from its last checkpoint
 checkpoint_every: 10
 keep_checkpoints: 3
 max_iterations: null
+devices: auto      # data-parallel over all devices (of every host), or N
 cache_dir: .jax_cache
 
 hydra:

@@ -34,3 +34,14 @@ class MetricsLog:
         """Drop rows from iteration `iterations` on (work lost since the last checkpoint)."""
         rows = [r for r in self.read() if r["iteration"] < iterations]
         self.path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+def training_seconds(rows: list[dict]) -> list[float]:
+    """Cumulative seconds of training after each row (each iteration's env steps over its
+    steps/s; the first includes its compile)."""
+    total, prev, out = 0.0, 0, []
+    for r in rows:
+        total += (r["env_steps"] - prev) / r["steps_per_s"]
+        prev = r["env_steps"]
+        out.append(total)
+    return out

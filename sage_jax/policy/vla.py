@@ -13,6 +13,7 @@ import jax.numpy as jnp
 
 from sage_jax.nn import attention, layers
 from sage_jax.nn.distributions import DiagNormal
+from sage_jax.policy.state_policy import normalized_state
 from sage_jax.policy.tokenizer import PAD, VOCABULARY, tokenize
 from sage_jax.sim.camera import LABEL_NAMES
 
@@ -95,10 +96,12 @@ class VLA:
     def features(self, params: dict, obs: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
         """(F_VLA [N, D] after layer `feature_layer`, final tokens [N, D]) for one observation."""
         c = self.config
+        state = normalized_state(params, obs)
+        n_proprio = self.obs_shapes["proprio"][0]
         scene = (layers.linear(params["patches"], _patches(obs, c.patch)) if self.vision
-                 else layers.linear(params["state"], obs["privileged"])[None])
+                 else layers.linear(params["state"], state[n_proprio:])[None])
         words = params["words"][self.tokens]
-        proprio = layers.linear(params["proprio"], obs["proprio"])[None]
+        proprio = layers.linear(params["proprio"], state[:n_proprio])[None]
         x = jnp.concatenate([scene, words, proprio]) + params["position"]
         keep = jnp.concatenate([jnp.ones(scene.shape[0], bool), self.tokens != PAD,
                                 jnp.ones(1, bool)])

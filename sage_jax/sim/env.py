@@ -8,7 +8,8 @@ and pose (autoreset), and so is an env whose physics blew up (NaN/inf): that is 
 `metrics['blowup']`, treated as a truncation, and never reaches the observation or the reward.
 
 Action (7-D, clipped to [-1, 1]): TCP Δposition (× `max_delta_pos` m, world frame), Δrotation as
-an axis-angle vector (× `max_delta_rot` rad, world frame), gripper (+1 closed, -1 open).
+an axis-angle vector (× `max_delta_rot` rad, world frame), gripper (binary, as VLAs treat it:
+> 0 closes the fingers, otherwise they open).
 Targets are relative to the current measured pose and go to position actuators.
 """
 
@@ -75,6 +76,7 @@ class EnvConfig:
     success_mode: str = "half_range"
     terminate_on_success: bool = False
     engage_distance: float = 0.03
+    grasp_opening: float = 0.6
     reward: rewards.RewardConfig = dataclasses.field(default_factory=rewards.RewardConfig)
 
     @property
@@ -243,7 +245,7 @@ class ArticulationEnv:
         euler = tf.mat_to_euler_zyx(rot @ tf.euler_zyx_to_mat(hand[3], hand[4], hand[5]))
         euler = hand[3:] + _wrap_angle(euler - hand[3:])  # the nearest equivalent angles
         target = jnp.clip(jnp.concatenate([pos, euler]), self._hand_lo, self._hand_hi)
-        finger = self._finger_open * 0.5 * (1.0 - a[6])
+        finger = jnp.where(a[6] > 0.0, 0.0, self._finger_open)
         return jnp.concatenate([target, jnp.stack([finger, finger])])
 
     # ---- observation & reward ----------------------------------------------------------------
@@ -253,6 +255,10 @@ class ArticulationEnv:
         return (jnp.asarray(self.tcp_home) + hand[:3],
                 tf.euler_zyx_to_quat(hand[3], hand[4], hand[5]))
 
+    def gripper_opening(self, data: mjx.Data) -> jax.Array:
+        """Finger opening as a fraction of the stroke (1 open, 0 shut); []."""
+        return jnp.mean(data.qpos[self._finger_qadr]) / self._finger_open
+
     def kinematic_params(self, data: mjx.Data) -> KinematicParams:
         """Ground-truth P_k^t from the simulator."""
         return KinematicParams(q=data.qpos[self._part_qadr])
@@ -261,23 +267,37 @@ class ArticulationEnv:
         """G_set in the world frame at the current P_k."""
         return self.blueprint.grasp_set(info.params, info.p_s, self.kinematic_params(data))
 
+    def nearest_grasp(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
+        """The grasp of G_set nearest the TCP by the pose distance Dist: position [3], quat [4]."""
+        tcp_pos, tcp_quat = self.tcp_pose(data)
+        grasps = self.grasp_set(data, info)
+        dist = jax.vmap(lambda p, q: rewards.pose_distance(tcp_pos, tcp_quat, p, q))(
+            grasps.pos, grasps.quat)
+        k = jnp.argmin(dist)
+        return grasps.pos[k], grasps.quat[k]
+
     def handle_position(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
         """World position of the handle frame's origin at the current P_k; [3]."""
         p_s = info.p_s
         return moved_pose(p_s, self.kinematic_params(data), p_s.handle_pos, p_s.handle_quat).pos
 
-    def kcs_target(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
-        """v*_t at the handle (its frame origin at the current P_k), signed toward the goal [3],
-        and whether the TCP is engaged with the part (within `engage_distance` of a grasp of
-        G_set) []: L_kcs supervises the action only there, where pushing or pulling along the
-        joint is what the task needs (on approach, the direction to the handle is)."""
+    def holding(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
+        """Whether the gripper holds the part: TCP within `engage_distance` of a grasp of G_set
+        and the fingers closed below `grasp_opening` of their stroke; []."""
         tcp_pos, _ = self.tcp_pose(data)
         grasps = self.grasp_set(data, info)
         near = jnp.min(jnp.sum((grasps.pos - tcp_pos) ** 2, axis=-1))
-        engaged = near < self.config.engage_distance ** 2
+        return ((near < self.config.engage_distance ** 2)
+                & (self.gripper_opening(data) < self.config.grasp_opening))
+
+    def kcs_target(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
+        """v*_t at the handle (its frame origin at the current P_k), signed toward the goal [3],
+        and whether the gripper holds the part []: L_kcs supervises the action only there,
+        where moving along the joint is what the task needs (on approach and insertion the
+        direction to the grasp is)."""
         v_star = interaction_direction(info.p_s, self.handle_position(data, info),
                                        self.task.goal_sign)
-        return v_star, engaged
+        return v_star, self.holding(data, info)
 
     def reward_terms(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
         """Every raw reward term and the total r_t, from ground-truth P_k^t (bounded terms)."""
@@ -304,21 +324,25 @@ class ArticulationEnv:
         return {k: jnp.zeros((), jnp.float32) for k in names}
 
     def _observe(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
-        """proprio [13]: TCP pos, TCP rotation (first two columns), gripper opening, TCP
-        velocity; privileged [11]: handle frame origin − TCP, P_k fraction, ΔP_k fraction, axis
+        """proprio [14]: TCP pos, TCP rotation (first two columns), gripper opening, TCP
+        velocity, elapsed fraction of the episode (fixed-horizon episodes make time part of the
+        state); privileged [11]: nearest grasp of G_set − TCP, P_k fraction, ΔP_k fraction, axis
         direction, axis origin − TCP; with the camera: depth [H, W], seg [H, W]."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
             rot = tf.quat_to_mat(tcp_quat)
-            opening = jnp.mean(data.qpos[self._finger_qadr]) / self._finger_open
+            opening = self.gripper_opening(data)
             vel = data.qvel[self._hand_vadr[:3]]
-            proprio = jnp.concatenate([tcp_pos, rot[:, :2].T.reshape(-1), opening[None], vel])
+            elapsed = info.step.astype(jnp.float32) / self.config.episode_steps
+            proprio = jnp.concatenate([tcp_pos, rot[:, :2].T.reshape(-1), opening[None], vel,
+                                       elapsed[None]])
             p_s = info.p_s
             span = p_s.joint_range[1] - p_s.joint_range[0]
             q = self.kinematic_params(data).q
             privileged = jnp.concatenate([
-                self.handle_position(data, info) - tcp_pos, ((q - p_s.joint_range[0]) / span)[None],
-                ((q - info.q0) / span)[None], p_s.axis_dir, p_s.axis_origin - tcp_pos])
+                self.nearest_grasp(data, info)[0] - tcp_pos,
+                ((q - p_s.joint_range[0]) / span)[None], ((q - info.q0) / span)[None],
+                p_s.axis_dir, p_s.axis_origin - tcp_pos])
             obs = {"proprio": proprio, "privileged": privileged}
             if self.camera is not None:
                 image = self.camera.render(info.fields.apply(self.mjx_model), data)

@@ -16,9 +16,6 @@ def test_scripted_expert_passes_the_success_threshold(name):
     final, metrics = demos.run_expert(env, keys)
     success = np.asarray(metrics["episode_success"][-1])
     assert success.tolist() == [1.0, 1.0, 1.0, 1.0]
-    # It is the fingers that move the part: the part moves only once they have closed.
-    phase_end = demos.ScriptedExpert(env).approach_steps
-    assert not np.any(np.asarray(metrics["success"][:phase_end]))
     assert np.all(np.asarray(metrics["blowup"]) == 0)
 
 

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sage_jax.algos import grpo, loop, ppo
+from sage_jax.algos import grpo, loop, ppo, sft
 from sage_jax.algos.trainer import TrainConfig, Trainer
 from sage_jax.io import checkpoint
 from sage_jax.nn.distributions import DiagNormal
@@ -91,7 +91,7 @@ def test_group_keys_require_whole_groups():
         grpo.group_keys(jax.random.PRNGKey(0), 6, 4)
 
 
-TINY = dict(num_envs=8, env={"episode_steps": 10})
+TINY = dict(num_envs=8, env={"episode_steps": 10}, warmup="none")
 
 
 def test_grpo_groups_share_their_initial_state():
@@ -108,11 +108,14 @@ def test_grpo_groups_share_their_initial_state():
     assert np.isfinite(float(metrics["loss"]))
 
 
-@pytest.mark.parametrize("algo", ["ppo", "grpo"])
-def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, algo):
+@pytest.mark.parametrize("algo,warmup", [("ppo", "none"), ("grpo", "none"), ("grpo", "sft")])
+def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, algo, warmup):
+    """With the warm-up, iterations 0–1 are SFT and the cut at 3 resumes across the hand-over."""
     cfg = TrainConfig(algo=algo, total_steps=4 * 8 * 10,
                       ppo=ppo.PPOConfig(rollout_steps=10, epochs=1, minibatches=2),
-                      grpo=grpo.GRPOConfig(group_size=4, epochs=1, minibatches=2), **TINY)
+                      grpo=grpo.GRPOConfig(group_size=4, epochs=1, minibatches=2),
+                      sft=sft.SFTConfig(iterations=2, epochs=1, minibatches=2),
+                      **{**TINY, "warmup": warmup})
     whole = loop.run(cfg, tmp_path / "whole", {}, checkpoint_every=2, progress=False)
     assert len(whole) == 4
     assert len(checkpoint.list_checkpoints(tmp_path / "whole" / "checkpoints")) == 2
@@ -120,6 +123,7 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, a
     assert list((tmp_path / "whole" / "tensorboard").glob("events.out.tfevents.*"))
     for key in ("success", "reward/reward", "reward/phi_afford", "approx_kl", "entropy"):
         assert key in whole[-1]
+    assert [r["warmup"] for r in whole] == ([1.0, 1.0, 0.0, 0.0] if warmup == "sft" else [0.0] * 4)
     loop.run(cfg, tmp_path / "cut", {}, checkpoint_every=2, max_iterations=3, progress=False)
     resumed = loop.run(cfg, tmp_path / "cut", {}, resume=True, checkpoint_every=2,
                        progress=False)
@@ -172,7 +176,7 @@ def test_vla_policy_trains_on_camera_observations():
     from sage_jax.policy.state_policy import StatePolicyConfig
     from sage_jax.policy.vla import VLAConfig
 
-    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 5,
+    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 5, warmup="none",
                       env={"episode_steps": 10, "camera": True, "camera_width": 16,
                            "camera_height": 16},
                       policy=StatePolicyConfig(kind="vla"),
@@ -193,6 +197,7 @@ def test_config_yaml_policy_sections_match_their_defaults():
 
     import yaml
 
+    from sage_jax.algos.sft import SFTConfig
     from sage_jax.policy.state_policy import StatePolicyConfig
     from sage_jax.policy.vla import VLAConfig
 
@@ -202,3 +207,40 @@ def test_config_yaml_policy_sections_match_their_defaults():
     policy = dataclasses.asdict(StatePolicyConfig())
     policy["hidden"] = list(policy["hidden"])
     assert cfg["policy"] == policy
+    assert cfg["sft"] == dataclasses.asdict(SFTConfig())
+    top = TrainConfig()
+    assert (cfg["task"], cfg["warmup"], cfg["num_envs"], cfg["total_steps"]) == (
+        top.task, top.warmup, top.num_envs, top.total_steps)
+
+
+def test_align_trains_the_adapter_against_the_frozen_teacher():
+    from sage_jax.algos.trainer import SageConfig
+    from sage_jax.policy.state_policy import StatePolicyConfig
+    from sage_jax.policy.vla import VLAConfig
+
+    cfg = TrainConfig(algo="grpo", num_envs=4, total_steps=4 * 5 * 2, warmup="none",
+                      env={"episode_steps": 5, "camera": True, "camera_width": 16,
+                           "camera_height": 16},
+                      sage=SageConfig(align=True, lambda_align=0.5),
+                      policy=StatePolicyConfig(kind="vla"),
+                      vla=VLAConfig(dim=16, depth=2, heads=2, patch=8, feature_layer=1),
+                      grpo=grpo.GRPOConfig(group_size=2, epochs=1, minibatches=2))
+    trainer = Trainer(cfg)
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    step = jax.jit(trainer.iteration)
+    after, first = step(runner)
+    _, second = step(after)
+    assert 0.0 < float(first["loss_align"]) < 2.0
+    # λ_a(t) = λ_a0 · max(0, 1 − t / T_a), T_a = the 2 RL iterations.
+    assert float(first["lambda_align"]) == pytest.approx(0.5)
+    assert float(second["lambda_align"]) == pytest.approx(0.25)
+    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()),
+                         runner.params["adapter"], after.params["adapter"])
+    assert max(jax.tree.leaves(moved)) > 0
+
+
+def test_align_needs_the_vla_with_the_camera():
+    from sage_jax.algos.trainer import SageConfig
+
+    with pytest.raises(ValueError, match="policy.kind=vla and env.camera=true"):
+        TrainConfig(sage=SageConfig(align=True))

@@ -109,3 +109,27 @@ def test_diag_normal_against_closed_forms():
     assert float(dist.kl(dist)) == pytest.approx(0.0, abs=1e-6)
     other = D.DiagNormal(mean=jnp.zeros(2), log_std=jnp.zeros(2))
     assert float(dist.kl(other)) > 0
+
+
+def test_running_stats_match_numpy_over_batches():
+    from sage_jax.nn import normalize
+
+    x = np.random.default_rng(0).normal(3.0, 2.0, (300, 5)).astype(np.float32)
+    stats = normalize.running_stats_init(5)
+    for chunk in np.split(x, [7, 100, 180]):
+        stats = normalize.running_stats_update(stats, jnp.asarray(chunk))
+    np.testing.assert_allclose(stats["mean"], x.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(stats["var"], x.var(0), rtol=1e-4)
+    assert float(stats["count"]) == 300
+    z = normalize.normalize(stats, jnp.asarray(x))
+    np.testing.assert_allclose(np.asarray(z).mean(0), 0.0, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(z).std(0), 1.0, rtol=1e-3)
+
+
+def test_normalizer_statistics_get_no_gradient():
+    from sage_jax.nn import normalize
+
+    stats = normalize.running_stats_update(normalize.running_stats_init(2),
+                                           jnp.array([[0.0, 1.0], [2.0, 5.0]]))
+    grad = jax.grad(lambda s: jnp.sum(normalize.normalize(s, jnp.ones(2))))(stats)
+    assert all(float(jnp.abs(g).max()) == 0.0 for g in jax.tree.leaves(grad))

@@ -8,8 +8,8 @@ import pytest
 from sage_jax.policy import tokenizer
 from sage_jax.policy.vla import VLA, VLAConfig
 
-SHAPES_VISION = {"proprio": (13,), "privileged": (11,), "depth": (16, 16), "seg": (16, 16)}
-SHAPES_STATE = {"proprio": (13,), "privileged": (11,)}
+SHAPES_VISION = {"proprio": (14,), "privileged": (11,), "depth": (16, 16), "seg": (16, 16)}
+SHAPES_STATE = {"proprio": (14,), "privileged": (11,)}
 
 
 def _obs(shapes, batch, key=0):

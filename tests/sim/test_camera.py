@@ -79,3 +79,19 @@ def test_env_part_point_cloud_lies_on_the_part():
     half = np.asarray(ps.part_extents)
     centre = np.array([-half[0], np.sign(local[:, 1].mean()) * half[1], 0.0])
     assert np.all(np.abs(local - centre) <= half + np.array([0.07, 0.01, 0.01]))
+
+
+def test_patch_point_maps_rebuild_the_render_point_map():
+    """The teacher's input: per-patch points from depth equal the ray-cast point map."""
+    from sage_jax.expert.alignment import patch_point_maps
+    from sage_jax.sim import tasks
+
+    env = tasks.make("drawer", camera=True, camera_width=16, camera_height=16)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    image = env.camera.render(state.info.fields.apply(env.mjx_model), state.data)
+    maps = np.asarray(patch_point_maps(env.camera, image["depth"], 8))  # [4, 64·3]
+    points = np.asarray(image["points"]) - env.camera.origin  # [16, 16, 3]
+    hit = np.asarray(image["depth"]) > 0
+    expected = np.where(hit[..., None], points, 0.0)
+    expected = expected.reshape(2, 8, 2, 8, 3).swapaxes(1, 2).reshape(4, -1)
+    np.testing.assert_allclose(maps, expected, atol=1e-4)

@@ -136,3 +136,38 @@ def test_sparse_reward_is_the_success_indicator(env_fns):
         state = step(state, jnp.zeros((4, 7)).at[:, 0].set(1.0))
     np.testing.assert_array_equal(state.reward, state.metrics["success"])
     assert bool(jnp.all(state.metrics["phi_afford"] > 0))  # the raw terms are still logged
+
+
+def test_gripper_action_is_binary():
+    env = tasks.make("drawer")
+    qpos = jnp.asarray(env._data0.qpos)
+    finger = lambda a: np.asarray(env._control(qpos, jnp.zeros(7).at[6].set(a)))[-2:]
+    np.testing.assert_allclose(finger(0.2), 0.0)
+    np.testing.assert_allclose(finger(1.0), 0.0)
+    np.testing.assert_allclose(finger(-0.2), env._finger_open)
+    np.testing.assert_allclose(finger(0.0), env._finger_open)
+
+
+def test_observation_holds_the_nearest_grasp_and_the_episode_clock(env_fns):
+    env, reset, step = env_fns("door")
+    state = reset(jax.random.split(jax.random.PRNGKey(4), 2))
+    state = step(state, jnp.zeros((2, env.action_size)))
+    for i in range(2):
+        one = jax.tree.map(lambda x, i=i: x[i], state)
+        g_pos, _ = env.nearest_grasp(one.data, one.info)
+        tcp, _ = env.tcp_pose(one.data)
+        np.testing.assert_allclose(one.obs["privileged"][:3], g_pos - tcp, atol=1e-6)
+        assert float(one.obs["proprio"][-1]) == pytest.approx(1 / env.config.episode_steps)
+
+
+def test_holding_needs_the_grasp_and_closed_fingers(env_fns):
+    env, reset, _ = env_fns("drawer")
+    state = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(6), 1)))
+    g_pos, _ = env.nearest_grasp(state.data, state.info)
+    at_grasp = state.data.qpos.at[env._hand_qadr[:3]].set(g_pos - env.tcp_home)
+    closed = at_grasp.at[env._finger_qadr].set(0.2 * env._finger_open)
+    holding = lambda qpos: bool(env.holding(state.data.replace(qpos=qpos), state.info))
+    assert not holding(state.data.qpos)  # start pose: open and away
+    assert not holding(at_grasp)  # at the grasp, fingers open
+    assert holding(closed)
+    assert not holding(state.data.qpos.at[env._finger_qadr].set(0.0))  # closed, away

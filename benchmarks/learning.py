@@ -1,0 +1,116 @@
+"""Learning benchmark: train every (task, algo, reward, seed) combination with train.py's own
+config (Hydra compose of sage_jax/configs, the same overrides), and summarise env steps and
+wall-clock seconds to 80 % / 90 % success, final success and steady training throughput.
+
+    python -m benchmarks.learning --tasks drawer door --algos grpo ppo \
+        --rewards concept sparse --seeds 0 1 2 --out benchmarks/results/learning \
+        --set num_envs=4096 total_steps=8000000 warmup=sft
+
+`concept` is SAGE (concept reward + L_kcs); `sparse` is the baseline (success reward, no
+L_kcs). Success is counted only where the student acts alone (RL rows, or warm-up rows with
+β = 0), never while the expert drives. Writes <out>/<task>-<algo>-<reward>-s<seed>/ (the run
+dir: metrics.jsonl, config.json) and <out>/summary.json; prints one JSON line per run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import time
+
+import jax
+import numpy as np
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from sage_jax.algos import loop
+from sage_jax.io.metrics import training_seconds
+
+CONFIGS = pathlib.Path(__file__).parents[1] / "sage_jax" / "configs"
+REWARDS = {"concept": ["sage.reward=concept", "sage.kcs=true"],
+           "sparse": ["sage.reward=sparse", "sage.kcs=false"]}
+
+
+def resolved_config(overrides: list[str]) -> dict:
+    """The config train.py would run with these overrides, as a plain dict."""
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    resolved.pop("hydra", None)
+    return resolved
+
+
+def student_rows(rows: list[dict]) -> list[dict]:
+    """Rows whose success is the policy's own (not the expert's during the warm-up)."""
+    return [r for r in rows if r.get("sft_beta", 0.0) == 0.0 and r["success"] is not None]
+
+
+def first_reaching(rows: list[dict], key: str, threshold: float) -> float | None:
+    """`key` of the first student row with success >= threshold, or None."""
+    for r in student_rows(rows):
+        if r["success"] >= threshold:
+            return r[key]
+    return None
+
+
+def summarise(rows: list[dict], launch_seconds: float) -> dict:
+    """Steps and wall-clock seconds since launch (construction and compiles included) to 80 %
+    and 90 % success, final success, steady RL steps/s."""
+    for r, seconds in zip(rows, training_seconds(rows), strict=True):
+        r["wall_s"] = launch_seconds + seconds
+    rl = [r for r in rows if r.get("warmup", 0.0) == 0.0]
+    steady = rl[len(rl) // 2:] or rows[len(rows) // 2:]
+    tail = student_rows(rows)[-3:]
+    return {
+        "steps_to_80": first_reaching(rows, "env_steps", 0.8),
+        "steps_to_90": first_reaching(rows, "env_steps", 0.9),
+        "seconds_to_80": first_reaching(rows, "wall_s", 0.8),
+        "seconds_to_90": first_reaching(rows, "wall_s", 0.9),
+        "final_success": float(np.mean([r["success"] for r in tail])) if tail else None,
+        "env_steps": rows[-1]["env_steps"],
+        "wall_s": rows[-1]["wall_s"],
+        "first_iteration_s": rows[0]["wall_s"] - launch_seconds,
+        "steady_steps_per_s": float(np.median([r["steps_per_s"] for r in steady])),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=["drawer"])
+    parser.add_argument("--algos", nargs="+", default=["grpo"])
+    parser.add_argument("--rewards", nargs="+", default=["concept", "sparse"],
+                        choices=sorted(REWARDS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--set", nargs="*", default=[], help="more train.py overrides")
+    parser.add_argument("--out", default="benchmarks/results/learning")
+    args = parser.parse_args()
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary_path = out / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
+    for task in args.tasks:
+        for algo in args.algos:
+            for reward in args.rewards:
+                for seed in args.seeds:
+                    name = f"{task}-{algo}-{reward}-s{seed}"
+                    overrides = [f"task={task}", f"algo={algo}", f"seed={seed}",
+                                 *REWARDS[reward], *args.set]
+                    resolved = resolved_config(overrides)
+                    jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+                    start = time.perf_counter()
+                    cfg = loop.train_config(resolved)
+                    rows = loop.run(cfg, out / name, resolved, progress=False,
+                                    checkpoint_every=None, plot=False)
+                    launch = time.perf_counter() - start - training_seconds(rows)[-1]
+                    row = {"run": name, "task": task, "algo": algo, "reward": reward,
+                           "seed": seed, "overrides": overrides,
+                           "device": jax.devices()[0].device_kind,
+                           **summarise(rows, launch)}
+                    summary = [s for s in summary if s["run"] != name] + [row]
+                    summary_path.write_text(json.dumps(summary, indent=1))
+                    print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()

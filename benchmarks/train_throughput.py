@@ -1,0 +1,60 @@
+"""Training throughput against env-only throughput at the same B, in one run: control-steps/s
+of a full jitted RL iteration (rollout + advantages + minibatch epochs) of train.py's config,
+beside the env alone stepping random actions for as many steps (benchmarks/env_throughput.py).
+
+    python -m benchmarks.train_throughput --batch 4096 16384 32768 --set algo=grpo
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+
+from benchmarks.env_throughput import env_rate
+from benchmarks.learning import resolved_config
+from sage_jax.algos import loop
+from sage_jax.algos.trainer import Trainer
+
+
+def training_rate(trainer: Trainer, repeats: int) -> float:
+    """Control-steps/s of `trainer.iteration` after one warm-up (compile) iteration."""
+    step = jax.jit(trainer.iteration)
+    runner, _ = step(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    jax.block_until_ready(runner)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        runner, metrics = step(runner)
+    jax.block_until_ready(metrics)
+    return trainer.steps_per_iteration * repeats / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--batch", nargs="+", type=int, default=[64])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--set", nargs="*", default=[], help="more train.py overrides")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    rows = []
+    for batch in args.batch:
+        resolved = resolved_config([f"num_envs={batch}", "warmup=none", *args.set])
+        jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+        trainer = Trainer(loop.train_config(resolved))
+        train = training_rate(trainer, args.repeats)
+        env, _, _ = env_rate(trainer.env, batch, trainer.rollout_steps, args.repeats)
+        row = {"batch": batch, "overrides": args.set, "algo": trainer.cfg.algo,
+               "train_steps_per_s": round(train), "env_steps_per_s": round(env),
+               "ratio": round(train / env, 3),
+               "device": jax.devices()[0].device_kind}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

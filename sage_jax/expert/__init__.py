@@ -1,0 +1,1 @@
+"""Concept expert: structural head, concept classifier, adapter, dynamic head, geometry teacher."""

@@ -1,0 +1,54 @@
+"""Representation alignment (paper §3.3): L_align between Adapter(F_VLA) of the image-patch
+tokens and a frozen geometry teacher's features of the same patches.
+
+The teacher is the VGGT stand-in of DESIGN.md: frozen features of each patch's 3-D point map,
+which the ray-cast depth gives exactly. Until the concept expert's trained point encoder takes
+its place, the frozen encoder is a fixed random two-layer network (random features of the
+point map), drawn from `TEACHER_SEED` so every run aligns to the same teacher.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sage_jax.nn import layers
+from sage_jax.sim.camera import Camera
+
+TEACHER_SEED = 1234
+
+
+def patch_point_maps(camera: Camera, depth: jax.Array, patch: int) -> jax.Array:
+    """Each patch's 3-D points relative to the camera (0 where a ray hits nothing), from the
+    depth along the optical axis; [H, W] -> [H/p · W/p, p² · 3]."""
+    dirs = np.asarray(camera.dirs).reshape(camera.height, camera.width, 3)
+    along = dirs @ np.asarray(camera.forward)  # cos between each ray and the optical axis
+    points = (depth / along)[..., None] * dirs
+    h, w = depth.shape
+    grid = points.reshape(h // patch, patch, w // patch, patch, 3).swapaxes(1, 2)
+    return grid.reshape(-1, patch * patch * 3)
+
+
+def teacher_init(in_dim: int, dim: int) -> dict:
+    """The frozen random-feature encoder's parameters (fixed seed)."""
+    return layers.mlp_init(jax.random.PRNGKey(TEACHER_SEED), (in_dim, dim, dim))
+
+
+def teacher_features(params: dict, point_maps: jax.Array) -> jax.Array:
+    """Frozen teacher features of patch point maps; [..., in] -> [..., dim]."""
+    return jax.lax.stop_gradient(layers.mlp(params, point_maps, jnp.tanh))
+
+
+def adapter_init(key: jax.Array, in_dim: int, out_dim: int) -> dict:
+    """Adapter: batch norm, then a 2-layer MLP (paper appendix)."""
+    norm, _ = layers.batch_norm_init(in_dim)
+    return {"norm": norm, "mlp": layers.mlp_init(key, (in_dim, in_dim, out_dim))}
+
+
+def adapter(params: dict, features: jax.Array) -> jax.Array:
+    """Adapter(F_VLA) with the batch's own statistics (it is applied to training batches only);
+    [N, D] -> [N, out]."""
+    stats = {"mean": jnp.zeros(features.shape[-1]), "var": jnp.ones(features.shape[-1])}
+    normed, _ = layers.batch_norm(params["norm"], stats, features, train=True)
+    return layers.mlp(params["mlp"], normed, jax.nn.gelu)
