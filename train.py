@@ -29,10 +29,13 @@ def main(cfg: DictConfig) -> None:
         raise SystemExit(f"config error: {e}") from None
     run_dir = (pathlib.Path(cfg.resume) if cfg.resume else
                pathlib.Path(cfg.run_dir) if cfg.run_dir else loop.default_run_dir(train_cfg))
-    rows = loop.run(train_cfg, run_dir, resolved, resume=bool(cfg.resume),
-                    checkpoint_every=int(resolved["checkpoint_every"]),
-                    keep_checkpoints=int(resolved["keep_checkpoints"]),
-                    max_iterations=cfg.max_iterations, devices=cfg.devices)
+    try:
+        rows = loop.run(train_cfg, run_dir, resolved, resume=bool(cfg.resume),
+                        checkpoint_every=int(resolved["checkpoint_every"]),
+                        keep_checkpoints=int(resolved["keep_checkpoints"]),
+                        max_iterations=cfg.max_iterations, devices=cfg.devices)
+    except loop.ConfigError as e:
+        raise SystemExit(f"config error: {e}") from None
     last = rows[-1] if rows else {}
     print(f"run: {run_dir} | iterations {len(rows)} | success {last.get('success')} | "
           f"reward {last.get('reward/reward')}")

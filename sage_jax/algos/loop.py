@@ -97,8 +97,11 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
     every `checkpoint_every` iterations, at the warm-up's end and at the end (None: never);
     `max_iterations` stops early; `plot` draws the learning-curve PNG at the end (matplotlib);
     `devices` ("auto": all, or N) are the data-parallel mesh. Only process 0 writes files."""
-    mesh = distributed.make_mesh(devices)
-    trainer = Trainer(cfg, mesh)
+    try:
+        mesh = distributed.make_mesh(devices)
+        trainer = Trainer(cfg, mesh)
+    except ValueError as e:  # devices, or a batch that does not split over them
+        raise ConfigError(str(e)) from e
     main = distributed.is_main_process()
     log = MetricsLog(run_dir / "metrics.jsonl") if main else None
     board = ScalarWriter(run_dir / "tensorboard") if main else None

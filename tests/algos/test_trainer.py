@@ -150,6 +150,13 @@ def test_cli_rejects_an_unknown_key():
     assert "num_envz" in out.stderr
 
 
+def test_more_devices_than_available_is_a_config_error(tmp_path):
+    with pytest.raises(loop.ConfigError, match=r"devices=\d+, but 1 device\(s\) are available"):
+        loop.run(TrainConfig(), tmp_path / "run", {}, devices=jax.device_count() + 1)
+    with pytest.raises(loop.ConfigError, match="'auto' or a positive integer"):
+        loop.run(TrainConfig(), tmp_path / "run", {}, devices="many")
+
+
 def test_default_run_dirs_are_unique_within_a_second(tmp_path):
     cfg = TrainConfig()
     first = loop.default_run_dir(cfg, str(tmp_path))
