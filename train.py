@@ -8,6 +8,7 @@ import jax
 from omegaconf import DictConfig, OmegaConf
 
 from sage_jax.algos import distributed, loop
+from sage_jax.io.checkpoint import CheckpointError
 
 
 @hydra.main(config_path="sage_jax/configs", config_name="config", version_base="1.3")
@@ -27,6 +28,8 @@ def main(cfg: DictConfig) -> None:
         train_cfg = loop.train_config(resolved)
     except loop.ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
+    except CheckpointError as e:
+        raise SystemExit(f"resume={cfg.resume}: {e}") from None
     run_dir = (pathlib.Path(cfg.resume) if cfg.resume else
                pathlib.Path(cfg.run_dir) if cfg.run_dir else loop.default_run_dir(train_cfg))
     try:
@@ -36,6 +39,8 @@ def main(cfg: DictConfig) -> None:
                         max_iterations=cfg.max_iterations, devices=cfg.devices)
     except loop.ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
+    except CheckpointError as e:
+        raise SystemExit(f"resume={cfg.resume}: {e}") from None
     last = rows[-1] if rows else {}
     print(f"run: {run_dir} | iterations {len(rows)} | success {last.get('success')} | "
           f"reward {last.get('reward/reward')}")

@@ -25,7 +25,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from sage_jax.algos import loop
-from sage_jax.io.metrics import training_seconds
+from sage_jax.io.metrics import acted_alone, training_seconds
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "sage_jax" / "configs"
 REWARDS = {"concept": ["sage.reward=concept", "sage.kcs=true"],
@@ -43,7 +43,7 @@ def resolved_config(overrides: list[str]) -> dict:
 
 def student_rows(rows: list[dict]) -> list[dict]:
     """Rows whose success is the policy's own (not the expert's during the warm-up)."""
-    return [r for r in rows if r.get("sft_beta", 0.0) == 0.0 and r["success"] is not None]
+    return [r for r in rows if acted_alone(r)]
 
 
 def first_reaching(rows: list[dict], key: str, threshold: float) -> float | None:

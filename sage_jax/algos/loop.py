@@ -114,10 +114,7 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
     start = 0
     ckpt_dir = run_dir / "checkpoints"
     if resume:
-        found = checkpoint.list_checkpoints(ckpt_dir)
-        if not found:
-            raise checkpoint.CheckpointError(f"nothing to resume: no checkpoint in {ckpt_dir}")
-        start, runner = checkpoint.load(found[-1], runner)
+        start, runner = checkpoint.load(checkpoint.latest(ckpt_dir), runner)
         runner = jax.device_put(runner, shardings)
         if main:
             log.truncate(start)
@@ -175,10 +172,7 @@ def load_trained(run_dir: str | os.PathLike | None = None,
         raise ConfigError(f"{run_dir}: not a run directory (no config.json)")
     trainer = Trainer(train_config(json.loads(config_file.read_text())))
     if checkpoint_path is None:
-        found = checkpoint.list_checkpoints(run_dir / "checkpoints")
-        if not found:
-            raise checkpoint.CheckpointError(f"{run_dir}: no checkpoint in checkpoints/")
-        checkpoint_path = found[-1]
+        checkpoint_path = checkpoint.latest(run_dir / "checkpoints")
     if not pathlib.Path(checkpoint_path).is_file():
         raise checkpoint.CheckpointError(f"checkpoint {checkpoint_path} does not exist")
     template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))

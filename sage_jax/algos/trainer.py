@@ -131,7 +131,7 @@ class Trainer:
         """VLA parameters, the state statistics and (with sage.align) the Adapter."""
         k_vla, k_adapter = jax.random.split(key)
         params = state_policy.with_obs_norm(self.vla.init(k_vla), self.obs_dim, self.cfg.policy)
-        if self.cfg.sage.align:
+        if self.align:
             params["adapter"] = alignment.adapter_init(k_adapter, self.cfg.vla.dim,
                                                        self.cfg.vla.dim)
         return params

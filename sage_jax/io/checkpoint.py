@@ -40,6 +40,14 @@ def list_checkpoints(directory: str | os.PathLike) -> list[pathlib.Path]:
     return sorted(p for p in directory.iterdir() if _NAME.match(p.name))
 
 
+def latest(directory: str | os.PathLike) -> pathlib.Path:
+    """The newest checkpoint in `directory`; CheckpointError when there is none."""
+    found = list_checkpoints(directory)
+    if not found:
+        raise CheckpointError(f"no checkpoint in {directory}")
+    return found[-1]
+
+
 def load(path: str | os.PathLike, template) -> tuple[int, object]:
     """(step, tree) from a checkpoint, shaped like `template` (a tree of the same structure)."""
     path = pathlib.Path(path)

@@ -45,3 +45,9 @@ def training_seconds(rows: list[dict]) -> list[float]:
         prev = r["env_steps"]
         out.append(total)
     return out
+
+
+def acted_alone(row: dict) -> bool:
+    """Whether a row's success is the policy's own: it has one, and the expert did not drive
+    (RL rows, or warm-up rows with β = 0)."""
+    return row.get("success") is not None and row.get("sft_beta", 0.0) == 0.0

@@ -17,7 +17,7 @@ from collections import defaultdict
 import matplotlib
 import numpy as np
 
-from sage_jax.io.metrics import MetricsLog, training_seconds
+from sage_jax.io.metrics import MetricsLog, acted_alone, training_seconds
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -62,8 +62,7 @@ def _student_curve(rows: list[dict], x_key: str) -> tuple[np.ndarray, np.ndarray
     """(x, success) over the rows where the policy acted alone (not the expert's warm-up)."""
     seconds = training_seconds(rows)
     pts = [(r["env_steps"] if x_key == "env_steps" else t, r["success"])
-           for r, t in zip(rows, seconds, strict=True)
-           if r.get("success") is not None and r.get("sft_beta", 0.0) == 0.0]
+           for r, t in zip(rows, seconds, strict=True) if acted_alone(r)]
     return np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
 
 
