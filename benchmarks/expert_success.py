@@ -1,6 +1,8 @@
-"""Scripted-expert success rate per task on B random instances (one episode each).
+"""Scripted-expert success rate per task on B random instances (one episode each); for an
+object with several parts also per target part. `--urdf` adds imported folders.
 
     python benchmarks/expert_success.py --batch 256 --tasks drawer drawer_close door
+    python benchmarks/expert_success.py --batch 256 --tasks --urdf /tmp/partnet/drawer
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ import json
 import time
 
 import jax
+import numpy as np
 
 from sage_jax.algos import demos
 from sage_jax.sim import tasks
@@ -19,19 +22,26 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--tasks", nargs="+", default=tasks.names())
+    parser.add_argument("--tasks", nargs="*", default=tasks.names())
+    parser.add_argument("--urdf", nargs="*", default=[], help="PartNet-Mobility style folders")
     parser.add_argument("--json", default=None, help="write the rows to this file")
     args = parser.parse_args()
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
     rows = []
-    for name in args.tasks:
-        env = tasks.make(name)
+    envs = [(n, tasks.make(n)) for n in args.tasks] + [(f, tasks.make_urdf(f)) for f in args.urdf]
+    for name, env in envs:
         keys = jax.random.split(jax.random.PRNGKey(args.seed), args.batch)
         start = time.perf_counter()
-        rate = float(demos.expert_success_rate(env, keys))
-        row = {"task": name, "batch": args.batch, "seed": args.seed, "success": rate,
+        _, metrics = demos.run_expert(env, keys)
+        solved = np.asarray(metrics["episode_success"][-1])
+        row = {"task": name, "batch": args.batch, "seed": args.seed,
+               "success": float(solved.mean()),
                "seconds": round(time.perf_counter() - start, 1),
                "device": jax.devices()[0].device_kind}
+        if len(env.task.instructions) > 1:
+            target = np.asarray(jax.jit(jax.vmap(env.reset))(keys).info.target)
+            row["by_instruction"] = {text: float(solved[target == i].mean())
+                                     for i, text in enumerate(env.task.instructions)}
         rows.append(row)
         print(json.dumps(row), flush=True)
     if args.json:

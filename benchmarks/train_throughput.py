@@ -1,8 +1,11 @@
 """Training throughput against env-only throughput at the same B, in one run: control-steps/s
 of a full jitted RL iteration (rollout + advantages + minibatch epochs) of train.py's config,
 beside the env alone stepping random actions for as many steps (benchmarks/env_throughput.py).
+`--devices N` runs the iteration as train.py does, on a data-parallel mesh of N devices (the
+batch is the total over them); without it, plain jit on the default device.
 
     python -m benchmarks.train_throughput --batch 4096 16384 32768 --set algo=grpo
+    python -m benchmarks.train_throughput --batch 16384 --devices 1
 """
 
 from __future__ import annotations
@@ -15,14 +18,20 @@ import jax
 
 from benchmarks.env_throughput import env_rate
 from benchmarks.learning import resolved_config
-from sage_jax.algos import loop
+from sage_jax.algos import distributed, loop
 from sage_jax.algos.trainer import Trainer
 
 
-def training_rate(trainer: Trainer, repeats: int) -> float:
-    """Control-steps/s of `trainer.iteration` after one warm-up (compile) iteration."""
-    step = jax.jit(trainer.iteration)
-    runner, _ = step(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+def training_rate(trainer: Trainer, repeats: int, mesh=None) -> float:
+    """Control-steps/s of `trainer.iteration` after one warm-up (compile) iteration; on `mesh`
+    with train.py's shardings when given."""
+    key = jax.random.PRNGKey(0)
+    if mesh is None:
+        step, init = jax.jit(trainer.iteration), jax.jit(trainer.init)
+    else:
+        steps = loop.ShardedSteps.build(trainer, mesh, key)
+        step, init = steps.iteration, steps.init
+    runner, _ = step(init(key))
     jax.block_until_ready(runner)
     start = time.perf_counter()
     for _ in range(repeats):
@@ -36,16 +45,19 @@ def main() -> None:
     parser.add_argument("--batch", nargs="+", type=int, default=[64])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--set", nargs="*", default=[], help="more train.py overrides")
+    parser.add_argument("--devices", type=int, default=None, help="mesh size (as train.py)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     rows = []
     for batch in args.batch:
         resolved = resolved_config([f"num_envs={batch}", "warmup=none", *args.set])
         jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
-        trainer = Trainer(loop.train_config(resolved))
-        train = training_rate(trainer, args.repeats)
+        mesh = None if args.devices is None else distributed.make_mesh(args.devices)
+        trainer = Trainer(loop.train_config(resolved), mesh)
+        train = training_rate(trainer, args.repeats, mesh)
         env, _, _ = env_rate(trainer.env, batch, trainer.rollout_steps, args.repeats)
-        row = {"batch": batch, "overrides": args.set, "algo": trainer.cfg.algo,
+        row = {"batch": batch, "devices": args.devices, "overrides": args.set,
+               "algo": trainer.cfg.algo,
                "train_steps_per_s": round(train), "env_steps_per_s": round(env),
                "ratio": round(train / env, 3),
                "device": jax.devices()[0].device_kind}

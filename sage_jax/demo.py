@@ -37,7 +37,7 @@ def run(task_names: list[str], num_envs: int, seed: int) -> list[dict]:
             row = {"task": name, "policy": policy, **summarise(metrics),
                    "steps_per_s": num_envs * env.config.episode_steps / elapsed}
             rows.append(row)
-            print(f"{name:>13} | {policy:<15} | '{env.task.instruction}' | success "
+            print(f"{name:>13} | {policy:<15} | '{env.task.instructions[0]}' | success "
                   f"{row['success']:6.1%} | return {row['return']:7.2f} | blow-ups "
                   f"{row['blowups']} | {row['steps_per_s']:8.0f} control-steps/s", flush=True)
     return rows

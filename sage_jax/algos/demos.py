@@ -25,7 +25,9 @@ class ScriptedExpert:
     The approach target stands off the grasp by `pregrasp_distance` along its approach axis,
     shrinking to 0 as the lateral error falls below `funnel_radius` and the orientation error
     below `funnel_angle`; the fingers close within `close_radius` of the grasp, and the pull
-    starts once the env says the gripper holds the part (`env.holding`)."""
+    starts once the env says the gripper holds the part (`env.holding`). Round a hinge the pull
+    is slowed so that the grasp turns by at most `turn_fraction` of the action's rotation step
+    per control step (the wrist keeps up with a short lever)."""
 
     env: ArticulationEnv
     pregrasp_distance: float = 0.07
@@ -34,6 +36,7 @@ class ScriptedExpert:
     close_radius: float = 0.012
     pull_speed: float = 0.02
     hold_gain: float = 0.5
+    turn_fraction: float = 0.5
 
     def act(self, state: State) -> jax.Array:
         """The 7-D action for one env state; [7]."""
@@ -50,15 +53,25 @@ class ScriptedExpert:
         at_grasp = jnp.linalg.norm(offset) < self.close_radius
         holding = at_grasp & env.holding(data, info)
         v_star = interaction_direction(info.p_s, g_pos, env.task.goal_sign)
-        target = jnp.where(holding,
-                           tcp_pos + self.pull_speed * v_star + self.hold_gain * (g_pos - tcp_pos),
-                           g_pos - standoff * approach)
         cfg = env.config
+        speed = jnp.where(info.p_s.revolute,
+                          jnp.minimum(self.pull_speed, self.turn_fraction * cfg.max_delta_rot
+                                      * _distance_to_axis(info.p_s, g_pos)),
+                          self.pull_speed)
+        target = jnp.where(holding,
+                           tcp_pos + speed * v_star + self.hold_gain * (g_pos - tcp_pos),
+                           g_pos - standoff * approach)
         return jnp.concatenate([
             jnp.clip((target - tcp_pos) / cfg.max_delta_pos, -1.0, 1.0),
             jnp.clip(rot / cfg.max_delta_rot, -1.0, 1.0),
             jnp.where(at_grasp, 1.0, -1.0)[None],
         ])
+
+
+def _distance_to_axis(p_s, point: jax.Array) -> jax.Array:
+    """Distance of `point` [3] from the joint axis line; []."""
+    r = point - p_s.axis_origin
+    return jnp.linalg.norm(r - jnp.dot(r, p_s.axis_dir) * p_s.axis_dir)
 
 
 BatchPolicy = Callable[[State, jax.Array], jax.Array]

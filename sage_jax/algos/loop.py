@@ -10,7 +10,7 @@ import os
 import pathlib
 import time
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import jax
 import numpy as np
@@ -88,6 +88,29 @@ def default_run_dir(cfg: TrainConfig, root: str = "runs") -> pathlib.Path:
     return path
 
 
+@dataclasses.dataclass(frozen=True)
+class ShardedSteps:
+    """The trainer's jitted functions with the runner laid out on the mesh (env state split
+    along `data`, the rest replicated): init(key), iteration / sft_iteration(runner) ->
+    (runner, metrics), start_rl(runner)."""
+
+    shardings: object
+    init: Callable
+    iteration: Callable
+    sft_iteration: Callable
+    start_rl: Callable
+
+    @staticmethod
+    def build(trainer: Trainer, mesh, key: jax.Array) -> ShardedSteps:
+        shardings = distributed.runner_shardings(jax.eval_shape(trainer.init, key), mesh)
+        jit = lambda f: jax.jit(f, out_shardings=(shardings, distributed.replicated(mesh)))
+        return ShardedSteps(shardings=shardings,
+                            init=jax.jit(trainer.init, out_shardings=shardings),
+                            iteration=jit(trainer.iteration),
+                            sft_iteration=jit(trainer.sft_iteration),
+                            start_rl=jax.jit(trainer.start_rl, out_shardings=shardings))
+
+
 def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = False,
         checkpoint_every: int | None = 10, keep_checkpoints: int = 3,
         max_iterations: int | None = None, progress: bool = True,
@@ -106,11 +129,10 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
     log = MetricsLog(run_dir / "metrics.jsonl") if main else None
     board = ScalarWriter(run_dir / "tensorboard") if main else None
     key = jax.random.PRNGKey(cfg.seed)
-    shardings = distributed.runner_shardings(jax.eval_shape(trainer.init, key), mesh)
-    jit = lambda f: jax.jit(f, out_shardings=(shardings, distributed.replicated(mesh)))
-    iteration_fn, sft_fn = jit(trainer.iteration), jit(trainer.sft_iteration)
-    start_rl = jax.jit(trainer.start_rl, out_shardings=shardings)
-    runner = jax.jit(trainer.init, out_shardings=shardings)(key)
+    steps = ShardedSteps.build(trainer, mesh, key)
+    shardings, iteration_fn, sft_fn = steps.shardings, steps.iteration, steps.sft_iteration
+    start_rl = steps.start_rl
+    runner = steps.init(key)
     start = 0
     ckpt_dir = run_dir / "checkpoints"
     if resume:

@@ -116,7 +116,7 @@ class Trainer:
         sizes = self.env.observation_size
         self.obs_dim = obs_dim = sum(sizes[k][0] for k in state_policy.STATE_KEYS)
         if cfg.policy.kind == "vla":
-            self.vla = VLA(cfg.vla, self.env.task.instruction, sizes, self.env.action_size)
+            self.vla = VLA(cfg.vla, self.env.task.instructions, sizes, self.env.action_size)
             self._init_params = self._vla_init
             self.apply = self._vla_apply
         else:

@@ -2,9 +2,10 @@
 asset frame, and affordance annotations (grasp poses in the asset frame).
 
 Frames. Handles: origin on the mounting surface, +x the outward surface normal, the grasp bar
-along +y. Grasp poses give the gripper's TCP frame: +x the approach direction, +z the axis the
-fingers close along. Only box, capsule and sphere geoms are used (MJX collides and ray-casts
-them; it does neither for cylinders).
+along +y (a lever: origin at its pivot, the arm along +x). Grasp poses give the gripper's TCP
+frame: +x the approach direction, +z the axis the fingers close along; every asset names the
+approach direction of its grasps in its own frame (`approach`). Only box, capsule and sphere
+geoms are used (MJX collides and ray-casts them; it does neither for cylinders).
 """
 
 from __future__ import annotations
@@ -24,8 +25,17 @@ Range = tuple[float, float]
 IDENTITY_QUAT = (1.0, 0.0, 0.0, 0.0)
 # Capsules are along their local z; this turns local z onto +y (rotation of -90° about x).
 _Z_TO_Y = (math.cos(-math.pi / 4), math.sin(-math.pi / 4), 0.0, 0.0)
+# ... and this one local z onto +x (rotation of +90° about y).
+_Z_TO_X = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)
 # The grasp of a bar along +y from the outward side: approach -x, fingers closing along ±z.
 _GRASP_QUATS = ((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 1.0, 0.0))  # Rz(π), Ry(π)
+_H = math.sqrt(0.5)
+# A bar along +y approached side-on along -z, fingers closing along ±x: Ry(π/2) and the
+# half-turn about (1, 0, -1)/√2.
+_SIDE_GRASP_QUATS = ((_H, 0.0, _H, 0.0), (0.0, _H, 0.0, -_H))
+# An arm along +x approached end-on along -x, fingers closing along ±y: half-turns about
+# (0, 1, 1)/√2 and (0, 1, -1)/√2.
+_END_GRASP_QUATS = ((0.0, 0.0, _H, _H), (0.0, 0.0, _H, -_H))
 
 
 class GeomPose(PyTreeNode):
@@ -71,6 +81,7 @@ class Asset:
     name: str
     param_ranges: dict[str, Range]
     geom_types: dict[str, str]  # geom suffix -> MuJoCo geom type (box, capsule, sphere)
+    approach: tuple[float, float, float] = (-1.0, 0.0, 0.0)  # grasp approach, asset frame
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,14 +153,122 @@ class LHandle(Asset):
         return _bar_grasps(p["standoff"], ys)
 
 
+def _grasps(pos: jax.Array, quats) -> Grasps:
+    """Every position [n, 3] with each of the orientations in `quats`; K = n·len(quats)."""
+    quats = jnp.asarray(quats, jnp.float32)
+    return Grasps(pos=jnp.tile(pos, (quats.shape[0], 1)),
+                  quat=jnp.repeat(quats, pos.shape[0], axis=0))
+
+
 def _bar_grasps(standoff: jax.Array, ys: jax.Array) -> Grasps:
     """Grasps centred on a bar along +y at x = standoff, at the given y; K = 2·len(ys)."""
     pos = jnp.stack([jnp.full_like(ys, standoff), ys, jnp.zeros_like(ys)], axis=-1)
-    quats = jnp.asarray(_GRASP_QUATS, jnp.float32)
-    return Grasps(
-        pos=jnp.concatenate([pos, pos]),
-        quat=jnp.repeat(quats, ys.shape[0], axis=0),
-    )
+    return _grasps(pos, _GRASP_QUATS)
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopKnob(Asset):
+    """A lid knob: a short bar (capsule along +y) on two posts, grasped side-on: the gripper
+    comes in level with the lid (along -z of the knob frame) and pinches the bar between one
+    finger above it and one below."""
+
+    name: str = "loop_knob"
+    param_ranges: dict[str, Range] = dataclasses.field(default_factory=lambda: {
+        "length": (0.06, 0.10), "radius": (0.007, 0.010), "standoff": (0.032, 0.042)})
+    geom_types: dict[str, str] = dataclasses.field(default_factory=lambda: {
+        "bar": "capsule", "post_a": "box", "post_b": "box"})
+    approach: tuple[float, float, float] = (0.0, 0.0, -1.0)
+
+    @staticmethod
+    def geoms(p: Params) -> dict[str, GeomPose]:
+        """Bar and posts in the knob frame (as a bar handle's)."""
+        return BarHandle.geoms(p)
+
+    @staticmethod
+    def grasps(p: Params) -> Grasps:
+        """Side-on grasps at three points along the bar, fingers either way up: K = 6."""
+        ys = jnp.array([-0.3, 0.0, 0.3]) * (0.5 * p["length"] - p["radius"])
+        pos = jnp.stack([jnp.full_like(ys, p["standoff"]), ys, jnp.zeros_like(ys)], axis=-1)
+        return _grasps(pos, _SIDE_GRASP_QUATS)
+
+
+@dataclasses.dataclass(frozen=True)
+class Lever(Asset):
+    """A lever arm (capsule along +x from the pivot), grasped end-on near its tip with the
+    fingers either side of it, so that a push along the swing direction is a finger's push."""
+
+    name: str = "lever"
+    param_ranges: dict[str, Range] = dataclasses.field(default_factory=lambda: {
+        "length": (0.09, 0.13), "radius": (0.008, 0.011)})
+    geom_types: dict[str, str] = dataclasses.field(default_factory=lambda: {"arm": "capsule"})
+
+    @staticmethod
+    def geoms(p: Params) -> dict[str, GeomPose]:
+        """The arm in the lever frame."""
+        half = 0.5 * p["length"]
+        return {"arm": geom_pose(jnp.stack([half, 0.0 * half, 0.0 * half]),
+                                 jnp.stack([p["radius"], half]), _Z_TO_X)}
+
+    @staticmethod
+    def grasps(p: Params) -> Grasps:
+        """End-on grasps 1.5, 2.5 and 3.5 cm in from the tip, fingers either way: K = 6."""
+        xs = p["length"] - jnp.array([0.015, 0.025, 0.035])
+        pos = jnp.stack([xs, jnp.zeros_like(xs), jnp.zeros_like(xs)], axis=-1)
+        return _grasps(pos, _END_GRASP_QUATS)
+
+
+@dataclasses.dataclass(frozen=True)
+class EdgeGrip(Asset):
+    """The free edge of a panel (a laptop lid), pinched across its thickness: no geoms of its
+    own. `inset` is how far in from the edge the fingers close; `span` (set by the blueprint)
+    the half length of the edge."""
+
+    name: str = "edge_grip"
+    param_ranges: dict[str, Range] = dataclasses.field(default_factory=lambda: {
+        "inset": (0.012, 0.016)})
+    geom_types: dict[str, str] = dataclasses.field(default_factory=dict)
+
+    @staticmethod
+    def geoms(p: Params) -> dict[str, GeomPose]:
+        """None: the panel itself is grasped."""
+        return {}
+
+    @staticmethod
+    def grasps(p: Params) -> Grasps:
+        """Grasps at three points along the edge, fingers either way up: K = 6."""
+        ys = jnp.array([-0.4, 0.0, 0.4]) * p["span"]
+        return _bar_grasps(-p["inset"], ys)
+
+
+@dataclasses.dataclass(frozen=True)
+class ArcHandle(Asset):
+    """A bucket's swing handle: two arms out from the pivots at y = ±span, joined by a bar
+    (capsule along +y) at x = arm. `arm` and `span` are set by the blueprint from the bucket's
+    size and the free `reach` (how far the bar lies beyond the bucket's wall when folded)."""
+
+    name: str = "arc_handle"
+    param_ranges: dict[str, Range] = dataclasses.field(default_factory=lambda: {
+        "radius": (0.007, 0.010), "reach": (0.04, 0.06)})
+    geom_types: dict[str, str] = dataclasses.field(default_factory=lambda: {
+        "bar": "capsule", "arm_a": "box", "arm_b": "box"})
+
+    @staticmethod
+    def geoms(p: Params) -> dict[str, GeomPose]:
+        """Bar and arms in the handle frame (origin on the pivot axis)."""
+        arm, span, r = p["arm"], p["span"], p["radius"]
+        beam = jnp.stack([0.5 * arm, 0.5 * r, 0.5 * r])
+        return {
+            "bar": geom_pose(jnp.stack([arm, 0.0 * arm, 0.0 * arm]), jnp.stack([r, span]),
+                             _Z_TO_Y),
+            "arm_a": geom_pose(jnp.stack([0.5 * arm, -span, 0.0 * arm]), beam),
+            "arm_b": geom_pose(jnp.stack([0.5 * arm, span, 0.0 * arm]), beam),
+        }
+
+    @staticmethod
+    def grasps(p: Params) -> Grasps:
+        """Grasps at three points along the bar, fingers either way up: K = 6."""
+        ys = jnp.array([-0.3, 0.0, 0.3]) * p["span"]
+        return _bar_grasps(p["arm"], ys)
 
 
 class JointFrame(PyTreeNode):
@@ -168,14 +287,14 @@ class JointAsset(Asset):
     geom_types: dict[str, str] = dataclasses.field(default_factory=dict)
     mj_type: str = "slide"
 
-    @staticmethod
-    def joint(anchor: jax.Array, axis: jax.Array, p: Params) -> JointFrame:
-        """The joint frame in its body frame."""
-        return JointFrame(pos=anchor, axis=axis, range=jnp.stack([0.0 * p["range"],
-                                                                  p["range"]]))
 
-
-# The prismatic joint asset (drawer slides) and the revolute one (door hinges).
+# The prismatic joint assets (drawer slides, a lid lifted off) and the revolute ones (door,
+# lid and handle hinges, a lever pivot).
 SLIDE_TRACK = JointAsset(name="slide_track", param_ranges={"range": (0.20, 0.30)},
                          mj_type="slide")
+LIFT = JointAsset(name="lift", param_ranges={"range": (0.10, 0.16)}, mj_type="slide")
 HINGE = JointAsset(name="hinge", param_ranges={"range": (1.4, 1.9)}, mj_type="hinge")
+LID_HINGE = JointAsset(name="lid_hinge", param_ranges={"range": (1.6, 2.0)}, mj_type="hinge")
+HANDLE_HINGE = JointAsset(name="handle_hinge", param_ranges={"range": (1.35, 1.6)},
+                          mj_type="hinge")
+PIVOT = JointAsset(name="pivot", param_ranges={"range": (0.8, 1.2)}, mj_type="hinge")

@@ -1,9 +1,12 @@
 """Structural blueprints (assets -> articulated object, P_s, P_k) and manipulation blueprints
 (grasp set G_set, interaction direction v*) for each concept.
 
-Object frame: origin at the bottom of the carcass's front face, +x into the carcass (the front
-faces -x), z up. The object stands in the world at `pose.{x, y, z}` turned by `pose.yaw` about z.
-Every function here is for one instance; batching is added by the caller with vmap.
+Object frame: z up, the front (the side the robot works from) faces -x; each blueprint's
+docstring says where its origin is. The object stands in the world at `pose.{x, y, z}` turned by
+`pose.yaw` about z. An object has one or more movable parts (`Blueprint.parts`), each a body on
+one joint carrying one grasped asset (`Blueprint.handle`); `Blueprint.target` says which part the
+task acts on, and P_s, P_k and G_set are that part's. Every function here is for one instance;
+batching is added by the caller with vmap.
 """
 
 from __future__ import annotations
@@ -18,16 +21,19 @@ import jax.numpy as jnp
 from sage_jax.concepts import assets
 from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import GeomPose, Grasps, JointFrame, geom_pose, move_geom
-from sage_jax.types import PyTreeNode, static_field
+from sage_jax.types import PyTreeNode
 
 Params = dict[str, dict[str, jax.Array]]
 RangeTree = Mapping[str, Mapping[str, tuple[float, float]]]
 
 PRISMATIC, REVOLUTE = "prismatic", "revolute"
+_IDENTITY = assets.IDENTITY_QUAT
 # A handle frame on a front surface facing -x: outward normal -x, bar horizontal (+y_h = -y).
 _FRONT_HORIZONTAL = (0.0, 0.0, 0.0, 1.0)  # Rz(π)
 # Outward normal -x, bar hanging down (+y_h = -z): columns (-1,0,0), (0,0,-1), (0,-1,0).
 _FRONT_VERTICAL = (0.0, 0.0, -math.sqrt(0.5), math.sqrt(0.5))
+# On a top surface: outward normal +z, bar along +y (+z_h = -x, toward the robot's side).
+_TOP = (math.sqrt(0.5), 0.0, -math.sqrt(0.5), 0.0)  # Ry(-π/2)
 
 
 class BodyPose(PyTreeNode):
@@ -45,20 +51,33 @@ class Layout(PyTreeNode):
     joints: dict[str, JointFrame]
 
 
+class PartSpec(PyTreeNode):
+    """One movable part in the object frame: its body pose, its joint (part frame), the half
+    extents of its main panel [3], its geoms (part frame, full element names, handle excluded)
+    and its handle frame (part frame)."""
+
+    body: BodyPose
+    joint: JointFrame
+    extents: jax.Array
+    geoms: dict[str, GeomPose]
+    mount: BodyPose
+
+
 class StructuralParams(PyTreeNode):
-    """P_s in the world frame: joint axis (origin [3], unit direction [3]), joint range [2],
-    the moving part's pose at P_k = 0 (pos [3], quat [4]) and half extents [3], and the
-    handle's pose at P_k = 0 (pos [3], quat [4])."""
+    """P_s of the target part in the world frame: joint axis (origin [3], unit direction [3]),
+    joint range [2], whether the joint is revolute [] bool (else prismatic), the part's pose at
+    P_k = 0 (pos [3], quat [4]) and panel half extents [3], and the handle's pose at P_k = 0
+    (pos [3], quat [4])."""
 
     axis_origin: jax.Array
     axis_dir: jax.Array
     joint_range: jax.Array
+    revolute: jax.Array
     part_pos: jax.Array
     part_quat: jax.Array
     part_extents: jax.Array
     handle_pos: jax.Array
     handle_quat: jax.Array
-    joint_type: str = static_field(default=PRISMATIC)
 
 
 class KinematicParams(PyTreeNode):
@@ -71,21 +90,99 @@ class ParameterError(ValueError):
     """A free parameter outside what its concept allows, or an unknown one."""
 
 
+def _box(center, half) -> GeomPose:
+    return geom_pose(jnp.stack(center), jnp.stack(half))
+
+
 def _carcass(width, height, depth, wall) -> dict[str, GeomPose]:
-    """The five walls of an open-front box (object frame)."""
+    """The five walls of an open-front box, origin at the bottom of its front face."""
     hw, hh, hd, ht = 0.5 * width, 0.5 * height, 0.5 * depth, 0.5 * wall
+    z = 0.0 * hd
     return {
-        "carcass_top": geom_pose(jnp.stack([hd, 0.0 * hd, height - ht]), jnp.stack([hd, hw, ht])),
-        "carcass_bottom": geom_pose(jnp.stack([hd, 0.0 * hd, ht]), jnp.stack([hd, hw, ht])),
-        "carcass_left": geom_pose(jnp.stack([hd, -hw + ht, hh]), jnp.stack([hd, ht, hh])),
-        "carcass_right": geom_pose(jnp.stack([hd, hw - ht, hh]), jnp.stack([hd, ht, hh])),
-        "carcass_back": geom_pose(jnp.stack([depth - ht, 0.0 * hd, hh]), jnp.stack([ht, hw, hh])),
+        "carcass_top": _box([hd, z, height - ht], [hd, hw, ht]),
+        "carcass_bottom": _box([hd, z, ht], [hd, hw, ht]),
+        "carcass_left": _box([hd, -hw + ht, hh], [hd, ht, hh]),
+        "carcass_right": _box([hd, hw - ht, hh], [hd, ht, hh]),
+        "carcass_back": _box([depth - ht, z, hh], [ht, hw, hh]),
     }
 
 
-def _prefixed(prefix: str, geoms: dict[str, GeomPose]) -> dict[str, GeomPose]:
-    """Template element names: prefix + '_' + suffix (or the prefix alone)."""
-    return {f"{prefix}_{k}" if k else prefix: v for k, v in geoms.items()}
+def _tub(width, height, depth, wall) -> dict[str, GeomPose]:
+    """The bottom and four walls of an open-top box, origin at the bottom of its front face."""
+    hw, hh, hd, ht = 0.5 * width, 0.5 * height, 0.5 * depth, 0.5 * wall
+    z = 0.0 * hd
+    return {
+        "carcass_bottom": _box([hd, z, ht], [hd, hw, ht]),
+        "carcass_front": _box([ht, z, hh], [ht, hw, hh]),
+        "carcass_back": _box([depth - ht, z, hh], [ht, hw, hh]),
+        "carcass_left": _box([hd, -hw + ht, hh], [hd, ht, hh]),
+        "carcass_right": _box([hd, hw - ht, hh], [hd, ht, hh]),
+    }
+
+
+def drawer_part(prefix: str, y: jax.Array, z: jax.Array, half_w: jax.Array, half_h: jax.Array,
+                depth: jax.Array, thickness: jax.Array, travel: jax.Array) -> PartSpec:
+    """A drawer in a front opening centred at (y, z) with half size (half_w, half_h): a front
+    panel, an open box behind it `depth` deep, sliding out along -x by up to `travel`; the
+    handle frame is on the front's centre."""
+    t, zero = thickness, 0.0 * thickness
+    gap, board = 0.004, 0.005  # clearance to the carcass; the box's board thickness
+    inner_w, inner_h = half_w - gap, half_h - gap
+    inner_d = depth - 2 * gap
+    front = jnp.stack([0.5 * t, half_w, half_h])
+    geoms = {
+        "front": _box([-0.5 * t, zero, zero], [front[0], half_w, half_h]),
+        "bottom": _box([0.5 * inner_d, zero, -inner_h + board],
+                       [0.5 * inner_d, inner_w, board + zero]),
+        "left": _box([0.5 * inner_d, -inner_w + board, zero],
+                     [0.5 * inner_d, board + zero, inner_h]),
+        "right": _box([0.5 * inner_d, inner_w - board, zero],
+                      [0.5 * inner_d, board + zero, inner_h]),
+        "back": _box([inner_d - board, zero, zero], [board + zero, inner_w, inner_h]),
+    }
+    return PartSpec(
+        body=BodyPose(pos=jnp.stack([zero, y, z]), quat=jnp.asarray(_IDENTITY)),
+        joint=_joint(jnp.array([-1.0, 0.0, 0.0]), travel),
+        extents=front,
+        geoms={f"{prefix}_{k}": g for k, g in geoms.items()},
+        mount=BodyPose(pos=jnp.stack([-t, zero, zero]),
+                       quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32)))
+
+
+def door_part(prefix: str, y: jax.Array, z: jax.Array, half_w: jax.Array, half_h: jax.Array,
+              thickness: jax.Array, side: jax.Array, swing: jax.Array, handle_margin: jax.Array,
+              handle_z: jax.Array) -> PartSpec:
+    """A door panel over a front opening centred at (y, z) with half size (half_w, half_h),
+    hinged on its -y edge (`side` = +1) or its +y edge (-1) and swinging out toward -x by up to
+    `swing`; the handle frame (bar hanging down) is `handle_margin` from the free edge, at
+    height `handle_z` from the door's centre."""
+    t, s, zero = thickness, side, 0.0 * thickness
+    extents = jnp.stack([0.5 * t, half_w, half_h])
+    return PartSpec(
+        body=BodyPose(pos=jnp.stack([zero, y - s * half_w, z]), quat=jnp.asarray(_IDENTITY)),
+        # The free edge swings toward -x for a positive angle about s·z.
+        joint=_joint(jnp.stack([zero, zero, s]), swing),
+        extents=extents,
+        geoms={f"{prefix}_panel": geom_pose(jnp.stack([-0.5 * t, s * half_w, zero]), extents)},
+        mount=BodyPose(pos=jnp.stack([-t, s * (2 * half_w - handle_margin), handle_z]),
+                       quat=jnp.asarray(_FRONT_VERTICAL, jnp.float32)))
+
+
+def _joint(axis: jax.Array, travel: jax.Array) -> JointFrame:
+    """A joint through the part frame's origin with range [0, travel]."""
+    return JointFrame(pos=jnp.zeros(3), axis=axis, range=jnp.stack([0.0 * travel, travel]))
+
+
+def _side(hinge_side: jax.Array) -> jax.Array:
+    """+1: hinge on the -y edge; -1: on the +y edge (from a free parameter's sign)."""
+    return jnp.where(hinge_side < 0, -1.0, 1.0)
+
+
+def _select(items, index: jax.Array):
+    """items[index] for a list of like pytrees and a traced index."""
+    if len(items) == 1:
+        return items[0]
+    return jax.tree.map(lambda *x: jnp.stack(x)[index], *items)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -94,13 +191,16 @@ class Blueprint:
 
     `param_ranges` maps group -> name -> (lo, hi): the free parameters and the ranges they are
     drawn from. `template` names the MJCF file in mjcf/ whose element names `layout` fills.
+    `parts` names each movable part's body (its joint is `<name>_joint`) with its joint type;
+    every part carries a `handle`, whose geoms are named `handle_*` on a part called `part`
+    and `<name>_handle_*` otherwise.
     """
 
     name: str
     template: str
-    joint_type: str
     handle: assets.Asset
     param_ranges: RangeTree
+    parts: tuple[tuple[str, str], ...] = (("part", PRISMATIC),)
 
     # ---- free parameters -------------------------------------------------------------------
     def sample(self, key: jax.Array, ranges: RangeTree | None = None) -> Params:
@@ -139,58 +239,76 @@ class Blueprint:
         return ranges
 
     # ---- structure -------------------------------------------------------------------------
+    @property
+    def part_names(self) -> tuple[str, ...]:
+        """Body names of the movable parts."""
+        return tuple(name for name, _ in self.parts)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names of the movable parts."""
+        return tuple(f"{name}_joint" for name in self.part_names)
+
+    def target(self, p: Params) -> jax.Array:
+        """Index into `parts` of the part the task acts on; [] int32."""
+        return jnp.zeros((), jnp.int32)
+
     def object_pose(self, p: Params) -> BodyPose:
-        """World pose of the object (carcass) frame."""
+        """World pose of the object frame."""
         pose = p["pose"]
         return BodyPose(pos=jnp.stack([pose["x"], pose["y"], pose["z"]]),
                         quat=tf.yaw_quat(pose["yaw"]))
 
-    def part_frame(self, p: Params) -> tuple[BodyPose, JointFrame, jax.Array]:
-        """The moving part's body pose (object frame), its joint, and its panel half extents."""
+    def base_geoms(self, p: Params) -> dict[str, GeomPose]:
+        """The fixed geoms (object frame); by default an open-front carcass."""
+        c = p["carcass"]
+        return _carcass(c["width"], c["height"], c["depth"], c["wall"])
+
+    def part_specs(self, p: Params) -> tuple[PartSpec, ...]:
+        """Every movable part, in the order of `parts`."""
         raise NotImplementedError
 
-    def part_geoms(self, p: Params) -> dict[str, GeomPose]:
-        """The moving part's geoms (part frame), handle excluded."""
-        raise NotImplementedError
-
-    def handle_mount(self, p: Params) -> BodyPose:
-        """The handle frame's pose in the part frame."""
-        raise NotImplementedError
+    def handle_params(self, p: Params) -> dict[str, jax.Array]:
+        """The handle asset's parameters (its free ones, plus any the blueprint derives)."""
+        return p["handle"]
 
     def layout(self, p: Params) -> Layout:
         """All template elements' poses and sizes for these parameters."""
-        c = p["carcass"]
-        part, joint, _ = self.part_frame(p)
-        mount = self.handle_mount(p)
-        handle = {k: move_geom(g, mount.pos, mount.quat)
-                  for k, g in self.handle.geoms(p["handle"]).items()}
-        geoms = {
-            **_carcass(c["width"], c["height"], c["depth"], c["wall"]),
-            **self.part_geoms(p),
-            **_prefixed("handle", handle),
-        }
-        return Layout(bodies={"object": self.object_pose(p), "part": part},
-                      geoms=geoms, joints={"part_joint": joint})
+        bodies = {"object": self.object_pose(p)}
+        geoms = dict(self.base_geoms(p))
+        joints = {}
+        handle = self.handle.geoms(self.handle_params(p))
+        for name, joint, spec in zip(self.part_names, self.joint_names, self.part_specs(p),
+                                     strict=True):
+            bodies[name] = spec.body
+            joints[joint] = spec.joint
+            geoms.update(spec.geoms)
+            prefix = "handle" if name == "part" else f"{name}_handle"
+            for k, g in handle.items():
+                geoms[f"{prefix}_{k}" if k else prefix] = move_geom(g, spec.mount.pos,
+                                                                    spec.mount.quat)
+        return Layout(bodies=bodies, geoms=geoms, joints=joints)
 
     def structural_params(self, p: Params) -> StructuralParams:
-        """P_s of this instance, in the world frame."""
+        """P_s of this instance's target part, in the world frame."""
         obj = self.object_pose(p)
-        part, joint, extents = self.part_frame(p)
-        part_pos, part_quat = tf.compose(obj.pos, obj.quat, part.pos, part.quat)
-        origin = part_pos + tf.quat_rotate(part_quat, joint.pos)
-        mount = self.handle_mount(p)
-        handle_pos, handle_quat = tf.compose(part_pos, part_quat, mount.pos, mount.quat)
-        return StructuralParams(
-            axis_origin=origin,
-            axis_dir=tf.quat_rotate(part_quat, joint.axis),
-            joint_range=joint.range,
-            part_pos=part_pos,
-            part_quat=part_quat,
-            part_extents=extents,
-            handle_pos=handle_pos,
-            handle_quat=handle_quat,
-            joint_type=self.joint_type,
-        )
+        each = []
+        for (_, kind), spec in zip(self.parts, self.part_specs(p), strict=True):
+            part_pos, part_quat = tf.compose(obj.pos, obj.quat, spec.body.pos, spec.body.quat)
+            handle_pos, handle_quat = tf.compose(part_pos, part_quat, spec.mount.pos,
+                                                 spec.mount.quat)
+            each.append(StructuralParams(
+                axis_origin=part_pos + tf.quat_rotate(part_quat, spec.joint.pos),
+                axis_dir=tf.quat_rotate(part_quat, spec.joint.axis),
+                joint_range=spec.joint.range,
+                revolute=jnp.asarray(kind == REVOLUTE),
+                part_pos=part_pos,
+                part_quat=part_quat,
+                part_extents=spec.extents,
+                handle_pos=handle_pos,
+                handle_quat=handle_quat,
+            ))
+        return _select(each, self.target(p))
 
     # ---- kinematics & manipulation -----------------------------------------------------------
     def part_pose(self, ps: StructuralParams, pk: KinematicParams) -> BodyPose:
@@ -198,11 +316,12 @@ class Blueprint:
         return moved_pose(ps, pk, ps.part_pos, ps.part_quat)
 
     def grasp_set(self, p: Params, ps: StructuralParams, pk: KinematicParams) -> Grasps:
-        """G_set in the world frame at P_k: the handle's affordance grasps, moved with the part."""
-        mount = self.handle_mount(p)
+        """G_set in the world frame at P_k: the target part's handle grasps, moved with it."""
+        local = self.handle.grasps(self.handle_params(p))
+        on_part = _select([local.transform(s.mount.pos, s.mount.quat)
+                           for s in self.part_specs(p)], self.target(p))
         part = self.part_pose(ps, pk)
-        return self.handle.grasps(p["handle"]).transform(mount.pos, mount.quat).transform(
-            part.pos, part.quat)
+        return on_part.transform(part.pos, part.quat)
 
 
 def interaction_direction(ps: StructuralParams, point: jax.Array,
@@ -210,10 +329,7 @@ def interaction_direction(ps: StructuralParams, point: jax.Array,
     """v*: unit direction in which `point` (on the part) moves along the joint, signed toward the
     goal (+1 increasing P_k, -1 decreasing): the slide axis for a prismatic joint, the tangent
     axis × (point − origin) for a revolute one; [3] -> [3] (zero on a hinge axis)."""
-    if ps.joint_type == PRISMATIC:
-        v = ps.axis_dir
-    else:
-        v = jnp.cross(ps.axis_dir, point - ps.axis_origin)
+    v = jnp.where(ps.revolute, jnp.cross(ps.axis_dir, point - ps.axis_origin), ps.axis_dir)
     norm_sq = jnp.sum(v * v)
     safe = norm_sq > 1e-12
     return goal_sign * v * jnp.where(safe, jax.lax.rsqrt(jnp.where(safe, norm_sq, 1.0)), 0.0)
@@ -222,24 +338,24 @@ def interaction_direction(ps: StructuralParams, point: jax.Array,
 def moved_pose(ps: StructuralParams, pk: KinematicParams, pos: jax.Array,
                quat: jax.Array) -> BodyPose:
     """World pose of a point/frame rigidly attached to the part (given at P_k = 0) at P_k."""
-    if ps.joint_type == PRISMATIC:
-        return BodyPose(pos=pos + pk.q * ps.axis_dir, quat=quat)
     rot = tf.axis_angle_quat(ps.axis_dir, pk.q)
-    return BodyPose(pos=ps.axis_origin + tf.quat_rotate(rot, pos - ps.axis_origin),
-                    quat=tf.quat_mul(rot, quat))
+    hinged = BodyPose(pos=ps.axis_origin + tf.quat_rotate(rot, pos - ps.axis_origin),
+                      quat=tf.quat_mul(rot, quat))
+    slid = BodyPose(pos=pos + pk.q * ps.axis_dir, quat=quat)
+    return jax.tree.map(lambda a, b: jnp.where(ps.revolute, a, b), hinged, slid)
 
 
 _CARCASS = {"wall": (0.012, 0.02)}
-_POSE = {"x": (0.36, 0.46), "y": (-0.12, 0.12), "z": (0.12, 0.24), "yaw": (-0.35, 0.35)}
+POSE_RANGES = {"x": (0.36, 0.46), "y": (-0.12, 0.12), "z": (0.12, 0.24), "yaw": (-0.35, 0.35)}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class PrismaticDrawer(Blueprint):
-    """A carcass with one drawer on a slide (opening along the object's -x) and a bar handle."""
+    """A carcass with one drawer on a slide (opening along the object's -x) and a bar handle.
+    Origin: the bottom of the carcass's front face."""
 
     name: str = "prismatic_drawer"
     template: str = "prismatic_drawer"
-    joint_type: str = PRISMATIC
     handle: assets.Asset = dataclasses.field(default_factory=assets.BarHandle)
     param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
         "carcass": {"width": (0.35, 0.60), "height": (0.16, 0.30), "depth": (0.35, 0.50),
@@ -247,52 +363,25 @@ class PrismaticDrawer(Blueprint):
         "front": {"thickness": (0.015, 0.025)},
         "joint": assets.SLIDE_TRACK.param_ranges,
         "handle": assets.BarHandle().param_ranges,
-        "pose": _POSE,
+        "pose": POSE_RANGES,
     })
 
-    def part_frame(self, p):
-        c, t = p["carcass"], p["front"]["thickness"]
-        body = BodyPose(pos=jnp.stack([0.0 * t, 0.0 * t, 0.5 * c["height"]]),
-                        quat=jnp.asarray(assets.IDENTITY_QUAT))
-        joint = assets.JointAsset.joint(jnp.zeros(3), jnp.array([-1.0, 0.0, 0.0]), p["joint"])
-        extents = jnp.stack([0.5 * t, 0.5 * c["width"] - c["wall"], 0.5 * c["height"] - c["wall"]])
-        return body, joint, extents
-
-    def part_geoms(self, p):
-        c, t = p["carcass"], p["front"]["thickness"]
-        _, _, front = self.part_frame(p)
-        gap = 0.004  # clearance between the drawer box and the carcass
-        inner_w = front[1] - gap
-        inner_h = front[2] - gap
-        depth = c["depth"] - c["wall"] - 2 * gap
-        board = 0.005
-        zero = 0.0 * t
-        return {
-            "part_front": geom_pose(jnp.stack([-0.5 * t, zero, zero]), front),
-            "part_bottom": geom_pose(jnp.stack([0.5 * depth, zero, -inner_h + board]),
-                                     jnp.stack([0.5 * depth, inner_w, board + zero])),
-            "part_left": geom_pose(jnp.stack([0.5 * depth, -inner_w + board, zero]),
-                                   jnp.stack([0.5 * depth, board + zero, inner_h])),
-            "part_right": geom_pose(jnp.stack([0.5 * depth, inner_w - board, zero]),
-                                    jnp.stack([0.5 * depth, board + zero, inner_h])),
-            "part_back": geom_pose(jnp.stack([depth - board, zero, zero]),
-                                   jnp.stack([board + zero, inner_w, inner_h])),
-        }
-
-    def handle_mount(self, p):
-        t = p["front"]["thickness"]
-        return BodyPose(pos=jnp.stack([-t, 0.0 * t, 0.0 * t]),
-                        quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))
+    def part_specs(self, p):
+        c = p["carcass"]
+        return (drawer_part("part", 0.0 * c["width"], 0.5 * c["height"],
+                            0.5 * c["width"] - c["wall"], 0.5 * c["height"] - c["wall"],
+                            c["depth"] - c["wall"], p["front"]["thickness"],
+                            p["joint"]["range"]),)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class RevoluteDoor(Blueprint):
     """A carcass closed by a door on a vertical hinge at one side, with an L-handle near the
-    free edge. `joint.hinge_side` < 0 hinges it on the object's -y side, otherwise on +y."""
+    free edge. `joint.hinge_side` < 0 hinges it on the object's +y side, otherwise on -y.
+    Origin: the bottom of the carcass's front face."""
 
     name: str = "revolute_door"
     template: str = "revolute_door"
-    joint_type: str = REVOLUTE
     handle: assets.Asset = dataclasses.field(default_factory=assets.LHandle)
     param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
         "carcass": {"width": (0.30, 0.45), "height": (0.30, 0.45), "depth": (0.30, 0.45),
@@ -300,33 +389,261 @@ class RevoluteDoor(Blueprint):
         "front": {"thickness": (0.015, 0.025), "handle_margin": (0.04, 0.06)},
         "joint": {**assets.HINGE.param_ranges, "hinge_side": (-1.0, 1.0)},
         "handle": assets.LHandle().param_ranges,
-        "pose": _POSE,
+        "pose": POSE_RANGES,
+    })
+    parts: tuple[tuple[str, str], ...] = (("part", REVOLUTE),)
+
+    def part_specs(self, p):
+        c, f = p["carcass"], p["front"]
+        return (door_part("part", 0.0 * c["width"], 0.5 * c["height"], 0.5 * c["width"],
+                          0.5 * c["height"], f["thickness"], _side(p["joint"]["hinge_side"]),
+                          p["joint"]["range"], f["handle_margin"],
+                          0.5 * p["handle"]["length"]),)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Microwave(Blueprint):
+    """A wide, low carcass: a door hinged on its +y edge (the robot's left) over all of the front
+    but a control panel on the -y side, with a vertical bar handle near the free edge.
+    Origin: the bottom of the carcass's front face."""
+
+    name: str = "microwave"
+    template: str = "microwave"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.BarHandle)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.42, 0.55), "height": (0.26, 0.34), "depth": (0.32, 0.42),
+                    "panel": (0.08, 0.12), **_CARCASS},
+        "front": {"thickness": (0.015, 0.022), "handle_margin": (0.035, 0.05)},
+        "joint": assets.HINGE.param_ranges,
+        "handle": {"length": (0.10, 0.16), "radius": (0.008, 0.011),
+                   "standoff": (0.035, 0.05)},
+        "pose": POSE_RANGES,
+    })
+    parts: tuple[tuple[str, str], ...] = (("part", REVOLUTE),)
+
+    def base_geoms(self, p):
+        c, t = p["carcass"], p["front"]["thickness"]
+        panel = _box([-0.5 * t, -0.5 * c["width"] + 0.5 * c["panel"], 0.5 * c["height"]],
+                     [0.5 * t, 0.5 * c["panel"], 0.5 * c["height"]])
+        return {**super().base_geoms(p), "carcass_panel": panel}
+
+    def part_specs(self, p):
+        c, f = p["carcass"], p["front"]
+        return (door_part("part", 0.5 * c["panel"], 0.5 * c["height"],
+                          0.5 * (c["width"] - c["panel"]), 0.5 * c["height"], f["thickness"],
+                          jnp.float32(-1.0), p["joint"]["range"], f["handle_margin"],
+                          0.0 * c["height"]),)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Laptop(Blueprint):
+    """A flat base with a lid hinged along the base's back edge (about +y), lying closed on it;
+    opening lifts the lid's front edge, where it is pinched. Origin: the bottom of the base's
+    front face."""
+
+    name: str = "laptop"
+    template: str = "laptop"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.EdgeGrip)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.28, 0.36), "depth": (0.19, 0.25), "height": (0.012, 0.02)},
+        "lid": {"thickness": (0.006, 0.010), "overhang": (0.004, 0.012)},
+        "joint": assets.LID_HINGE.param_ranges,
+        "handle": assets.EdgeGrip().param_ranges,
+        "pose": POSE_RANGES,
+    })
+    parts: tuple[tuple[str, str], ...] = (("part", REVOLUTE),)
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        return {"carcass_base": _box([0.5 * c["depth"], 0.0 * c["width"], 0.5 * c["height"]],
+                                     [0.5 * c["depth"], 0.5 * c["width"], 0.5 * c["height"]])}
+
+    def handle_params(self, p):
+        return {**p["handle"], "span": 0.5 * p["carcass"]["width"]}
+
+    def part_specs(self, p):
+        c, lid = p["carcass"], p["lid"]
+        zero = 0.0 * c["width"]
+        length = c["depth"] + lid["overhang"]
+        extents = jnp.stack([0.5 * length, 0.5 * c["width"], 0.5 * lid["thickness"]])
+        return (PartSpec(
+            body=BodyPose(pos=jnp.stack([c["depth"], zero, c["height"]]),
+                          quat=jnp.asarray(_IDENTITY)),
+            # A positive angle about +y lifts the front edge (which lies toward -x).
+            joint=_joint(jnp.array([0.0, 1.0, 0.0]), p["joint"]["range"]),
+            extents=extents,
+            geoms={"part_lid": geom_pose(jnp.stack([-0.5 * length, zero, extents[2]]),
+                                         extents)},
+            mount=BodyPose(pos=jnp.stack([-length, zero, extents[2]]),
+                           quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Faucet(Blueprint):
+    """A column on a base plate with a spout toward the front, and a lever on top pivoting
+    about the vertical; the lever points at the robot and is turned sideways. Origin: the centre
+    of the base plate's bottom."""
+
+    name: str = "faucet"
+    template: str = "faucet"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.Lever)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"height": (0.16, 0.24), "column": (0.02, 0.03), "plate": (0.04, 0.06),
+                    "spout": (0.10, 0.15)},
+        "joint": assets.PIVOT.param_ranges,
+        "handle": assets.Lever().param_ranges,
+        "pose": POSE_RANGES,
+    })
+    parts: tuple[tuple[str, str], ...] = (("part", REVOLUTE),)
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        plate, col, h, spout = c["plate"], c["column"], c["height"], c["spout"]
+        z = 0.0 * h
+        return {
+            "carcass_plate": _box([z, z, z + 0.005], [plate, plate, z + 0.005]),
+            "carcass_column": _box([z, z, 0.5 * h], [col, col, 0.5 * h]),
+            "carcass_spout": _box([-col - 0.5 * spout, z, 0.6 * h], [0.5 * spout, z + 0.012,
+                                                                     z + 0.012]),
+        }
+
+    def part_specs(self, p):
+        c = p["carcass"]
+        col, z = c["column"], 0.0 * c["height"]
+        hub = jnp.stack([0.8 * col, 0.8 * col, z + 0.012])
+        return (PartSpec(
+            body=BodyPose(pos=jnp.stack([z, z, c["height"]]), quat=jnp.asarray(_IDENTITY)),
+            joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
+            extents=jnp.stack([0.5 * p["handle"]["length"], p["handle"]["radius"],
+                               p["handle"]["radius"]]),
+            geoms={"part_hub": geom_pose(jnp.stack([z, z, hub[2]]), hub)},
+            mount=BodyPose(pos=jnp.stack([z, z, hub[2]]),
+                           quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class KitchenPot(Blueprint):
+    """An open pot with a lid on top, lifted straight up (+z) by a loop knob. Origin: the bottom
+    of the pot's front face. The lid itself is not touchable (the lower finger passes under the
+    knob's bar): only the knob is."""
+
+    name: str = "kitchen_pot"
+    template: str = "kitchen_pot"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.LoopKnob)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.20, 0.30), "height": (0.10, 0.16), "depth": (0.20, 0.30),
+                    "wall": (0.006, 0.01)},
+        "lid": {"thickness": (0.006, 0.01), "lip": (0.005, 0.012)},
+        "joint": assets.LIFT.param_ranges,
+        "handle": assets.LoopKnob().param_ranges,
+        "pose": POSE_RANGES,
     })
 
-    @staticmethod
-    def side(p: Params) -> jax.Array:
-        """+1: hinge on the object's -y edge, door spanning +y; -1: mirrored."""
-        return jnp.where(p["joint"]["hinge_side"] < 0, -1.0, 1.0)
+    def base_geoms(self, p):
+        c = p["carcass"]
+        return _tub(c["width"], c["height"], c["depth"], c["wall"])
 
-    def part_frame(self, p):
-        c, t, s = p["carcass"], p["front"]["thickness"], self.side(p)
-        body = BodyPose(pos=jnp.stack([0.0 * t, -s * 0.5 * c["width"], 0.5 * c["height"]]),
-                        quat=jnp.asarray(assets.IDENTITY_QUAT))
-        # The free edge swings toward -x for a positive angle about s·z.
-        joint = assets.JointAsset.joint(jnp.zeros(3), jnp.stack([0.0 * s, 0.0 * s, s]),
-                                        p["joint"])
-        extents = jnp.stack([0.5 * t, 0.5 * c["width"], 0.5 * c["height"]])
-        return body, joint, extents
+    def part_specs(self, p):
+        c, lid = p["carcass"], p["lid"]
+        z = 0.0 * c["height"]
+        extents = jnp.stack([0.5 * c["depth"] + lid["lip"], 0.5 * c["width"] + lid["lip"],
+                             0.5 * lid["thickness"]])
+        return (PartSpec(
+            body=BodyPose(pos=jnp.stack([0.5 * c["depth"], z, c["height"]]),
+                          quat=jnp.asarray(_IDENTITY)),
+            joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
+            extents=extents,
+            geoms={"part_lid": geom_pose(jnp.stack([z, z, extents[2]]), extents)},
+            mount=BodyPose(pos=jnp.stack([z, z, lid["thickness"]]),
+                           quat=jnp.asarray(_TOP, jnp.float32))),)
 
-    def part_geoms(self, p):
-        c, t, s = p["carcass"], p["front"]["thickness"], self.side(p)
-        _, _, extents = self.part_frame(p)
-        return {"part_panel": geom_pose(jnp.stack([-0.5 * t, s * 0.5 * c["width"], 0.0 * t]),
-                                        extents)}
 
-    def handle_mount(self, p):
-        c, f, s = p["carcass"], p["front"], self.side(p)
-        length = p["handle"]["length"]
-        y = s * (c["width"] - f["handle_margin"])
-        return BodyPose(pos=jnp.stack([-f["thickness"], y, 0.5 * length]),
-                        quat=jnp.asarray(_FRONT_VERTICAL, jnp.float32))
+@dataclasses.dataclass(frozen=True, eq=False)
+class Bucket(Blueprint):
+    """An open bucket whose arc handle pivots about +y at the rim's middle; the handle lies
+    folded toward the front and is swung up. Origin: the bottom of the bucket's front face."""
+
+    name: str = "bucket"
+    template: str = "bucket"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.ArcHandle)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.22, 0.30), "height": (0.18, 0.26), "depth": (0.22, 0.30),
+                    "wall": (0.006, 0.01)},
+        "joint": assets.HANDLE_HINGE.param_ranges,
+        "handle": assets.ArcHandle().param_ranges,
+        "pose": POSE_RANGES,
+    })
+    parts: tuple[tuple[str, str], ...] = (("part", REVOLUTE),)
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        return _tub(c["width"], c["height"], c["depth"], c["wall"])
+
+    def handle_params(self, p):
+        c = p["carcass"]
+        return {**p["handle"], "arm": 0.5 * c["depth"] + p["handle"]["reach"],
+                "span": 0.5 * c["width"] + 0.01}
+
+    def part_specs(self, p):
+        c, hp = p["carcass"], self.handle_params(p)
+        z = 0.0 * c["height"]
+        return (PartSpec(
+            body=BodyPose(pos=jnp.stack([0.5 * c["depth"], z, c["height"]]),
+                          quat=jnp.asarray(_IDENTITY)),
+            # A positive angle about +y lifts the bar (which lies toward -x).
+            joint=_joint(jnp.array([0.0, 1.0, 0.0]), p["joint"]["range"]),
+            extents=jnp.stack([0.5 * hp["arm"], hp["span"], hp["radius"]]),
+            geoms={},
+            mount=BodyPose(pos=jnp.zeros(3), quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StorageFurniture(Blueprint):
+    """A cabinet: two drawers stacked in its upper half, a door over its lower half (hinged on
+    the side `joint.hinge_side` picks), bar handles on all three. `target.part` picks the part
+    the task acts on (its integer part: 0 upper drawer, 1 lower drawer, 2 door). Origin: the
+    bottom of the carcass's front face."""
+
+    name: str = "storage_furniture"
+    template: str = "storage_furniture"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.BarHandle)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.42, 0.56), "height": (0.40, 0.52), "depth": (0.34, 0.44),
+                    **_CARCASS},
+        "front": {"thickness": (0.015, 0.022), "handle_margin": (0.04, 0.06)},
+        "joint": {"slide": (0.18, 0.26), "hinge": assets.HINGE.param_ranges["range"],
+                  "hinge_side": (-1.0, 1.0)},
+        "handle": {"length": (0.08, 0.12), "radius": (0.008, 0.011),
+                   "standoff": (0.035, 0.05)},
+        "target": {"part": (0.0, 3.0)},
+        "pose": POSE_RANGES,
+    })
+    parts: tuple[tuple[str, str], ...] = (
+        ("upper_drawer", PRISMATIC), ("lower_drawer", PRISMATIC), ("door", REVOLUTE))
+
+    def target(self, p):
+        return jnp.clip(jnp.floor(p["target"]["part"]), 0, len(self.parts) - 1).astype(
+            jnp.int32)
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        hd, w, h, wall = 0.5 * c["depth"], c["width"], c["height"], c["wall"]
+        z = 0.0 * w
+        shelf = [hd, 0.5 * w - wall, 0.5 * wall]
+        return {**super().base_geoms(p),
+                "carcass_shelf": _box([hd, z, 0.5 * h], shelf),
+                "carcass_rail": _box([hd, z, 0.75 * h], shelf)}
+
+    def part_specs(self, p):
+        c, f, j = p["carcass"], p["front"], p["joint"]
+        w, h, wall, t = c["width"], c["height"], c["wall"], f["thickness"]
+        half_w = 0.5 * w - wall
+        half_h = 0.125 * h - wall
+        depth = c["depth"] - wall
+        zero = 0.0 * w
+        return (
+            drawer_part("upper_drawer", zero, 0.875 * h, half_w, half_h, depth, t, j["slide"]),
+            drawer_part("lower_drawer", zero, 0.625 * h, half_w, half_h, depth, t, j["slide"]),
+            door_part("door", zero, 0.25 * h, 0.5 * w, 0.25 * h, t, _side(j["hinge_side"]),
+                      j["hinge"], f["handle_margin"], zero),
+        )

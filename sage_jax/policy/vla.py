@@ -10,6 +10,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sage_jax.nn import attention, layers
 from sage_jax.nn.distributions import DiagNormal
@@ -54,12 +55,14 @@ def _patches(obs: dict[str, jax.Array], patch: int) -> jax.Array:
 
 
 class VLA:
-    """init/apply for one observation (vmap adds the batch); the instruction is fixed per task."""
+    """init/apply for one observation (vmap adds the batch). `instructions` are the task's;
+    an observation's `instruction` entry (an index into them, 0 when absent) picks one."""
 
-    def __init__(self, config: VLAConfig, instruction: str, obs_shapes: dict[str, tuple],
-                 action_dim: int = 7):
+    def __init__(self, config: VLAConfig, instructions: tuple[str, ...],
+                 obs_shapes: dict[str, tuple], action_dim: int = 7):
         self.config = config
-        self.tokens = jnp.asarray(tokenize(instruction, config.instruction_length))
+        self.instruction_tokens = jnp.asarray(np.stack(
+            [tokenize(text, config.instruction_length) for text in instructions]))
         self.vision = "depth" in obs_shapes
         self.obs_shapes = obs_shapes
         self.action_dim = action_dim
@@ -100,10 +103,11 @@ class VLA:
         n_proprio = self.obs_shapes["proprio"][0]
         scene = (layers.linear(params["patches"], _patches(obs, c.patch)) if self.vision
                  else layers.linear(params["state"], state[n_proprio:])[None])
-        words = params["words"][self.tokens]
+        tokens = self.instruction_tokens[obs.get("instruction", 0)]
+        words = params["words"][tokens]
         proprio = layers.linear(params["proprio"], state[:n_proprio])[None]
         x = jnp.concatenate([scene, words, proprio]) + params["position"]
-        keep = jnp.concatenate([jnp.ones(scene.shape[0], bool), self.tokens != PAD,
+        keep = jnp.concatenate([jnp.ones(scene.shape[0], bool), tokens != PAD,
                                 jnp.ones(1, bool)])
         mask = jnp.broadcast_to(keep[None, :], (x.shape[0], x.shape[0]))
         f_vla = x

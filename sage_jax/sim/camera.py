@@ -18,24 +18,28 @@ TARGET_LABELS = (PART, HANDLE)
 NO_HIT_DEPTH = 0.0  # depth written where a ray hits nothing
 
 
-def geom_labels(mj: mujoco.MjModel) -> np.ndarray:
-    """Part label of every geom, from its name (carcass_*, part_*, handle_*) or body; [ngeom]."""
+def geom_labels(mj: mujoco.MjModel, parts: tuple[str, ...] = ("part",)
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Label of every geom, and the index in `parts` (movable part body names) of the part it
+    belongs to (-1: none); [ngeom] each. A part's geoms are labelled handle when their name
+    has 'handle' in it, part otherwise; the rest by name (floor, carcass_*) or body (gripper)."""
     hand = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "hand")
+    body_ids = [mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, n) for n in parts]
     labels = np.full(mj.ngeom, BACKGROUND, np.int32)
+    part_of = np.full(mj.ngeom, -1, np.int32)
     for g in range(mj.ngeom):
         name = mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
         body = mj.geom_bodyid[g]
-        if name == "floor":
+        if body in body_ids:
+            part_of[g] = body_ids.index(body)
+            labels[g] = HANDLE if "handle" in name else PART
+        elif name == "floor":
             labels[g] = FLOOR
         elif name.startswith("carcass"):
             labels[g] = CARCASS
-        elif name.startswith("part"):
-            labels[g] = PART
-        elif name.startswith("handle"):
-            labels[g] = HANDLE
         elif body == hand or mj.body_rootid[body] == mj.body_rootid[hand]:
             labels[g] = GRIPPER
-    return labels
+    return labels, part_of
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,12 +50,15 @@ class Camera:
     forward: np.ndarray  # [3], the optical axis
     dirs: np.ndarray  # [H*W, 3] unit ray directions (world)
     labels: np.ndarray  # [ngeom + 1] geom id + 1 -> label (index 0: no hit)
+    part_of: np.ndarray  # [ngeom + 1] geom id + 1 -> movable part index (-1: none)
     width: int
     height: int
 
     @staticmethod
-    def from_model(mj: mujoco.MjModel, name: str, width: int, height: int) -> Camera:
-        """Rays of camera `name` (pinhole with the model's fovy) at the given resolution."""
+    def from_model(mj: mujoco.MjModel, name: str, width: int, height: int,
+                   parts: tuple[str, ...] = ("part",)) -> Camera:
+        """Rays of camera `name` (pinhole with the model's fovy) at the given resolution;
+        `parts` names the movable parts' bodies."""
         cam = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_CAMERA, name)
         if cam < 0:
             raise ValueError(f"model has no camera '{name}'")
@@ -69,18 +76,23 @@ class Camera:
         local = np.stack([uu, vv, -np.ones_like(uu)], -1).reshape(-1, 3)
         dirs = local @ rot.T
         dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
-        labels = np.concatenate([[BACKGROUND], geom_labels(mj)]).astype(np.int32)
+        labels, part_of = geom_labels(mj, parts)
         return Camera(origin=data.cam_xpos[cam].copy(), forward=-rot[:, 2].copy(),
-                      dirs=dirs.astype(np.float32), labels=labels, width=width, height=height)
+                      dirs=dirs.astype(np.float32),
+                      labels=np.concatenate([[BACKGROUND], labels]).astype(np.int32),
+                      part_of=np.concatenate([[-1], part_of]).astype(np.int32),
+                      width=width, height=height)
 
     def cast(self, m: mjx.Model, d: mjx.Data) -> tuple[jax.Array, jax.Array]:
         """Ray distance [H*W] (-1 where nothing is hit) and geom id [H*W] (-1: none)."""
         origin = jnp.asarray(self.origin, jnp.float32)
         return jax.vmap(lambda v: mjx.ray(m, d, origin, v))(jnp.asarray(self.dirs))
 
-    def render(self, m: mjx.Model, d: mjx.Data) -> dict[str, jax.Array]:
-        """depth [H, W] (along the optical axis, 0 where no hit), seg [H, W] int32 labels,
-        points [H, W, 3] world point map (the camera origin where no hit)."""
+    def render(self, m: mjx.Model, d: mjx.Data, target: jax.Array | int = 0
+               ) -> dict[str, jax.Array]:
+        """depth [H, W] (along the optical axis, 0 where no hit), seg [H, W] int32 labels (the
+        movable part `target` as part/handle, the other movable parts as carcass), points
+        [H, W, 3] world point map (the camera origin where no hit)."""
         with jax.named_scope("camera"):
             dist, geom = self.cast(m, d)
             hit = geom >= 0
@@ -88,7 +100,9 @@ class Camera:
             dirs = jnp.asarray(self.dirs)
             depth = dist * (dirs @ jnp.asarray(self.forward, jnp.float32))
             points = jnp.asarray(self.origin, jnp.float32) + dist[:, None] * dirs
-            seg = jnp.asarray(self.labels)[geom + 1]
+            part = jnp.asarray(self.part_of)[geom + 1]
+            seg = jnp.where((part >= 0) & (part != target), CARCASS,
+                            jnp.asarray(self.labels)[geom + 1])
             shape = (self.height, self.width)
             return {"depth": jnp.where(hit, depth, NO_HIT_DEPTH).reshape(shape),
                     "seg": seg.reshape(shape), "points": points.reshape(*shape, 3)}

@@ -31,7 +31,6 @@ from sage_jax.concepts.blueprints import (
     Params,
     StructuralParams,
     interaction_direction,
-    moved_pose,
 )
 from sage_jax.guidance import rewards
 from sage_jax.sim import camera as cam
@@ -47,13 +46,14 @@ ACTION_SIZE = 7
 class Task:
     """A manipulation task on one concept: which way the part must move and from where.
 
-    `goal_sign` +1 opens (P_k increases), -1 closes; the initial P_k is drawn as a fraction of
-    the joint range from `init_fraction`.
+    `instructions[i]` is the instruction when the blueprint's target is part i (one entry for a
+    single-part object). `goal_sign` +1 opens (P_k increases), -1 closes; the target's initial
+    P_k is drawn as a fraction of the joint range from `init_fraction` (other parts start at 0).
     """
 
     name: str
     blueprint: Blueprint
-    instruction: str
+    instructions: tuple[str, ...]
     goal_sign: float
     init_fraction: tuple[float, float]
 
@@ -97,12 +97,14 @@ class EnvConfig:
 
 
 class EpisodeInfo(PyTreeNode):
-    """Per-env episode bookkeeping: rng [2], step [] int32, the object's free parameters, its
-    model fields, P_s, the initial P_k, the latched success flag []."""
+    """Per-env episode bookkeeping: rng [2], step [] int32, the object's free parameters, the
+    target part's index [] int32, its model fields, P_s, the initial P_k, the latched success
+    flag []."""
 
     rng: jax.Array
     step: jax.Array
     params: Params
+    target: jax.Array
     fields: mjcf.ModelFields
     p_s: StructuralParams
     q0: jax.Array
@@ -134,6 +136,9 @@ class ArticulationEnv:
         self.config = config or EnvConfig()
         self.blueprint = task.blueprint
         self.param_ranges = param_ranges or self.blueprint.param_ranges
+        if len(task.instructions) != len(self.blueprint.parts):
+            raise ValueError(f"task '{task.name}' gives {len(task.instructions)} instructions "
+                             f"for {len(self.blueprint.parts)} parts")
         self.scene = mjcf.build(self.blueprint, self.config.solver_iterations,
                                 self.config.ls_iterations, self.config.sim_dt)
         mj = self.scene.mj_model
@@ -143,7 +148,7 @@ class ArticulationEnv:
         self._hand_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in HAND_JOINTS])
         self._hand_vadr = np.array([mj.jnt_dofadr[jid(n)] for n in HAND_JOINTS])
         self._finger_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in FINGER_JOINTS])
-        self._part_qadr = int(mj.jnt_qposadr[jid("part_joint")])
+        self._part_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in self.blueprint.joint_names])
         self._hand_lo = mj.jnt_range[[jid(n) for n in HAND_JOINTS], 0].astype(np.float32)
         self._hand_hi = mj.jnt_range[[jid(n) for n in HAND_JOINTS], 1].astype(np.float32)
         self._finger_open = float(mj.jnt_range[jid("finger_left"), 1])
@@ -155,7 +160,8 @@ class ArticulationEnv:
         self._ctrl_home[-2:] = self._finger_open
         self._data0 = mjx.make_data(mj)
         self.camera = (cam.Camera.from_model(mj, "front", self.config.camera_width,
-                                             self.config.camera_height)
+                                             self.config.camera_height,
+                                             self.blueprint.part_names)
                        if self.config.camera else None)
 
     # ---- reset -----------------------------------------------------------------------------
@@ -173,6 +179,7 @@ class ArticulationEnv:
         with jax.named_scope("reset"):
             rng, k_obj, k_q, k_hand = jax.random.split(rng, 4)
             params = self.blueprint.sample(k_obj, self.param_ranges)
+            target = self.blueprint.target(params)
             fields = self.scene.fields(self.blueprint.layout(params))
             p_s = self.blueprint.structural_params(params)
             lo, hi = self.task.init_fraction
@@ -180,12 +187,13 @@ class ArticulationEnv:
             q0 = p_s.joint_range[0] + frac * (p_s.joint_range[1] - p_s.joint_range[0])
             jitter = self.config.start_jitter * jax.random.uniform(k_hand, (3,), jnp.float32,
                                                                    -1.0, 1.0)
-            qpos = self._data0.qpos.at[self._part_qadr].set(q0)
+            qpos = self._data0.qpos.at[jnp.asarray(self._part_qadr)[target]].set(q0)
             qpos = qpos.at[self._hand_qadr[:3]].set(jitter)
             qpos = qpos.at[self._finger_qadr].set(self._finger_open)
             ctrl = jnp.asarray(self._ctrl_home).at[:3].set(jitter)
             info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
-                               fields=fields, p_s=p_s, q0=q0, succeeded=jnp.zeros((), bool))
+                               target=target, fields=fields, p_s=p_s, q0=q0,
+                               succeeded=jnp.zeros((), bool))
             return info, qpos, ctrl
 
     def _start(self, data: mjx.Data, info: EpisodeInfo, qpos: jax.Array, ctrl: jax.Array,
@@ -259,13 +267,14 @@ class ArticulationEnv:
         """Finger opening as a fraction of the stroke (1 open, 0 shut); []."""
         return jnp.mean(data.qpos[self._finger_qadr]) / self._finger_open
 
-    def kinematic_params(self, data: mjx.Data) -> KinematicParams:
-        """Ground-truth P_k^t from the simulator."""
-        return KinematicParams(q=data.qpos[self._part_qadr])
+    def kinematic_params(self, data: mjx.Data, info: EpisodeInfo) -> KinematicParams:
+        """Ground-truth P_k^t of the target part from the simulator."""
+        return KinematicParams(q=data.qpos[jnp.asarray(self._part_qadr)[info.target]])
 
     def grasp_set(self, data: mjx.Data, info: EpisodeInfo):
         """G_set in the world frame at the current P_k."""
-        return self.blueprint.grasp_set(info.params, info.p_s, self.kinematic_params(data))
+        return self.blueprint.grasp_set(info.params, info.p_s,
+                                        self.kinematic_params(data, info))
 
     def nearest_grasp(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
         """The grasp of G_set nearest the TCP by the pose distance Dist: position [3], quat [4]."""
@@ -275,11 +284,6 @@ class ArticulationEnv:
             grasps.pos, grasps.quat)
         k = jnp.argmin(dist)
         return grasps.pos[k], grasps.quat[k]
-
-    def handle_position(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
-        """World position of the handle frame's origin at the current P_k; [3]."""
-        p_s = info.p_s
-        return moved_pose(p_s, self.kinematic_params(data), p_s.handle_pos, p_s.handle_quat).pos
 
     def holding(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
         """Whether the gripper holds the part: TCP within `engage_distance` of a grasp of G_set
@@ -291,11 +295,11 @@ class ArticulationEnv:
                 & (self.gripper_opening(data) < self.config.grasp_opening))
 
     def kcs_target(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
-        """v*_t at the handle (its frame origin at the current P_k), signed toward the goal [3],
-        and whether the gripper holds the part []: L_kcs supervises the action only there,
-        where moving along the joint is what the task needs (on approach and insertion the
-        direction to the grasp is)."""
-        v_star = interaction_direction(info.p_s, self.handle_position(data, info),
+        """v*_t at the grasp of G_set nearest the TCP (the point the gripper holds), signed
+        toward the goal [3], and whether the gripper holds the part []: L_kcs supervises the
+        action only there, where moving along the joint is what the task needs (on approach and
+        insertion the direction to the grasp is)."""
+        v_star = interaction_direction(info.p_s, self.nearest_grasp(data, info)[0],
                                        self.task.goal_sign)
         return v_star, self.holding(data, info)
 
@@ -304,7 +308,7 @@ class ArticulationEnv:
         rc = self.config.reward
         p_s = info.p_s
         span = p_s.joint_range[1] - p_s.joint_range[0]
-        dq = self.kinematic_params(data).q - info.q0
+        dq = self.kinematic_params(data, info).q - info.q0
         success = rewards.joint_success(dq, self.task.goal_sign, p_s.joint_range,
                                         self.config.success_mode)
         # ΔP_k^goal: the change success requires, as a fraction of the range (module docstring).
@@ -327,7 +331,8 @@ class ArticulationEnv:
         """proprio [14]: TCP pos, TCP rotation (first two columns), gripper opening, TCP
         velocity, elapsed fraction of the episode (fixed-horizon episodes make time part of the
         state); privileged [11]: nearest grasp of G_set − TCP, P_k fraction, ΔP_k fraction, axis
-        direction, axis origin − TCP; with the camera: depth [H, W], seg [H, W]."""
+        direction, axis origin − TCP; instruction [] int32 (index into the task's
+        instructions); with the camera: depth [H, W], seg [H, W] (the target part labelled)."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
             rot = tf.quat_to_mat(tcp_quat)
@@ -338,14 +343,14 @@ class ArticulationEnv:
                                        elapsed[None]])
             p_s = info.p_s
             span = p_s.joint_range[1] - p_s.joint_range[0]
-            q = self.kinematic_params(data).q
+            q = self.kinematic_params(data, info).q
             privileged = jnp.concatenate([
                 self.nearest_grasp(data, info)[0] - tcp_pos,
                 ((q - p_s.joint_range[0]) / span)[None], ((q - info.q0) / span)[None],
                 p_s.axis_dir, p_s.axis_origin - tcp_pos])
-            obs = {"proprio": proprio, "privileged": privileged}
+            obs = {"proprio": proprio, "privileged": privileged, "instruction": info.target}
             if self.camera is not None:
-                image = self.camera.render(info.fields.apply(self.mjx_model), data)
+                image = self.camera.render(info.fields.apply(self.mjx_model), data, info.target)
                 obs["depth"], obs["seg"] = image["depth"], image["seg"]
             return obs
 
@@ -353,9 +358,10 @@ class ArticulationEnv:
                          resolution: int = 64, noise_std: float = 0.0):
         """The target part's point cloud as the front camera sees it at `resolution`², with
         self-occlusion: points [N, 3] and the count of visible part pixels []."""
-        camera = cam.Camera.from_model(self.mj_model, "front", resolution, resolution)
+        camera = cam.Camera.from_model(self.mj_model, "front", resolution, resolution,
+                                       self.blueprint.part_names)
         model = state.info.fields.apply(self.mjx_model)
-        image = camera.render(model, mjx.kinematics(model, state.data))
+        image = camera.render(model, mjx.kinematics(model, state.data), state.info.target)
         return cam.part_point_cloud(key, image["points"], image["seg"], num_points, noise_std)
 
     @property

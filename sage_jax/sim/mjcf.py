@@ -67,11 +67,13 @@ def _merge(scene: ET.Element, part: ET.Element) -> None:
         target.extend(list(section))
 
 
-def compose(template: str) -> ET.Element:
-    """The scene, the gripper and the object template `template` merged into one MJCF tree."""
+def compose(template: str | ET.Element) -> ET.Element:
+    """The scene, the gripper and the object merged into one MJCF tree; `template` names a file
+    in mjcf/ or is the object's MJCF tree itself (an imported object)."""
     root = _read(MJCF_DIR / "scene.xml")
     _merge(root, _read(MJCF_DIR / "gripper.xml"))
-    _merge(root, _read(MJCF_DIR / f"{template}.xml"))
+    _merge(root, template if isinstance(template, ET.Element)
+           else _read(MJCF_DIR / f"{template}.xml"))
     return root
 
 
@@ -150,18 +152,26 @@ class SceneModel:
         """Per-instance model fields for one layout (jit/vmap-able)."""
         m = self.mjx_model
         bodies, geoms, joints = self.layout_names
-        stack = lambda d, names, attr: jnp.stack([getattr(d[n], attr) for n in names])
-        size = m.geom_size.at[self.geom_ids].set(stack(layout.geoms, geoms, "size"))
+
+        def written(field, ids, elements, names, attr):
+            """The model field with the layout's values at `ids` (unchanged where none)."""
+            if not names:
+                return field
+            return field.at[ids].set(jnp.stack([getattr(elements[n], attr) for n in names]))
+
+        size = written(m.geom_size, self.geom_ids, layout.geoms, geoms, "size")
+        types = np.asarray(self.mj_model.geom_type)[self.geom_ids]
         return ModelFields(
-            body_pos=m.body_pos.at[self.body_ids].set(stack(layout.bodies, bodies, "pos")),
-            body_quat=m.body_quat.at[self.body_ids].set(stack(layout.bodies, bodies, "quat")),
-            geom_pos=m.geom_pos.at[self.geom_ids].set(stack(layout.geoms, geoms, "pos")),
-            geom_quat=m.geom_quat.at[self.geom_ids].set(stack(layout.geoms, geoms, "quat")),
+            body_pos=written(m.body_pos, self.body_ids, layout.bodies, bodies, "pos"),
+            body_quat=written(m.body_quat, self.body_ids, layout.bodies, bodies, "quat"),
+            geom_pos=written(m.geom_pos, self.geom_ids, layout.geoms, geoms, "pos"),
+            geom_quat=written(m.geom_quat, self.geom_ids, layout.geoms, geoms, "quat"),
             geom_size=size,
-            geom_rbound=_rbound(np.asarray(self.mj_model.geom_type), size),
-            jnt_pos=m.jnt_pos.at[self.joint_ids].set(stack(layout.joints, joints, "pos")),
-            jnt_axis=m.jnt_axis.at[self.joint_ids].set(stack(layout.joints, joints, "axis")),
-            jnt_range=m.jnt_range.at[self.joint_ids].set(stack(layout.joints, joints, "range")),
+            geom_rbound=(m.geom_rbound.at[self.geom_ids].set(_rbound(types, size[self.geom_ids]))
+                         if geoms else m.geom_rbound),
+            jnt_pos=written(m.jnt_pos, self.joint_ids, layout.joints, joints, "pos"),
+            jnt_axis=written(m.jnt_axis, self.joint_ids, layout.joints, joints, "axis"),
+            jnt_range=written(m.jnt_range, self.joint_ids, layout.joints, joints, "range"),
         )
 
     def instance_xml(self, layout: Layout) -> str:

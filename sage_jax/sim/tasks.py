@@ -7,16 +7,29 @@ from typing import Any
 
 from sage_jax.concepts import library
 from sage_jax.guidance.rewards import RewardConfig
+from sage_jax.sim import urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
 
-TASKS: dict[str, Task] = {
-    "drawer": Task("drawer", library.get("prismatic_drawer"), "open the drawer",
-                   goal_sign=1.0, init_fraction=(0.0, 0.05)),
-    "drawer_close": Task("drawer_close", library.get("prismatic_drawer"), "close the drawer",
-                         goal_sign=-1.0, init_fraction=(0.8, 1.0)),
-    "door": Task("door", library.get("revolute_door"), "open the door",
-                 goal_sign=1.0, init_fraction=(0.0, 0.05)),
-}
+
+def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sign: float = 1.0,
+          init_fraction: tuple[float, float] = (0.0, 0.05)) -> Task:
+    instructions = (instructions,) if isinstance(instructions, str) else instructions
+    return Task(name, library.get(concept), instructions, goal_sign, init_fraction)
+
+
+TASKS: dict[str, Task] = {t.name: t for t in (
+    _task("drawer", "prismatic_drawer", "open the drawer"),
+    _task("drawer_close", "prismatic_drawer", "close the drawer", goal_sign=-1.0,
+          init_fraction=(0.8, 1.0)),
+    _task("door", "revolute_door", "open the door"),
+    _task("microwave", "microwave", "open the microwave"),
+    _task("laptop", "laptop", "open the laptop lid"),
+    _task("faucet", "faucet", "turn the faucet lever"),
+    _task("kitchen_pot", "kitchen_pot", "lift the pot lid"),
+    _task("bucket", "bucket", "swing up the bucket handle"),
+    _task("storage_furniture", "storage_furniture",
+          ("open the upper drawer", "open the lower drawer", "open the cabinet door")),
+)}
 
 
 class TaskError(ValueError):
@@ -37,11 +50,26 @@ def make(name: str, params: dict | None = None, reward: dict | RewardConfig | No
     """
     if name not in TASKS:
         raise TaskError(f"unknown task '{name}'; allowed: {names()}")
-    task = TASKS[name]
+    return _env(TASKS[name], params, reward, overrides)
+
+
+def make_urdf(folder: str, instruction: str = "open the part", goal_sign: float = 1.0,
+              options: urdf.ImportOptions | None = None, params: dict | None = None,
+              reward: dict | RewardConfig | None = None, **overrides: Any) -> ArticulationEnv:
+    """The env of an imported PartNet-Mobility style folder (see `sage_jax.sim.urdf`); the
+    other arguments are as for `make`."""
+    blueprint = urdf.load(folder, options)
+    task = Task(blueprint.name, blueprint, (instruction,), goal_sign, (0.0, 0.05))
+    return _env(task, params, reward, overrides)
+
+
+def _env(task: Task, params: dict | None, reward: dict | RewardConfig | None,
+         overrides: dict[str, Any]) -> ArticulationEnv:
+    """The env of `task` with its settings checked (unknown names raise TaskError)."""
     allowed = {f.name for f in dataclasses.fields(EnvConfig)} - {"reward"}
     unknown = sorted(set(overrides) - allowed)
     if unknown:
-        raise TaskError(f"unknown env setting(s) {unknown} for task '{name}'; allowed: "
+        raise TaskError(f"unknown env setting(s) {unknown} for task '{task.name}'; allowed: "
                         f"{sorted(allowed)}")
     if isinstance(reward, dict):
         reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}

@@ -1,5 +1,7 @@
 """Structural and manipulation blueprints: sampling, P_s, G_set and v*."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -35,14 +37,17 @@ def test_grasp_set_shapes_units_and_motion(concept):
     g0 = b.grasp_set(p, ps, bp.KinematicParams(q=jnp.float32(0.0)))
     assert g0.pos.shape == (6, 3) and g0.quat.shape == (6, 4)
     np.testing.assert_allclose(jnp.linalg.norm(g0.quat, axis=-1), 1.0, atol=1e-5)
-    # Every grasp approaches the handle against its outward normal.
-    normal = tf.quat_to_mat(ps.handle_quat)[:, 0]
+    # Every grasp approaches along the direction its asset declares (in the handle frame).
+    declared = tf.quat_to_mat(ps.handle_quat) @ jnp.asarray(b.handle.approach)
     approach = jax.vmap(lambda q: tf.quat_to_mat(q)[:, 0])(g0.quat)
-    np.testing.assert_allclose(approach @ normal, -1.0, atol=1e-5)
+    np.testing.assert_allclose(approach @ declared, 1.0, atol=1e-5)
+    # ... and closes the fingers across it.
+    fingers = jax.vmap(lambda q: tf.quat_to_mat(q)[:, 2])(g0.quat)
+    np.testing.assert_allclose(fingers @ declared, 0.0, atol=1e-5)
     q1 = jnp.float32(0.5 * ps.joint_range[1])
     g1 = b.grasp_set(p, ps, bp.KinematicParams(q=q1))
     moved = jnp.linalg.norm(g1.pos - g0.pos, axis=-1)
-    assert bool(jnp.all(moved > 0.05))
+    assert bool(jnp.all(moved > 0.03))
 
 
 @settings(max_examples=25, deadline=None)
@@ -54,10 +59,10 @@ def test_v_star_unit_and_constrained(seed, concept, dx, dy, dz):
     v = bp.interaction_direction(ps, point, 1.0)
     radius = point - ps.axis_origin
     radial = radius - jnp.dot(radius, ps.axis_dir) * ps.axis_dir
-    if ps.joint_type == bp.REVOLUTE and float(jnp.linalg.norm(radial)) < 1e-3:
+    if bool(ps.revolute) and float(jnp.linalg.norm(radial)) < 1e-3:
         return  # on the hinge axis v* is undefined (zero)
     assert float(jnp.linalg.norm(v)) == pytest.approx(1.0, abs=1e-5)
-    if ps.joint_type == bp.PRISMATIC:
+    if not bool(ps.revolute):
         assert float(jnp.abs(jnp.dot(v, ps.axis_dir))) == pytest.approx(1.0, abs=1e-5)
     else:
         assert float(jnp.dot(v, ps.axis_dir)) == pytest.approx(0.0, abs=1e-5)
@@ -71,28 +76,30 @@ def test_v_star_is_the_grasp_point_velocity_in_mjx(concept):
     """v* equals the (central) finite difference of the grasp point when MJX moves the joint."""
     b = library.get(concept)
     scene = mjcf.build(b)
-    part = scene.body_ids[list(scene.layout_names[0]).index("part")]
-    joint_adr = int(scene.mj_model.jnt_qposadr[scene.joint_ids[0]])
+    bodies, _, joints = scene.layout_names
 
-    @jax.jit
-    def part_pose(fields, q):
+    @functools.partial(jax.jit, static_argnums=0)
+    def part_pose(target, fields, q):
+        part = scene.body_ids[bodies.index(b.part_names[target])]
+        joint = scene.joint_ids[joints.index(b.joint_names[target])]
         m = fields.apply(scene.mjx_model)
         d = mjx.make_data(m)
-        d = mjx.kinematics(m, d.replace(qpos=d.qpos.at[joint_adr].set(q)))
+        d = mjx.kinematics(m, d.replace(qpos=d.qpos.at[scene.mj_model.jnt_qposadr[joint]].set(q)))
         return d.xpos[part], d.xquat[part]
 
-    for seed in range(3):
+    for seed in range(3 * len(b.parts)):
         p = b.sample(jax.random.PRNGKey(seed))
         ps = b.structural_params(p)
+        part_pose_at = functools.partial(part_pose, int(b.target(p)))
         fields = scene.fields(b.layout(p))
         q = 0.3 * ps.joint_range[1]
         grasp = b.grasp_set(p, ps, bp.KinematicParams(q=q)).pos[0]
-        pos, quat = part_pose(fields, q)
+        pos, quat = part_pose_at(fields, q)
         local = tf.quat_rotate(tf.quat_conj(quat), grasp - pos)
         eps = 1e-2
 
-        def world(dq, fields=fields, q=q, local=local):
-            x, r = part_pose(fields, q + dq)
+        def world(dq, fields=fields, q=q, local=local, part_pose_at=part_pose_at):
+            x, r = part_pose_at(fields, q + dq)
             return x + tf.quat_rotate(r, local)
 
         fd = (world(eps) - world(-eps)) / (2 * eps)

@@ -33,7 +33,7 @@ def test_tokenizer_pads_and_marks_unknown_words():
 @pytest.mark.parametrize("shapes", [SHAPES_VISION, SHAPES_STATE], ids=["vision", "state"])
 def test_shapes_under_vmap(shapes):
     cfg = VLAConfig(dim=32, depth=3, heads=4, patch=4, feature_layer=2)
-    vla = VLA(cfg, "open the drawer", shapes)
+    vla = VLA(cfg, ("open the drawer",), shapes)
     params = vla.init(jax.random.PRNGKey(0))
     dist, value, f_vla = jax.jit(jax.vmap(lambda o: vla.apply(params, o)))(_obs(shapes, 3))
     assert dist.mean.shape == (3, 7) and value.shape == (3,)
@@ -44,8 +44,8 @@ def test_shapes_under_vmap(shapes):
 def test_f_vla_is_the_chosen_middle_layer():
     shapes = SHAPES_STATE
     obs = jax.tree.map(lambda x: x[0], _obs(shapes, 1))
-    vla1 = VLA(VLAConfig(dim=32, depth=3, feature_layer=1), "open the door", shapes)
-    vla3 = VLA(VLAConfig(dim=32, depth=3, feature_layer=3), "open the door", shapes)
+    vla1 = VLA(VLAConfig(dim=32, depth=3, feature_layer=1), ("open the door",), shapes)
+    vla3 = VLA(VLAConfig(dim=32, depth=3, feature_layer=3), ("open the door",), shapes)
     params = vla1.init(jax.random.PRNGKey(1))
     f1, _ = vla1.features(params, obs)
     f3, final = vla3.features(params, obs)
@@ -57,7 +57,7 @@ def test_f_vla_is_the_chosen_middle_layer():
 
 def test_action_expert_conditions_on_v_star_and_gradients_flow():
     shapes = SHAPES_VISION
-    vla = VLA(VLAConfig(dim=32, patch=4, condition_on_v_star=True), "open the drawer", shapes)
+    vla = VLA(VLAConfig(dim=32, patch=4, condition_on_v_star=True), ("open the drawer",), shapes)
     params = vla.init(jax.random.PRNGKey(2))
     params["action"]["layer1"]["w"] = params["action"]["layer1"]["w"] * 100  # visible effect
     obs = jax.tree.map(lambda x: x[0], _obs(shapes, 1))
@@ -72,4 +72,4 @@ def test_bad_config_is_named():
     with pytest.raises(ValueError, match="feature_layer must be in"):
         VLAConfig(depth=2, feature_layer=3)
     with pytest.raises(ValueError, match="not divisible into 5x5 patches"):
-        VLA(VLAConfig(patch=5), "open", SHAPES_VISION)
+        VLA(VLAConfig(patch=5), ("open",), SHAPES_VISION)

@@ -73,7 +73,8 @@ def test_env_part_point_cloud_lies_on_the_part():
     assert cloud.shape == (2048, 3) and int(count) > 50
     # Every point is within the door panel's box (plus the handle's standoff) in the world.
     ps = state.info.p_s
-    part = env.blueprint.part_pose(ps, env.kinematic_params(state.data))  # at the current P_k
+    # At the current P_k:
+    part = env.blueprint.part_pose(ps, env.kinematic_params(state.data, state.info))
     rot = np.asarray(tf.quat_to_mat(part.quat))
     local = (np.asarray(cloud) - np.asarray(part.pos)) @ rot  # world -> part frame
     half = np.asarray(ps.part_extents)

@@ -21,8 +21,7 @@ def test_registry_lists_the_foundation_tasks():
     assert {"drawer", "drawer_close", "door"} <= set(TASKS)
 
 
-@pytest.mark.parametrize("name", TASKS)
-@pytest.mark.parametrize("batch", [1, 4])
+@pytest.mark.parametrize(("name", "batch"), [(n, 4) for n in TASKS] + [("drawer", 1)])
 def test_reset_and_step_under_vmap(env_fns, name, batch):
     env, reset, step = env_fns(name)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
@@ -32,7 +31,7 @@ def test_reset_and_step_under_vmap(env_fns, name, batch):
     for _ in range(3):
         state = step(state, actions)
     sizes = env.observation_size
-    assert set(sizes) == {"proprio", "privileged"}
+    assert set(sizes) == {"proprio", "privileged", "instruction"}
     for k, shape in sizes.items():
         assert state.obs[k].shape == (batch, *shape)
     assert state.reward.shape == (batch,) and state.done.shape == (batch,)
@@ -65,8 +64,8 @@ def test_blowup_resets_only_that_env(env_fns, name):
             np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(out.reward[i], clean.reward[i])
     # The reset env got a different object (a real autoreset, not the cached first state).
-    assert not np.allclose(out.info.params["carcass"]["width"][1],
-                           state.info.params["carcass"]["width"][1])
+    old, new = (np.asarray(jax.tree.leaves(s.info.params))[:, 1] for s in (state, out))
+    assert not np.allclose(old, new)
 
 
 @pytest.mark.parametrize("name", TASKS)

@@ -55,7 +55,8 @@ def test_structural_params_match_the_compiled_joint(concept):
     mj = mujoco.MjModel.from_xml_string(scene.instance_xml(blueprint.layout(params)))
     data = mujoco.MjData(mj)
     mujoco.mj_forward(mj, data)
-    j = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, "part_joint")
+    j = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT,
+                          blueprint.joint_names[int(blueprint.target(params))])
     np.testing.assert_allclose(ps.axis_origin, data.xanchor[j], atol=1e-5)
     np.testing.assert_allclose(ps.axis_dir, data.xaxis[j], atol=1e-5)
     np.testing.assert_allclose(ps.joint_range, mj.jnt_range[j], atol=1e-6)
