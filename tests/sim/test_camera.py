@@ -96,3 +96,18 @@ def test_patch_point_maps_rebuild_the_render_point_map():
     expected = np.where(hit[..., None], points, 0.0)
     expected = expected.reshape(2, 8, 2, 8, 3).swapaxes(1, 2).reshape(4, -1)
     np.testing.assert_allclose(maps, expected, atol=1e-4)
+
+
+def test_segmentation_labels_only_the_target_part():
+    env = tasks.make("storage_furniture")
+    camera = cam.Camera.from_model(env.mj_model, "front", 48, 48, env.blueprint.part_names)
+    state = env.reset(jax.random.PRNGKey(1))
+    m = state.info.fields.apply(env.mjx_model)
+    d = mjx.kinematics(m, state.data)
+    render = jax.jit(camera.render)
+    upper, door = (np.asarray(render(m, d, t)["seg"]) for t in (0, 2))
+    target_labels = (cam.PART, cam.HANDLE)
+    assert np.isin(upper, target_labels).any() and np.isin(door, target_labels).any()
+    # The upper drawer's pixels are the carcass when the door is the target, and back.
+    np.testing.assert_array_equal(door[np.isin(upper, target_labels)], cam.CARCASS)
+    np.testing.assert_array_equal(upper[np.isin(door, target_labels)], cam.CARCASS)

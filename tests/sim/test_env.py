@@ -170,3 +170,27 @@ def test_holding_needs_the_grasp_and_closed_fingers(env_fns):
     assert not holding(at_grasp)  # at the grasp, fingers open
     assert holding(closed)
     assert not holding(state.data.qpos.at[env._finger_qadr].set(0.0))  # closed, away
+
+
+def test_storage_furniture_acts_on_the_part_its_instruction_names():
+    env = tasks.make("storage_furniture")
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(9), 24))
+    target = np.asarray(state.info.target)
+    assert set(target.tolist()) == {0, 1, 2}
+    np.testing.assert_array_equal(state.obs["instruction"], target)
+    joints = np.asarray(state.data.qpos)[:, env._part_qadr]  # [B, 3]
+    for i, t in enumerate(target):
+        np.testing.assert_allclose(joints[i, t], state.info.q0[i], atol=1e-6)
+        assert np.all(np.delete(joints[i], t) == 0.0)  # the other parts start shut
+    # Success is the target's: opening another part does not count.
+    one = jax.tree.map(lambda x: x[0], state)
+    span = float(one.info.p_s.joint_range[1])
+    terms = jax.jit(env.reward_terms)
+    other = env._part_qadr[(int(target[0]) + 1) % 3]
+    moved = lambda adr, q: one.data.replace(qpos=one.data.qpos.at[adr].set(q))
+    assert float(terms(moved(env._part_qadr[target[0]], 0.8 * span), one.info)["success"]) == 1
+    assert float(terms(moved(other, 0.2), one.info)["success"]) == 0
+    fixed = tasks.make("storage_furniture", params={"target": {"part": 2}})
+    state = jax.jit(jax.vmap(fixed.reset))(jax.random.split(jax.random.PRNGKey(9), 4))
+    assert np.all(np.asarray(state.info.target) == 2)
+    assert fixed.task.instructions[2] == "open the cabinet door"
