@@ -4,7 +4,8 @@ checkpoint, or `checkpoint=<path>`; its own task and config), or
 
 A trained policy acts with its mean action, on fresh random instances. Prints success with a
 95 % Wilson interval, mean return and the mean of every reward term, and writes them as JSON
-(`out=...`)."""
+(`out=...`); `mcap=<path>` also logs `mcap_envs` of the rollouts to an MCAP file for
+Foxglove."""
 
 import json
 import math
@@ -14,13 +15,14 @@ import jax
 import numpy as np
 
 from sage_jax import demo
-from sage_jax.algos import demos, loop
+from sage_jax.algos import demos, loop, record
+from sage_jax.io import mcap
 from sage_jax.io.checkpoint import CheckpointError
 from sage_jax.sim import tasks
 
 POLICIES = ("expert", "random")
 DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "checkpoint": "",
-            "episodes": "64", "seed": "0", "out": ""}
+            "episodes": "64", "seed": "0", "out": "", "mcap": "", "mcap_envs": "2"}
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -49,28 +51,28 @@ def parse(argv: list[str]) -> dict[str, str]:
 
 
 def policy_under_test(args: dict[str, str]):
-    """(env, batched policy, name) for the arguments: a trained run's mean action, or a
-    reference policy on a task."""
+    """(env, policy(params, state, key), params, name) for the arguments: a trained run's mean
+    action, or a reference policy on a task."""
     if args["run"] or args["checkpoint"]:
         try:
             trainer, params, step = loop.load_trained(args["run"] or None,
                                                       args["checkpoint"] or None)
         except (loop.ConfigError, CheckpointError) as e:
             raise SystemExit(f"eval.py: {e}") from None
-        policy = lambda state, key: trainer.apply(params, state.obs)[0].mode()
-        return trainer.env, policy, f"{trainer.cfg.algo} iteration {step}"
+        return (trainer.env, record.mean_action(trainer.apply), params,
+                f"{trainer.cfg.algo} iteration {step}")
     env = tasks.make(args["task"])
     policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
               else demos.random_policy(env))
-    return env, policy, args["policy"]
+    return env, record.scripted(policy), None, args["policy"]
 
 
 def main(argv: list[str]) -> dict:
     args = parse(argv)
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
-    env, policy, name = policy_under_test(args)
+    env, policy, params, name = policy_under_test(args)
     keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), int(args["episodes"]))
-    _, metrics = demos.episode_rollout(env, policy)(keys)
+    _, metrics = demos.episode_rollout(env, lambda s, k: policy(params, s, k))(keys)
     n = int(args["episodes"])
     wins = int(np.sum(np.asarray(metrics["episode_success"][-1])))
     lo, hi = wilson_interval(wins, n)
@@ -84,6 +86,9 @@ def main(argv: list[str]) -> dict:
     if args["out"]:
         with open(args["out"], "w") as f:
             json.dump(summary, f, indent=1)
+    if args["mcap"]:
+        recording = record.recorder(env, policy)(keys[:int(args["mcap_envs"])], params)
+        print(f"rollout log: {mcap.write(args['mcap'], recording)}")
     return summary
 
 

@@ -36,7 +36,9 @@ def main(cfg: DictConfig) -> None:
         rows = loop.run(train_cfg, run_dir, resolved, resume=bool(cfg.resume),
                         checkpoint_every=int(resolved["checkpoint_every"]),
                         keep_checkpoints=int(resolved["keep_checkpoints"]),
-                        max_iterations=cfg.max_iterations, devices=cfg.devices)
+                        max_iterations=cfg.max_iterations, devices=cfg.devices,
+                        rollout_log_every=int(resolved.get("rollout_log_every", 0)),
+                        rollout_log_envs=int(resolved.get("rollout_log_envs", 2)))
     except loop.ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
     except CheckpointError as e:

@@ -3,6 +3,7 @@
 import pytest
 
 import eval as evaluate
+from sage_jax.io import mcap
 
 
 def test_wilson_interval_hand_values():
@@ -27,8 +28,14 @@ def test_eval_of_a_trained_run_and_clear_errors(tmp_path):
     cfg = dict(task="drawer", algo={"name": "grpo", "group_size": 4, "epochs": 1,
                                     "minibatches": 2},
                warmup="none", num_envs=8, total_steps=160, env={"episode_steps": 10})
-    loop.run(loop.train_config(cfg), tmp_path / "run", cfg, progress=False, plot=False)
-    summary = evaluate.main([f"run={tmp_path / 'run'}", "episodes=4"])
+    loop.run(loop.train_config(cfg), tmp_path / "run", cfg, progress=False, plot=False,
+             rollout_log_every=1, rollout_log_envs=2)
+    logs = sorted((tmp_path / "run" / "rollouts").iterdir())
+    assert [p.name for p in logs] == ["iteration_000001.mcap", "iteration_000002.mcap"]
+    assert mcap.read(logs[-1])["p_k"].shape == (9, 2)  # 10-step episodes less one, 2 envs
+    summary = evaluate.main([f"run={tmp_path / 'run'}", "episodes=4",
+                             f"mcap={tmp_path / 'eval.mcap'}", "mcap_envs=3"])
+    assert mcap.read(tmp_path / "eval.mcap")["reward"].shape == (9, 3)
     assert summary["task"] == "drawer" and summary["policy"] == "grpo iteration 2"
     assert summary["episodes"] == 4 and 0.0 <= summary["success"] <= 1.0
     with pytest.raises(SystemExit, match="not a run directory"):

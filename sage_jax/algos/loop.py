@@ -8,6 +8,7 @@ import datetime
 import json
 import os
 import pathlib
+import sys
 import time
 import typing
 from collections.abc import Callable, Mapping
@@ -17,8 +18,9 @@ import numpy as np
 from tqdm import tqdm
 
 from sage_jax.algos import distributed, grpo, ppo, sft
+from sage_jax.algos import record as rec
 from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
-from sage_jax.io import checkpoint
+from sage_jax.io import checkpoint, mcap
 from sage_jax.io.metrics import MetricsLog
 from sage_jax.io.tensorboard import ScalarWriter
 from sage_jax.policy.state_policy import StatePolicyConfig
@@ -114,12 +116,15 @@ class ShardedSteps:
 def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = False,
         checkpoint_every: int | None = 10, keep_checkpoints: int = 3,
         max_iterations: int | None = None, progress: bool = True,
-        plot: bool = True, devices: str | int = "auto") -> list[dict]:
+        plot: bool = True, devices: str | int = "auto", rollout_log_every: int = 0,
+        rollout_log_envs: int = 2) -> list[dict]:
     """Train; returns the metric rows. `resume` continues from the run dir's last checkpoint
     (the metrics then equal an uninterrupted run's, on any number of devices); checkpoints
     every `checkpoint_every` iterations, at the warm-up's end and at the end (None: never);
     `max_iterations` stops early; `plot` draws the learning-curve PNG at the end (matplotlib);
-    `devices` ("auto": all, or N) are the data-parallel mesh. Only process 0 writes files."""
+    `devices` ("auto": all, or N) are the data-parallel mesh; every `rollout_log_every`
+    iterations (and at the end; 0: never) `rollout_log_envs` fresh envs are rolled out with the
+    mean action into `rollouts/iteration_<n>.mcap`. Only process 0 writes files."""
     try:
         mesh = distributed.make_mesh(devices)
         trainer = Trainer(cfg, mesh)
@@ -146,7 +151,7 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
     stop = total if max_iterations is None else min(total, max_iterations)
     bar = tqdm(range(start, stop), initial=start, total=total, disable=not (progress and main),
                desc=f"{cfg.task}/{cfg.algo}")
-    rows = []
+    rows, record = [], None
     for it in bar:
         warm = it < trainer.sft_iterations
         if it == trainer.sft_iterations > 0:
@@ -170,6 +175,10 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
             state = distributed.gather_to_host(runner)  # every process joins the gather
             if main:
                 checkpoint.save(ckpt_dir, it + 1, state, keep_checkpoints)
+        if main and rollout_log_every and ((it + 1) % rollout_log_every == 0 or it + 1 == total):
+            record = record or recorder_of(trainer)
+            log_rollouts(record, runner.params, run_dir / "rollouts" / f"iteration_{it + 1:06d}"
+                         ".mcap", rollout_log_envs, cfg.seed)
     if not main:
         return rows
     rows = log.read()
@@ -178,6 +187,22 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
 
         plots.learning_curve(rows, run_dir / "learning_curve.png", f"{cfg.task} / {cfg.algo}")
     return rows
+
+
+def recorder_of(trainer: Trainer):
+    """The rollout recorder of a trainer's policy (mean action)."""
+    return rec.recorder(trainer.env, rec.mean_action(trainer.apply))
+
+
+def log_rollouts(record, params, path: pathlib.Path, num_envs: int, seed: int) -> None:
+    """Record `num_envs` rollouts (fixed keys) and write them to `path`; a failure is reported
+    on stderr and never stops training."""
+    try:
+        keys = jax.random.split(jax.random.PRNGKey(seed + 10_007), num_envs)
+        mcap.write(path, record(keys, params))
+    except Exception as e:  # a log must never take the run down
+        print(f"warning: rollout log {path} not written: {type(e).__name__}: {e}",
+              file=sys.stderr)
 
 
 def load_trained(run_dir: str | os.PathLike | None = None,

@@ -59,6 +59,8 @@ run_dir: null      # default runs/<task>-<algo>-<time>
 resume: null       # a run directory to continue from its last checkpoint
 checkpoint_every: 10
 keep_checkpoints: 3
+rollout_log_every: 50  # iterations between MCAP rollout logs (runs/<id>/rollouts/; 0: never)
+rollout_log_envs: 2    # envs per rollout log
 max_iterations: null
 devices: auto      # data-parallel over all devices (of every host), or N
 cache_dir: .jax_cache

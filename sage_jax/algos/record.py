@@ -1,0 +1,108 @@
+"""Record a policy's rollouts on a few envs for the MCAP log: one jitted scan that keeps, per
+control step, the TCP pose, the action, every reward term, P_k^t, v*_t, the grasp set and the
+geoms' poses."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from sage_jax.concepts import transforms as tf
+from sage_jax.io import mcap
+from sage_jax.sim.env import ArticulationEnv, State
+
+_TYPES = {mujoco.mjtGeom.mjGEOM_BOX: mcap.BOX, mujoco.mjtGeom.mjGEOM_SPHERE: mcap.SPHERE,
+          mujoco.mjtGeom.mjGEOM_CAPSULE: mcap.CAPSULE, mujoco.mjtGeom.mjGEOM_MESH: mcap.MESH}
+# (params, batched state, key) -> actions [B, 7]; params may be None (scripted policies).
+ParamPolicy = Callable[[object, State, jax.Array], jax.Array]
+
+
+def drawn_geoms(env: ArticulationEnv) -> np.ndarray:
+    """Ids of the geoms a log draws: every box, sphere, capsule and mesh (not the floor)."""
+    return np.flatnonzero(np.isin(env.mj_model.geom_type, list(_TYPES)))
+
+
+def _step_record(env: ArticulationEnv, state: State, action: jax.Array, geoms: np.ndarray
+                 ) -> dict[str, jax.Array]:
+    """What one env's log keeps of a step (after `action`)."""
+    data, info = state.data, state.info
+    tcp_pos, tcp_quat = env.tcp_pose(data)
+    v_star, holding = env.kcs_target(data, info)
+    grasps = env.grasp_set(data, info)
+    model = info.fields.apply(env.mjx_model)
+    kin = mjx.kinematics(model, data)
+    return {
+        "tcp_pos": tcp_pos, "tcp_quat": tcp_quat, "action": action,
+        "p_k": env.kinematic_params(data, info).q, "v_star": v_star, "holding": holding,
+        "grasp_pos": grasps.pos, "grasp_quat": grasps.quat,
+        **{k: v for k, v in state.metrics.items()},
+        "geom_pos": kin.geom_xpos[geoms],
+        "geom_quat": jax.vmap(tf.mat_to_quat)(kin.geom_xmat[geoms].reshape(-1, 3, 3)),
+    }
+
+
+def recorder(env: ArticulationEnv, policy: ParamPolicy, num_steps: int | None = None
+             ) -> Callable[..., mcap.Recording]:
+    """`record(keys, params=None) -> Recording` of `policy` from fresh resets, one env per key,
+    for `num_steps` control steps (default: the episode less one step, so no autoreset happens
+    in the record). Build once and call as often as needed (params are an argument, so new
+    params do not recompile)."""
+    num_steps = num_steps or env.config.episode_steps - 1
+    geoms = drawn_geoms(env)
+
+    def body(params, carry, _):
+        state, key = carry
+        key, sub = jax.random.split(key)
+        action = policy(params, state, sub)
+        nxt = jax.vmap(env.step)(state, action)
+        return (nxt, key), jax.vmap(lambda s, a: _step_record(env, s, a, geoms))(nxt, action)
+
+    @jax.jit
+    def run(keys, params):
+        state = jax.vmap(env.reset)(keys)
+        _, steps = jax.lax.scan(lambda c, x: body(params, c, x), (state, keys[0]), None,
+                                length=num_steps)
+        return steps, state.info.p_s, state.info.target, state.info.fields.geom_size[:, geoms]
+
+    mj = env.mj_model
+    meshes = {}
+    for i, g in enumerate(geoms):
+        if mj.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            m = mj.geom_dataid[g]
+            verts = mj.mesh_vert[mj.mesh_vertadr[m]:mj.mesh_vertadr[m] + mj.mesh_vertnum[m]]
+            faces = mj.mesh_face[mj.mesh_faceadr[m]:mj.mesh_faceadr[m] + mj.mesh_facenum[m]]
+            meshes[i] = verts[faces]
+    names = tuple(mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"geom{g}"
+                  for g in geoms)
+    types = tuple(_TYPES[mujoco.mjtGeom(int(mj.geom_type[g]))] for g in geoms)
+
+    def record(keys: jax.Array, params=None) -> mcap.Recording:
+        steps, p_s, target, sizes = jax.device_get(run(keys, params))
+        concept = {"axis_origin": p_s.axis_origin, "axis_dir": p_s.axis_dir,
+                   "joint_range": p_s.joint_range, "revolute": p_s.revolute,
+                   "part_pos": p_s.part_pos, "part_quat": p_s.part_quat,
+                   "part_extents": p_s.part_extents, "target": target,
+                   "instruction": np.asarray(env.task.instructions)[target]}
+        scene = mcap.Scene(names=names, types=types, rgba=mj.geom_rgba[geoms].copy(),
+                           sizes=np.asarray(sizes), meshes=meshes)
+        return mcap.Recording(control_dt=env.config.control_dt,
+                              steps={k: np.asarray(v) for k, v in steps.items()},
+                              concept={k: np.asarray(v) for k, v in concept.items()},
+                              scene=scene)
+
+    return record
+
+
+def mean_action(apply) -> ParamPolicy:
+    """A trained policy acting with its mean action: apply(params, obs) -> (dist, ...)."""
+    return lambda params, state, key: apply(params, state.obs)[0].mode()
+
+
+def scripted(policy: Callable[[State, jax.Array], jax.Array]) -> ParamPolicy:
+    """A policy without parameters (the scripted expert, random actions)."""
+    return lambda params, state, key: policy(state, key)
+
