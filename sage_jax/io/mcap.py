@@ -9,6 +9,9 @@ Per env e and control step, the log holds:
 - `/tf` (foxglove.FrameTransforms): world -> env{e} (the envs side by side, 1 m apart along y)
   and env{e} -> env{e}/tcp;
 and once, at the first step, `/env{e}/concept` (JSON): P_s and the target part.
+
+`foxglove-sdk` (writing) and `mcap` (reading) are imported where they are used, so that
+training without rollout logs needs neither.
 """
 
 from __future__ import annotations
@@ -17,12 +20,7 @@ import dataclasses
 import json
 import pathlib
 
-import foxglove
 import numpy as np
-from foxglove import messages as fm
-from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
 
 ENV_SPACING = 1.0  # m between the envs' frames in the log's world
 BOX, SPHERE, CAPSULE, MESH = "box", "sphere", "capsule", "mesh"
@@ -61,16 +59,22 @@ class Recording:
         return int(self.steps["tcp_pos"].shape[1])
 
 
-def _vector(v) -> fm.Vector3:
+def _vector(v):
+    from foxglove import messages as fm
+
     return fm.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-def _quaternion(quat_wxyz) -> fm.Quaternion:
+def _quaternion(quat_wxyz):
+    from foxglove import messages as fm
+
     w, x, y, z = (float(v) for v in quat_wxyz)
     return fm.Quaternion(x=x, y=y, z=z, w=w)
 
 
-def _pose(pos, quat_wxyz) -> fm.Pose:
+def _pose(pos, quat_wxyz):
+    from foxglove import messages as fm
+
     return fm.Pose(position=_vector(pos), orientation=_quaternion(quat_wxyz))
 
 
@@ -81,6 +85,8 @@ def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def _primitives(scene: Scene, env: int, pos: np.ndarray, quat: np.ndarray) -> dict[str, list]:
     """Foxglove primitives of every geom at poses pos [G, 3], quat [G, 4]."""
+    from foxglove import messages as fm
+
     out = {"cubes": [], "spheres": [], "cylinders": [], "triangles": []}
     for g, kind in enumerate(scene.types):
         size = scene.sizes[env, g]
@@ -119,6 +125,10 @@ def _jsonable(value) -> object:
 
 def write(path: str | pathlib.Path, recording: Recording) -> pathlib.Path:
     """Write `recording` to `path` (overwritten); returns the path."""
+    import foxglove
+    from foxglove import messages as fm
+    from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     context = foxglove.Context()
@@ -166,6 +176,9 @@ def _transform(pos, quat_wxyz) -> dict:
 def read(path: str | pathlib.Path) -> dict[str, np.ndarray]:
     """The numbers of a log: every step field [T, E, ...] and every concept field [E, ...]
     (geom poses and the scene are for viewing and are not read back)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
     path = pathlib.Path(path)
     if not path.is_file():
         raise McapLogError(f"no MCAP log at {path}")
