@@ -5,7 +5,7 @@ checkpoint, or `checkpoint=<path>`; its own task and config), or
 A trained policy acts with its mean action, on fresh random instances. Prints success with a
 95 % Wilson interval, mean return and the mean of every reward term, and writes them as JSON
 (`out=...`); `mcap=<path>` also logs `mcap_envs` of the rollouts to an MCAP file for
-Foxglove."""
+Foxglove, and `video=<path>.gif` renders them (needs MUJOCO_GL=egl or osmesa)."""
 
 import json
 import math
@@ -16,13 +16,13 @@ import numpy as np
 
 from sage_jax import demo
 from sage_jax.algos import demos, loop, record
-from sage_jax.io import mcap
+from sage_jax.io import mcap, video
 from sage_jax.io.checkpoint import CheckpointError
 from sage_jax.sim import tasks
 
 POLICIES = ("expert", "random")
 DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "checkpoint": "",
-            "episodes": "64", "seed": "0", "out": "", "mcap": "", "mcap_envs": "2"}
+            "episodes": "64", "seed": "0", "out": "", "mcap": "", "mcap_envs": "2", "video": ""}
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -86,9 +86,16 @@ def main(argv: list[str]) -> dict:
     if args["out"]:
         with open(args["out"], "w") as f:
             json.dump(summary, f, indent=1)
-    if args["mcap"]:
-        recording = record.recorder(env, policy)(keys[:int(args["mcap_envs"])], params)
-        print(f"rollout log: {mcap.write(args['mcap'], recording)}")
+    if args["mcap"] or args["video"]:
+        logged = keys[:int(args["mcap_envs"])]
+        recording = record.recorder(env, policy)(logged, params)
+        if args["mcap"]:
+            print(f"rollout log: {mcap.write(args['mcap'], recording)}")
+        if args["video"]:
+            try:
+                print(f"video: {record.write_video(env, logged, recording, args['video'])}")
+            except video.VideoError as e:
+                raise SystemExit(f"eval.py: {e}") from None
     return summary
 
 

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from sage_jax.algos import distributed, grpo, ppo, sft
 from sage_jax.algos import record as rec
 from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
-from sage_jax.io import checkpoint, mcap
+from sage_jax.io import checkpoint, mcap, video
 from sage_jax.io.metrics import MetricsLog
 from sage_jax.io.tensorboard import ScalarWriter
 from sage_jax.policy.state_policy import StatePolicyConfig
@@ -124,7 +124,8 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
     `max_iterations` stops early; `plot` draws the learning-curve PNG at the end (matplotlib);
     `devices` ("auto": all, or N) are the data-parallel mesh; every `rollout_log_every`
     iterations (and at the end; 0: never) `rollout_log_envs` fresh envs are rolled out with the
-    mean action into `rollouts/iteration_<n>.mcap`. Only process 0 writes files."""
+    mean action into `rollouts/iteration_<n>.mcap` (the last one also as a GIF when MUJOCO_GL
+    names an offscreen backend). Only process 0 writes files."""
     try:
         mesh = distributed.make_mesh(devices)
         trainer = Trainer(cfg, mesh)
@@ -178,7 +179,8 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
         if main and rollout_log_every and ((it + 1) % rollout_log_every == 0 or it + 1 == total):
             record = record or recorder_of(trainer)
             log_rollouts(record, runner.params, run_dir / "rollouts" / f"iteration_{it + 1:06d}"
-                         ".mcap", rollout_log_envs, cfg.seed)
+                         ".mcap", rollout_log_envs, cfg.seed,
+                         trainer.env if it + 1 == total else None)
     if not main:
         return rows
     rows = log.read()
@@ -194,12 +196,17 @@ def recorder_of(trainer: Trainer):
     return rec.recorder(trainer.env, rec.mean_action(trainer.apply))
 
 
-def log_rollouts(record, params, path: pathlib.Path, num_envs: int, seed: int) -> None:
-    """Record `num_envs` rollouts (fixed keys) and write them to `path`; a failure is reported
-    on stderr and never stops training."""
+def log_rollouts(record, params, path: pathlib.Path, num_envs: int, seed: int,
+                 env=None) -> None:
+    """Record `num_envs` rollouts (fixed keys) and write them to `path`, and, given the env
+    and an offscreen OpenGL backend (MUJOCO_GL), a GIF of them beside it; a failure is
+    reported on stderr and never stops training."""
     try:
         keys = jax.random.split(jax.random.PRNGKey(seed + 10_007), num_envs)
-        mcap.write(path, record(keys, params))
+        recording = record(keys, params)
+        mcap.write(path, recording)
+        if env is not None and os.environ.get("MUJOCO_GL") in video.BACKENDS:
+            rec.write_video(env, keys, recording, path.with_suffix(".gif"))
     except Exception as e:  # a log must never take the run down
         print(f"warning: rollout log {path} not written: {type(e).__name__}: {e}",
               file=sys.stderr)

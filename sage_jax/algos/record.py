@@ -12,7 +12,7 @@ import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts import transforms as tf
-from sage_jax.io import mcap
+from sage_jax.io import mcap, video
 from sage_jax.sim.env import ArticulationEnv, State
 
 _TYPES = {mujoco.mjtGeom.mjGEOM_BOX: mcap.BOX, mujoco.mjtGeom.mjGEOM_SPHERE: mcap.SPHERE,
@@ -38,6 +38,7 @@ def _step_record(env: ArticulationEnv, state: State, action: jax.Array, geoms: n
     return {
         "tcp_pos": tcp_pos, "tcp_quat": tcp_quat, "action": action,
         "p_k": env.kinematic_params(data, info).q, "v_star": v_star, "holding": holding,
+        "qpos": data.qpos,
         "grasp_pos": grasps.pos, "grasp_quat": grasps.quat,
         **{k: v for k, v in state.metrics.items()},
         "geom_pos": kin.geom_xpos[geoms],
@@ -95,6 +96,17 @@ def recorder(env: ArticulationEnv, policy: ParamPolicy, num_steps: int | None = 
                               scene=scene)
 
     return record
+
+
+def write_video(env: ArticulationEnv, keys: jax.Array, recording: mcap.Recording,
+                path, width: int = 160, height: int = 120):
+    """A GIF of a recording (made from `keys`) with the envs side by side, each drawn from its
+    own instance's MJCF (io/video.py says which OpenGL backend it needs); returns the path."""
+    params = jax.device_get(jax.vmap(env.reset)(keys).info.params)
+    models = [mujoco.MjModel.from_xml_string(env.scene.instance_xml(env.blueprint.layout(
+        jax.tree.map(lambda x, e=e: x[e], params)))) for e in range(len(keys))]
+    frames = video.render(models, recording.steps["qpos"], width, height)
+    return video.write_gif(path, frames, 1.0 / env.config.control_dt)
 
 
 def mean_action(apply) -> ParamPolicy:
