@@ -272,22 +272,47 @@ class Blueprint:
         """The handle asset's parameters (its free ones, plus any the blueprint derives)."""
         return p["handle"]
 
+    def _with_handle(self, name: str, spec: PartSpec, p: Params) -> dict[str, GeomPose]:
+        """A part's geoms and its handle's, all in the part frame, by element name."""
+        prefix = "handle" if name == "part" else f"{name}_handle"
+        handle = self.handle.geoms(self.handle_params(p))
+        return {**spec.geoms, **{f"{prefix}_{k}" if k else prefix:
+                                 move_geom(g, spec.mount.pos, spec.mount.quat)
+                                 for k, g in handle.items()}}
+
+    def part_geoms(self, p: Params, index: int) -> dict[str, GeomPose]:
+        """Part `index`'s geoms with its handle's (part frame), by element name."""
+        return self._with_handle(self.part_names[index], self.part_specs(p)[index], p)
+
+    def geom_type(self, name: str) -> str:
+        """The MuJoCo type of a part or handle geom of this blueprint (panels are boxes)."""
+        if "handle_" in name:
+            return self.handle.geom_types[name.split("handle_", 1)[1]]
+        return "box"
+
     def layout(self, p: Params) -> Layout:
         """All template elements' poses and sizes for these parameters."""
         bodies = {"object": self.object_pose(p)}
         geoms = dict(self.base_geoms(p))
         joints = {}
-        handle = self.handle.geoms(self.handle_params(p))
         for name, joint, spec in zip(self.part_names, self.joint_names, self.part_specs(p),
                                      strict=True):
             bodies[name] = spec.body
             joints[joint] = spec.joint
-            geoms.update(spec.geoms)
-            prefix = "handle" if name == "part" else f"{name}_handle"
-            for k, g in handle.items():
-                geoms[f"{prefix}_{k}" if k else prefix] = move_geom(g, spec.mount.pos,
-                                                                    spec.mount.quat)
+            geoms.update(self._with_handle(name, spec, p))
         return Layout(bodies=bodies, geoms=geoms, joints=joints)
+
+    def flatten(self, p: Params) -> jax.Array:
+        """The free parameters as one vector, in `param_ranges` order; [P]."""
+        return jnp.stack([p[g][n] for g, group in self.param_ranges.items() for n in group])
+
+    def unflatten(self, vector: jax.Array) -> Params:
+        """The inverse of `flatten`; [P] -> Params."""
+        names = [(g, n) for g, group in self.param_ranges.items() for n in group]
+        out: Params = {g: {} for g in self.param_ranges}
+        for i, (g, n) in enumerate(names):
+            out[g][n] = vector[i]
+        return out
 
     def structural_params(self, p: Params) -> StructuralParams:
         """P_s of this instance's target part, in the world frame."""

@@ -354,6 +354,11 @@ class ArticulationEnv:
                 obs["depth"], obs["seg"] = image["depth"], image["seg"]
             return obs
 
+    def with_part_position(self, state: State, q: jax.Array) -> State:
+        """The state with the target part's joint set to q (at rest, kinematics not run)."""
+        adr = jnp.asarray(self._part_qadr)[state.info.target]
+        return state.replace(data=state.data.replace(qpos=state.data.qpos.at[adr].set(q)))
+
     def part_point_cloud(self, state: State, key: jax.Array, num_points: int = 2048,
                          resolution: int = 64, noise_std: float = 0.0):
         """The target part's point cloud as the front camera sees it at `resolution`², with

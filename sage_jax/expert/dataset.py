@@ -1,0 +1,87 @@
+"""Synthetic concept instances for pre-training the concept expert: per category, random
+instances of its concept with a random initial joint state P_k^0, and the target part's point
+cloud as the front camera sees it (self-occlusion included, Gaussian sensor noise), labelled
+with the concept id, P_s and P_k^0. Deterministic per seed."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sage_jax.concepts import library
+from sage_jax.sim import tasks
+from sage_jax.sim.env import ArticulationEnv
+
+# The concept classes the identification head tells apart, in a fixed order.
+CONCEPT_IDS = tuple(sorted(library.CONCEPTS))
+# Free-parameter vectors are zero-padded to the longest concept's.
+MAX_PARAMS = max(sum(len(g) for g in b.param_ranges.values()) for b in library.CONCEPTS.values())
+# The task whose env renders each category (the category's opening task).
+CATEGORY_TASKS = {"drawer": "drawer", "door": "door", "microwave": "microwave",
+                  "laptop": "laptop", "faucet": "faucet", "storage_furniture":
+                  "storage_furniture", "kitchen_pot": "kitchen_pot", "bucket": "bucket"}
+
+
+@dataclasses.dataclass(frozen=True)
+class DatasetConfig:
+    """Points per cloud, camera resolution (rays per side) and sensor noise (m, std)."""
+
+    num_points: int = 2048
+    resolution: int = 64
+    noise_std: float = 0.002
+
+
+def _padded(vector: jax.Array) -> jax.Array:
+    return jnp.zeros(MAX_PARAMS, vector.dtype).at[:vector.shape[0]].set(vector)
+
+
+def _instance(env: ArticulationEnv, cfg: DatasetConfig, key: jax.Array) -> dict[str, jax.Array]:
+    """One labelled instance of the env's concept."""
+    k_reset, k_q, k_cloud = jax.random.split(key, 3)
+    state = env.reset(k_reset)
+    p_s = state.info.p_s
+    lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+    q0 = lo + jax.random.uniform(k_q) * (hi - lo)
+    cloud, visible = env.part_point_cloud(env.with_part_position(state, q0), k_cloud,
+                                          cfg.num_points, cfg.resolution, cfg.noise_std)
+    return {"points": cloud, "visible": visible, "p_k0": q0,
+            "params": _padded(env.blueprint.flatten(state.info.params)),
+            "axis_origin": p_s.axis_origin,
+            "axis_dir": p_s.axis_dir, "joint_range": p_s.joint_range,
+            "revolute": p_s.revolute, "part_pos": p_s.part_pos, "part_quat": p_s.part_quat,
+            "part_extents": p_s.part_extents}
+
+
+def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = None
+             ) -> dict[str, np.ndarray]:
+    """`num` labelled instances of `category`: points [num, N, 3], concept [num] (index into
+    CONCEPT_IDS), the free parameters [num, MAX_PARAMS] (`Blueprint.flatten` order, zero
+    padded), P_s fields, p_k0
+    [num], visible [num] (pixels of the part in view; where 0, the cloud is meaningless and a
+    consumer drops the row)."""
+    if category not in CATEGORY_TASKS:
+        raise KeyError(f"unknown category '{category}'; allowed: {sorted(CATEGORY_TASKS)}")
+    cfg = cfg or DatasetConfig()
+    env = tasks.make(CATEGORY_TASKS[category])
+    keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed),
+                                               sorted(CATEGORY_TASKS).index(category)), num)
+    out = jax.device_get(jax.jit(jax.vmap(lambda k: _instance(env, cfg, k)))(keys))
+    out = {k: np.asarray(v) for k, v in out.items()}
+    concept = library.CATEGORIES[category].concept
+    out["concept"] = np.full(num, CONCEPT_IDS.index(concept), np.int32)
+    return out
+
+
+def generate_split(split: str, per_category: int, seed: int, cfg: DatasetConfig | None = None
+                   ) -> dict[str, np.ndarray]:
+    """Every category of `split` ('train' or 'test'), `per_category` instances each, stacked
+    (a `category` field names each row's)."""
+    parts = []
+    for category in library.categories(split):
+        data = generate(category, per_category, seed, cfg)
+        data["category"] = np.full(per_category, category)
+        parts.append(data)
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

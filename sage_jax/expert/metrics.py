@@ -1,0 +1,44 @@
+"""How well a concept instance explains an observed part (the paper's reliability table):
+the distance from the observed part's points to the surface of the part rebuilt from concept
+parameters."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.concepts import transforms as tf
+from sage_jax.concepts.assets import GeomPose
+from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params
+
+
+def _surface_distance(kind: str, geom: GeomPose, points: jax.Array) -> jax.Array:
+    """Unsigned distance of points [N, 3] (geom frame) to a box, capsule or sphere's surface."""
+    if kind == "box":
+        q = jnp.abs(points) - geom.size
+        outside = jnp.linalg.norm(jnp.maximum(q, 0.0), axis=-1)
+        return jnp.abs(outside + jnp.minimum(jnp.max(q, axis=-1), 0.0))
+    if kind == "capsule":
+        r, half = geom.size[0], geom.size[1]
+        axis = points.at[:, :2].set(0.0).at[:, 2].set(jnp.clip(points[:, 2], -half, half))
+        return jnp.abs(jnp.linalg.norm(points - axis, axis=-1) - r)
+    if kind == "sphere":
+        return jnp.abs(jnp.linalg.norm(points, axis=-1) - geom.size[0])
+    raise ValueError(f"no surface distance for geom type '{kind}'")
+
+
+def part_surface_distance(blueprint: Blueprint, params: Params, q: jax.Array,
+                          points: jax.Array) -> jax.Array:
+    """Distance of each point [N, 3] (world) to the surface of the target part (with its
+    handle) of the instance `params` at joint position q; [N]."""
+    ps = blueprint.structural_params(params)
+    part = blueprint.part_pose(ps, KinematicParams(q=q))
+    per_part = []
+    for index in range(len(blueprint.parts)):
+        dists = []
+        for name, g in blueprint.part_geoms(params, index).items():
+            pos, quat = tf.compose(part.pos, part.quat, g.pos, g.quat)
+            local = (points - pos) @ tf.quat_to_mat(quat)
+            dists.append(_surface_distance(blueprint.geom_type(name), g, local))
+        per_part.append(jnp.min(jnp.stack(dists), axis=0))
+    return jnp.stack(per_part)[blueprint.target(params)]
