@@ -1,0 +1,50 @@
+"""The structural head and concept identification: shapes, label encoding, and overfitting a
+tiny dataset."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from sage_jax.expert import dataset
+from sage_jax.expert import structural as st
+from sage_jax.nn.point_encoder import PointEncoderConfig
+
+CFG = st.StructuralConfig(PointEncoderConfig(groups=8, group_size=8, dim=32, depth=1, heads=2),
+                          hidden=64)
+SMALL = dataset.DatasetConfig(num_points=64, resolution=16, noise_std=0.0)
+
+
+@functools.cache
+def _tiny():
+    parts = [dataset.generate(c, 4, seed=1, cfg=SMALL) for c in ("drawer", "door")]
+    return {k: jnp.asarray(np.concatenate([p[k] for p in parts])) for k in parts[0]}
+
+
+def test_outputs_under_vmap_and_label_round_trip():
+    batch = _tiny()
+    params = st.init(jax.random.PRNGKey(0), CFG)
+    logits, est, tokens = jax.vmap(lambda x: st.apply(params, CFG, x))(batch["points"])
+    assert logits.shape == (8, st.NUM_CONCEPTS) and est.shape == (8, st.NUM_CONCEPTS, st.OUTPUTS)
+    assert tokens.shape == (8, 8, 32) and bool(jnp.all((est >= 0) & (est <= 1)))
+    u = st.targets(batch)
+    assert bool(jnp.all((u >= 0) & (u <= 1)))
+    decoded = jax.vmap(st.decode)(batch["concept"], u)
+    valid = st.PARAM_VALID[np.asarray(batch["concept"])]
+    np.testing.assert_allclose(np.asarray(decoded)[valid], np.asarray(batch["params"])[valid],
+                               rtol=1e-5, atol=1e-6)
+
+
+def test_heads_overfit_a_tiny_dataset():
+    batch = _tiny()
+    params = st.init(jax.random.PRNGKey(0), CFG)
+    optimizer = optax.adam(3e-3)
+    opt_state = optimizer.init(params)
+    step = st.train_step(optimizer, CFG)
+    _, first = st.loss(params, CFG, batch)
+    for _ in range(300):
+        params, opt_state, metrics = step(params, opt_state, batch)
+    assert float(metrics["accuracy"]) == 1.0
+    assert float(metrics["estimate_loss"]) < 0.1 * float(first["estimate_loss"])
