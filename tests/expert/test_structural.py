@@ -48,3 +48,29 @@ def test_heads_overfit_a_tiny_dataset():
         params, opt_state, metrics = step(params, opt_state, batch)
     assert float(metrics["accuracy"]) == 1.0
     assert float(metrics["estimate_loss"]) < 0.1 * float(first["estimate_loss"])
+
+
+def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
+    from sage_jax.expert import pretrain
+    from sage_jax.io import checkpoint
+
+    parts = []
+    for category in ("drawer", "bucket"):
+        d = dataset.generate(category, 4, seed=2, cfg=SMALL)
+        d["category"] = np.full(4, category)
+        parts.append(d)
+    data = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    cfg = pretrain.PretrainConfig(steps=3, batch=4)
+    params = pretrain.train(cfg, CFG, data, log_every=0)
+    checkpoint.save(tmp_path, cfg.steps, params, keep=1)
+    step, loaded = checkpoint.load(checkpoint.latest(tmp_path),
+                                   st.init(jax.random.PRNGKey(1), CFG))
+    assert step == 3
+    points = jnp.asarray(data["points"][:2])
+    ours = jax.vmap(lambda x: st.apply(params, CFG, x)[0])(points)
+    back = jax.vmap(lambda x: st.apply(loaded, CFG, x)[0])(points)
+    np.testing.assert_allclose(back, ours, rtol=1e-6)
+    report = pretrain.evaluate(loaded, CFG, data)
+    assert report["drawer"]["split"] == "train" and report["bucket"]["split"] == "test"
+    for row in report.values():
+        assert 0.0 <= row["accuracy_pct"] <= 100.0 and np.isfinite(row["distance_mm"])
