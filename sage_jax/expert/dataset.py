@@ -32,6 +32,7 @@ class DatasetConfig:
     num_points: int = 2048
     resolution: int = 64
     noise_std: float = 0.002
+    chunk: int = 32  # instances rendered per call (the ray caster's memory grows with it)
 
 
 def _padded(vector: jax.Array) -> jax.Array:
@@ -68,8 +69,11 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
     env = tasks.make(CATEGORY_TASKS[category])
     keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed),
                                                sorted(CATEGORY_TASKS).index(category)), num)
-    out = jax.device_get(jax.jit(jax.vmap(lambda k: _instance(env, cfg, k)))(keys))
-    out = {k: np.asarray(v) for k, v in out.items()}
+    render = jax.jit(jax.vmap(lambda k: _instance(env, cfg, k)))
+    padded = jnp.concatenate([keys, jnp.repeat(keys[-1:], -num % cfg.chunk, axis=0)])
+    chunks = [jax.device_get(render(padded[i:i + cfg.chunk]))
+              for i in range(0, padded.shape[0], cfg.chunk)]
+    out = {k: np.concatenate([c[k] for c in chunks])[:num] for k in chunks[0]}
     concept = library.CATEGORIES[category].concept
     out["concept"] = np.full(num, CONCEPT_IDS.index(concept), np.int32)
     return out
