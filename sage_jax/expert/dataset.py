@@ -19,10 +19,6 @@ from sage_jax.sim.env import ArticulationEnv
 CONCEPT_IDS = tuple(sorted(library.CONCEPTS))
 # Free-parameter vectors are zero-padded to the longest concept's.
 MAX_PARAMS = max(sum(len(g) for g in b.param_ranges.values()) for b in library.CONCEPTS.values())
-# The task whose env renders each category (the category's opening task).
-CATEGORY_TASKS = {"drawer": "drawer", "door": "door", "microwave": "microwave",
-                  "laptop": "laptop", "faucet": "faucet", "storage_furniture":
-                  "storage_furniture", "kitchen_pot": "kitchen_pot", "bucket": "bucket"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,12 +59,12 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
     padded), P_s fields, p_k0
     [num], visible [num] (pixels of the part in view; where 0, the cloud is meaningless and a
     consumer drops the row)."""
-    if category not in CATEGORY_TASKS:
-        raise KeyError(f"unknown category '{category}'; allowed: {sorted(CATEGORY_TASKS)}")
+    if category not in library.CATEGORIES:
+        raise KeyError(f"unknown category '{category}'; allowed: {sorted(library.CATEGORIES)}")
     cfg = cfg or DatasetConfig()
-    env = tasks.make(CATEGORY_TASKS[category])
+    env = tasks.make(category)  # each category's task (its opening task) has its name
     keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed),
-                                               sorted(CATEGORY_TASKS).index(category)), num)
+                                               sorted(library.CATEGORIES).index(category)), num)
     render = jax.jit(jax.vmap(lambda k: _instance(env, cfg, k)))
     padded = jnp.concatenate([keys, jnp.repeat(keys[-1:], -num % cfg.chunk, axis=0)])
     chunks = [jax.device_get(render(padded[i:i + cfg.chunk]))

@@ -40,6 +40,23 @@ def _frame(folder: pathlib.Path) -> str:
                       _box((0.39, 0.0, 0.15), (0.02, 0.5, 0.3)))
 
 
+def _write_cabinet(folder: pathlib.Path, name: str, part: list[str], carcass: str, kind: str,
+                   origin: str, axis: str, upper: float, semantic: str) -> pathlib.Path:
+    """mobility.urdf and semantics.txt of a cabinet: link_0 (the meshes `part`) on a `kind`
+    joint to link_1 (the carcass), which is fixed to the base; joint_0 starts on line 6."""
+    urdf = (f'<?xml version="1.0"?>\n<robot name="{name}">\n  <link name="base"/>\n'
+            + _link("link_0", part) + _link("link_1", [carcass]) +
+            f'  <joint name="joint_0" type="{kind}">\n'
+            f'    <origin xyz="{origin}"/>\n    <axis xyz="{axis}"/>\n'
+            '    <child link="link_0"/>\n    <parent link="link_1"/>\n'
+            f'    <limit lower="0" upper="{upper:g}"/>\n  </joint>\n'
+            '  <joint name="joint_1" type="fixed">\n'
+            '    <child link="link_1"/>\n    <parent link="base"/>\n  </joint>\n</robot>\n')
+    (folder / "mobility.urdf").write_text(urdf)
+    (folder / "semantics.txt").write_text(f"link_0 {semantic}\nlink_1 static cabinet_body\n")
+    return folder
+
+
 def cabinet_with_drawer(folder: pathlib.Path) -> pathlib.Path:
     """link_0: a drawer (front, box as one mesh of four pieces, bar handle) on a slider along
     -x with 0.25 m travel; link_1: the carcass."""
@@ -55,17 +72,8 @@ def cabinet_with_drawer(folder: pathlib.Path) -> pathlib.Path:
                         _box((-0.055, 0.0, 0.0), (0.016, 0.12, 0.016)),
                         _box((-0.035, -0.05, 0.0), (0.03, 0.012, 0.012)),
                         _box((-0.035, 0.05, 0.0), (0.03, 0.012, 0.012)))
-    urdf = ('<?xml version="1.0"?>\n<robot name="cabinet_drawer">\n  <link name="base"/>\n'
-            + _link("link_0", [front, box, handle]) + _link("link_1", [carcass]) +
-            '  <joint name="joint_0" type="prismatic">\n'
-            '    <origin xyz="0 0 0.15"/>\n    <axis xyz="-1 0 0"/>\n'
-            '    <child link="link_0"/>\n    <parent link="link_1"/>\n'
-            '    <limit lower="0" upper="0.25"/>\n  </joint>\n'
-            '  <joint name="joint_1" type="fixed">\n'
-            '    <child link="link_1"/>\n    <parent link="base"/>\n  </joint>\n</robot>\n')
-    (folder / "mobility.urdf").write_text(urdf)
-    (folder / "semantics.txt").write_text("link_0 slider drawer\nlink_1 static cabinet_body\n")
-    return folder
+    return _write_cabinet(folder, "cabinet_drawer", [front, box, handle], carcass,
+                          "prismatic", "0 0 0.15", "-1 0 0", 0.25, "slider drawer")
 
 
 def cabinet_with_door(folder: pathlib.Path) -> pathlib.Path:
@@ -79,17 +87,8 @@ def cabinet_with_door(folder: pathlib.Path) -> pathlib.Path:
                         _box((-0.055, 0.44, 0.0), (0.016, 0.016, 0.12)),
                         _box((-0.035, 0.44, -0.05), (0.03, 0.012, 0.012)),
                         _box((-0.035, 0.44, 0.05), (0.03, 0.012, 0.012)))
-    urdf = ('<?xml version="1.0"?>\n<robot name="cabinet_door">\n  <link name="base"/>\n'
-            + _link("link_0", [panel, handle]) + _link("link_1", [carcass]) +
-            '  <joint name="joint_0" type="revolute">\n'
-            '    <origin xyz="0 -0.25 0.15"/>\n    <axis xyz="0 0 1"/>\n'
-            '    <child link="link_0"/>\n    <parent link="link_1"/>\n'
-            '    <limit lower="0" upper="1.6"/>\n  </joint>\n'
-            '  <joint name="joint_1" type="fixed">\n'
-            '    <child link="link_1"/>\n    <parent link="base"/>\n  </joint>\n</robot>\n')
-    (folder / "mobility.urdf").write_text(urdf)
-    (folder / "semantics.txt").write_text("link_0 hinge door\nlink_1 static cabinet_body\n")
-    return folder
+    return _write_cabinet(folder, "cabinet_door", [panel, handle], carcass, "revolute",
+                          "0 -0.25 0.15", "0 0 1", 1.6, "hinge door")
 
 
 def concave_piece() -> trimesh.Trimesh:

@@ -8,6 +8,7 @@ import pytest
 
 from sage_jax.concepts.blueprints import ParameterError
 from sage_jax.sim import tasks
+from tests.sim.rollouts import trajectory
 
 TASKS = tasks.names()
 
@@ -75,16 +76,8 @@ def test_keys_give_distinct_objects_and_same_key_same_trajectory(env_fns, name):
     actions = jax.random.uniform(jax.random.PRNGKey(4), (4, env.action_size), minval=-1,
                                  maxval=1)
 
-    def trajectory():
-        s = reset(keys)
-        out = []
-        for _ in range(3):
-            s = step(s, actions)
-            out.append(s.data.qpos)
-        return s, np.stack(out)
-
-    s1, q1 = trajectory()
-    s2, q2 = trajectory()
+    s1, q1 = trajectory(reset, step, keys, actions)
+    s2, q2 = trajectory(reset, step, keys, actions)
     np.testing.assert_array_equal(q1, q2)
     sizes = np.asarray(s1.info.fields.geom_size)
     assert len({sizes[i].tobytes() for i in range(4)}) == 4

@@ -18,6 +18,7 @@ from sage_jax.concepts import blueprints as bp
 from sage_jax.concepts import transforms as tf
 from sage_jax.sim import tasks, urdf
 from tests.sim import partnet_folders as pf
+from tests.sim.rollouts import trajectory
 
 OBJECTS = {"drawer": pf.cabinet_with_drawer, "door": pf.cabinet_with_door}
 
@@ -40,16 +41,8 @@ def test_imported_object_steps_under_vmap_deterministically(folders, name):
     keys = jax.random.split(jax.random.PRNGKey(0), 4)
     actions = jax.random.uniform(jax.random.PRNGKey(1), (4, 7), minval=-1, maxval=1)
 
-    def trajectory():
-        s = reset(keys)
-        out = []
-        for _ in range(3):
-            s = step(s, actions)
-            out.append(s.data.qpos)
-        return s, np.stack(out)
-
-    state, q1 = trajectory()
-    _, q2 = trajectory()
+    state, q1 = trajectory(reset, step, keys, actions)
+    _, q2 = trajectory(reset, step, keys, actions)
     np.testing.assert_array_equal(q1, q2)
     for k, shape in env.observation_size.items():
         assert state.obs[k].shape == (4, *shape)
