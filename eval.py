@@ -51,8 +51,9 @@ def parse(argv: list[str]) -> dict[str, str]:
 
 
 def policy_under_test(args: dict[str, str]):
-    """(env, policy(params, state, key), params, name) for the arguments: a trained run's mean
-    action, or a reference policy on a task."""
+    """(env, policy(params, state, key), params, name, guide(params, state) or None) for the
+    arguments: a trained run's mean action (guided by its concept expert, if it has one), or
+    a reference policy on a task."""
     if args["run"] or args["checkpoint"]:
         try:
             trainer, params, step = loop.load_trained(args["run"] or None,
@@ -60,19 +61,21 @@ def policy_under_test(args: dict[str, str]):
         except (loop.ConfigError, CheckpointError) as e:
             raise SystemExit(f"eval.py: {e}") from None
         return (trainer.env, record.mean_action(trainer.apply), params,
-                f"{trainer.cfg.algo} iteration {step}")
+                f"{trainer.cfg.algo} iteration {step}", trainer.guide)
     env = tasks.make(args["task"])
     policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
               else demos.random_policy(env))
-    return env, record.scripted(policy), None, args["policy"]
+    return env, record.scripted(policy), None, args["policy"], None
 
 
 def main(argv: list[str]) -> dict:
     args = parse(argv)
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
-    env, policy, params, name = policy_under_test(args)
+    env, policy, params, name, guide = policy_under_test(args)
     keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), int(args["episodes"]))
-    _, metrics = demos.episode_rollout(env, lambda s, k: policy(params, s, k))(keys)
+    guided = guide and (lambda s: guide(params, s))
+    _, metrics = demos.episode_rollout(env, lambda s, k: policy(params, s, k),
+                                       guide=guided)(keys)
     n = int(args["episodes"])
     wins = int(np.sum(np.asarray(metrics["episode_success"][-1])))
     lo, hi = wilson_interval(wins, n)
@@ -88,7 +91,7 @@ def main(argv: list[str]) -> dict:
             json.dump(summary, f, indent=1)
     if args["mcap"] or args["video"]:
         logged = keys[:int(args["mcap_envs"])]
-        recording = record.recorder(env, policy)(logged, params)
+        recording = record.recorder(env, policy, guide=guide)(logged, params)
         if args["mcap"]:
             print(f"rollout log: {mcap.write(args['mcap'], recording)}")
         if args["video"]:

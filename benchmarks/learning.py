@@ -1,15 +1,18 @@
-"""Learning benchmark: train every (task, algo, reward, seed) combination with train.py's own
+"""Learning benchmark: train every (task, algo, variant, seed) combination with train.py's own
 config (Hydra compose of sage_jax/configs, the same overrides), and summarise env steps and
 wall-clock seconds to 80 % / 90 % success, final success and steady training throughput.
 
     python -m benchmarks.learning --tasks drawer door --algos grpo ppo \
-        --rewards concept sparse --seeds 0 1 2 --out benchmarks/results/learning \
+        --variants concept sparse --seeds 0 1 2 --out benchmarks/results/learning \
         --set num_envs=4096 total_steps=8000000 warmup=sft
 
 `concept` is SAGE (concept reward + L_kcs); `sparse` is the baseline (success reward, no
-L_kcs). Success is counted only where the student acts alone (RL rows, or warm-up rows with
-β = 0), never while the expert drives. Writes <out>/<task>-<algo>-<reward>-s<seed>/ (the run
-dir: metrics.jsonl, config.json) and <out>/summary.json; prints one JSON line per run.
+L_kcs). The paper's ablation (VLA on the camera, with a concept expert: add
+`--set policy.kind=vla env.camera=true sage.expert=<dir>`) is `sage` (estimated P_s and
+P_k^t, L_align), `no_align`, `gt_k` (the simulator's P_k^t) and `gt_all` (the simulator's P_s
+and P_k^t). Success is counted only where the student acts alone (RL rows, or warm-up rows
+with β = 0), never while the expert drives. Writes <out>/<task>-<algo>-<variant>-s<seed>/ (the
+run dir: metrics.jsonl, config.json) and <out>/summary.json; prints one JSON line per run.
 """
 
 from __future__ import annotations
@@ -28,8 +31,13 @@ from sage_jax.algos import loop
 from sage_jax.io.metrics import acted_alone, training_seconds
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "sage_jax" / "configs"
-REWARDS = {"concept": ["sage.reward=concept", "sage.kcs=true"],
-           "sparse": ["sage.reward=sparse", "sage.kcs=false"]}
+_CONCEPT = ["sage.reward=concept", "sage.kcs=true"]
+VARIANTS = {"concept": _CONCEPT,
+            "sparse": ["sage.reward=sparse", "sage.kcs=false"],
+            "sage": [*_CONCEPT, "sage.params=estimated", "sage.align=true"],
+            "no_align": [*_CONCEPT, "sage.params=estimated", "sage.align=false"],
+            "gt_k": [*_CONCEPT, "sage.params=gt_k", "sage.align=true"],
+            "gt_all": [*_CONCEPT, "sage.params=gt_all", "sage.align=true"]}
 
 
 def resolved_config(overrides: list[str]) -> dict:
@@ -62,12 +70,15 @@ def summarise(rows: list[dict], launch_seconds: float) -> dict:
     rl = [r for r in rows if r.get("warmup", 0.0) == 0.0]
     steady = rl[len(rl) // 2:] or rows[len(rows) // 2:]
     tail = student_rows(rows)[-3:]
+    tracking = [r["reward/tracking_error"] for r in tail if "reward/tracking_error" in r]
     return {
         "steps_to_80": first_reaching(rows, "env_steps", 0.8),
         "steps_to_90": first_reaching(rows, "env_steps", 0.9),
         "seconds_to_80": first_reaching(rows, "wall_s", 0.8),
         "seconds_to_90": first_reaching(rows, "wall_s", 0.9),
         "final_success": float(np.mean([r["success"] for r in tail])) if tail else None,
+        # |P_k^t tracked − simulated| / joint range, per step, over the last student rows.
+        "final_tracking_error": float(np.mean(tracking)) if tracking else None,
         "env_steps": rows[-1]["env_steps"],
         "wall_s": rows[-1]["wall_s"],
         "first_iteration_s": rows[0]["wall_s"] - launch_seconds,
@@ -79,8 +90,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
     parser.add_argument("--algos", nargs="+", default=["grpo"])
-    parser.add_argument("--rewards", nargs="+", default=["concept", "sparse"],
-                        choices=sorted(REWARDS))
+    parser.add_argument("--variants", "--rewards", nargs="+", default=["concept", "sparse"],
+                        choices=sorted(VARIANTS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--set", nargs="*", default=[], help="more train.py overrides")
     parser.add_argument("--out", default="benchmarks/results/learning")
@@ -91,11 +102,11 @@ def main() -> None:
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
     for task in args.tasks:
         for algo in args.algos:
-            for reward in args.rewards:
+            for variant in args.variants:
                 for seed in args.seeds:
-                    name = f"{task}-{algo}-{reward}-s{seed}"
+                    name = f"{task}-{algo}-{variant}-s{seed}"
                     overrides = [f"task={task}", f"algo={algo}", f"seed={seed}",
-                                 *REWARDS[reward], *args.set]
+                                 *VARIANTS[variant], *args.set]
                     resolved = resolved_config(overrides)
                     jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
                     start = time.perf_counter()
@@ -103,7 +114,7 @@ def main() -> None:
                     rows = loop.run(cfg, out / name, resolved, progress=False,
                                     checkpoint_every=None, plot=False)
                     launch = time.perf_counter() - start - training_seconds(rows)[-1]
-                    row = {"run": name, "task": task, "algo": algo, "reward": reward,
+                    row = {"run": name, "task": task, "algo": algo, "variant": variant,
                            "seed": seed, "overrides": overrides,
                            "device": jax.devices()[0].device_kind,
                            **summarise(rows, launch)}

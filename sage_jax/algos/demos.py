@@ -77,21 +77,24 @@ def _distance_to_axis(p_s, point: jax.Array) -> jax.Array:
 BatchPolicy = Callable[[State, jax.Array], jax.Array]
 
 
-def episode_rollout(env: ArticulationEnv, policy: BatchPolicy, num_steps: int | None = None):
+def episode_rollout(env: ArticulationEnv, policy: BatchPolicy, num_steps: int | None = None,
+                    guide: Callable[[State], State] | None = None):
     """A jitted `rollout(keys) -> (final state, per-step metrics [T, B])` of `policy`
-    (batched state [B], key -> actions [B, 7]) from fresh resets, one scan. Build it once and
-    call it as often as needed: each call of a new one compiles."""
+    (batched state [B], key -> actions [B, 7]) from fresh resets, one scan; with `guide`
+    (batched state -> state), every state is guided by the concept expert before its step.
+    Build it once and call it as often as needed: each call of a new one compiles."""
     num_steps = num_steps or env.config.episode_steps
+    guided = guide or (lambda state: state)
 
     def body(carry, _):
         state, key = carry
         key, sub = jax.random.split(key)
-        nxt = jax.vmap(env.step)(state, policy(state, sub))
+        nxt = guided(jax.vmap(env.step)(state, policy(state, sub)))
         return (nxt, key), nxt.metrics
 
     @jax.jit
     def rollout(keys):
-        state = jax.vmap(env.reset)(keys)
+        state = guided(jax.vmap(env.reset)(keys))
         (state, _), metrics = jax.lax.scan(body, (state, keys[0]), None, length=num_steps)
         return state, metrics
 

@@ -20,6 +20,7 @@ from tqdm import tqdm
 from sage_jax.algos import distributed, grpo, ppo, sft
 from sage_jax.algos import record as rec
 from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
+from sage_jax.expert.tracker import TrackerConfig
 from sage_jax.io import checkpoint, mcap, video
 from sage_jax.io.metrics import MetricsLog
 from sage_jax.io.tensorboard import ScalarWriter
@@ -27,7 +28,8 @@ from sage_jax.policy.state_policy import StatePolicyConfig
 from sage_jax.policy.vla import VLAConfig
 
 _SECTIONS = {"sage": SageConfig, "ppo": ppo.PPOConfig, "grpo": grpo.GRPOConfig,
-             "sft": sft.SFTConfig, "policy": StatePolicyConfig, "vla": VLAConfig}
+             "sft": sft.SFTConfig, "policy": StatePolicyConfig, "vla": VLAConfig,
+             "tracker": TrackerConfig}
 
 
 class ConfigError(ValueError):
@@ -193,7 +195,7 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
 
 def recorder_of(trainer: Trainer):
     """The rollout recorder of a trainer's policy (mean action)."""
-    return rec.recorder(trainer.env, rec.mean_action(trainer.apply))
+    return rec.recorder(trainer.env, rec.mean_action(trainer.apply), guide=trainer.guide)
 
 
 def log_rollouts(record, params, path: pathlib.Path, num_envs: int, seed: int,

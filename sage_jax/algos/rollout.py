@@ -11,6 +11,14 @@ from sage_jax.sim.env import ArticulationEnv, State
 from sage_jax.types import PyTreeNode
 
 PolicyApply = Callable[[dict, dict], tuple[DiagNormal, jax.Array]]
+# (params, batched state) -> the state with the concept expert's guide (sim/env.py's Guide).
+GuideFn = Callable[[dict, State], State]
+
+
+def guided(guide: GuideFn | None, params: dict, state: State) -> State:
+    """The state with the guide the concept expert estimates from its observation; as it is
+    without an expert (the simulator's instance guides)."""
+    return state if guide is None else guide(params, state)
 
 
 class Transition(PyTreeNode):
@@ -31,9 +39,11 @@ class Transition(PyTreeNode):
 
 
 def rollout(env: ArticulationEnv, apply: PolicyApply, params: dict, state: State,
-            key: jax.Array, length: int) -> tuple[State, Transition, jax.Array]:
+            key: jax.Array, length: int, guide: GuideFn | None = None
+            ) -> tuple[State, Transition, jax.Array]:
     """Run `length` steps from a batched state [B]; returns the final state, the transitions
-    [T, B, ...] and the value of the final observation [B]."""
+    [T, B, ...] and the value of the final observation [B]. With `guide`, every state is
+    guided by the concept expert's estimate before it is stepped."""
     step = jax.vmap(env.step)
     kcs_target = jax.vmap(env.kcs_target)
 
@@ -45,12 +55,15 @@ def rollout(env: ArticulationEnv, apply: PolicyApply, params: dict, state: State
             action = dist.sample(sub)
         with jax.named_scope("env"):
             nxt = step(state, action)
+        with jax.named_scope("concept_expert"):
+            nxt = guided(guide, params, nxt)
         v_star, engaged = kcs_target(state.data, state.info)
         tr = Transition(obs=state.obs, action=action, log_prob=dist.log_prob(action),
                         value=value, reward=nxt.reward, done=nxt.done, truncated=nxt.truncated,
                         v_star=v_star, kcs_mask=engaged, metrics=nxt.metrics)
         return (nxt, key), tr
 
+    state = guided(guide, params, state)
     (state, _), transitions = jax.lax.scan(body, (state, key), None, length=length)
     _, last_value = apply(params, state.obs)
     return state, transitions, last_value

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 from sage_jax.algos.demos import ScriptedExpert
 from sage_jax.algos.gae import gae
 from sage_jax.algos.ppo import masked_mean
-from sage_jax.algos.rollout import PolicyApply
+from sage_jax.algos.rollout import GuideFn, PolicyApply, guided
 from sage_jax.guidance.losses import kcs_loss
 from sage_jax.sim.env import ArticulationEnv, State
 from sage_jax.types import PyTreeNode
@@ -66,9 +66,10 @@ def expert_share(iteration: jax.Array, cfg: SFTConfig) -> jax.Array:
 
 def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, params: dict,
             state: State, key: jax.Array, length: int, beta: jax.Array, noise: float,
-            gamma: float) -> tuple[State, Demo]:
+            gamma: float, guide: GuideFn | None = None) -> tuple[State, Demo]:
     """Roll out the β-mixture of expert and student for `length` steps from a batched state
-    [B]; returns the final state and the labelled steps [T, B, ...]."""
+    [B] (guided by the concept expert where `guide` is given, as in rollout.py); returns the
+    final state and the labelled steps [T, B, ...]."""
     step = jax.vmap(env.step)
     label_fn = jax.vmap(expert.act)
     kcs_target = jax.vmap(env.kcs_target)
@@ -81,13 +82,14 @@ def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, pa
         noisy = label + noise * jax.random.normal(k_noise, label.shape)
         use_expert = jax.random.uniform(k_mix, label.shape[:1]) < beta
         action = jnp.where(use_expert[:, None], noisy, dist.sample(k_student))
-        nxt = step(state, action)
+        nxt = guided(guide, params, step(state, action))
         v_star, engaged = kcs_target(state.data, state.info)
         demo = Demo(obs=state.obs, label=label, target=jnp.zeros_like(nxt.reward),
                     v_star=v_star, kcs_mask=engaged, reward=nxt.reward, done=nxt.done,
                     truncated=nxt.truncated, metrics=nxt.metrics)
         return (nxt, key), demo
 
+    state = guided(guide, params, state)
     (state, _), demo = jax.lax.scan(body, (state, key), None, length=length)
     # Discounted return-to-go: GAE with V = 0 and λ = 1 (truncation bootstraps with V = 0).
     zeros = jnp.zeros_like(demo.reward)

@@ -14,21 +14,28 @@ from sage_jax.algos import distributed, grpo, ppo, sft
 from sage_jax.algos.demos import ScriptedExpert
 from sage_jax.algos.gae import gae
 from sage_jax.algos.rollout import Transition, rollout
-from sage_jax.expert import alignment
+from sage_jax.expert import alignment, tracker
+from sage_jax.expert import structural as st
 from sage_jax.guidance.losses import align_loss, align_weight
 from sage_jax.policy import state_policy
 from sage_jax.policy.vla import VLA, VLAConfig
 from sage_jax.sim import tasks
+from sage_jax.sim.env import PK_FRACTION, Guide, State
 from sage_jax.types import PyTreeNode
 
 ALGOS = ("ppo", "grpo")
+# Where the guidance's concept parameters come from (sage.params): the concept expert's P_s
+# and tracked P_k^t, its P_s with the simulator's P_k, or the simulator's P_s and P_k.
+GUIDANCE = ("estimated", "gt_k", "gt_all")
 
 
 @dataclasses.dataclass(frozen=True)
 class SageConfig:
-    """SAGE switches: the concept reward (else `sparse`: success only), λ_k·L_kcs, and
+    """SAGE switches: the concept reward (else `sparse`: success only), λ_k·L_kcs,
     λ_a(t)·L_align (VLA with the camera only), λ_a decaying to 0 over `align_horizon` of the RL
-    iterations."""
+    iterations; `expert`, a pre-trained structural head (python -m sage_jax.expert.pretrain),
+    turns on the concept expert (structural head + Adapter + dynamic head), and `params` says
+    which parameters guide (GUIDANCE; `auto`: estimated with an expert, else gt_all)."""
 
     reward: str = "concept"
     kcs: bool = True
@@ -36,6 +43,15 @@ class SageConfig:
     align: bool = False
     lambda_align: float = 0.5
     align_horizon: float = 1.0
+    expert: str | None = None
+    params: str = "auto"
+
+    @property
+    def guidance(self) -> str:
+        """`params` with `auto` resolved."""
+        if self.params == "auto":
+            return "estimated" if self.expert else "gt_all"
+        return self.params
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +71,7 @@ class TrainConfig:
     sft: sft.SFTConfig = sft.SFTConfig()
     policy: state_policy.StatePolicyConfig = state_policy.StatePolicyConfig()
     vla: VLAConfig = VLAConfig()
+    tracker: tracker.TrackerConfig = tracker.TrackerConfig()
 
     def __post_init__(self):
         if self.algo not in ALGOS:
@@ -65,9 +82,19 @@ class TrainConfig:
             raise ValueError("num_envs and total_steps must be >= 1")
         if self.algo == "grpo":
             grpo.check_groups(self.num_envs, self.grpo.group_size)
-        if self.sage.align and (self.policy.kind != "vla" or not self.env.get("camera")):
+        vision = self.policy.kind == "vla" and bool(self.env.get("camera"))
+        if self.sage.align and not vision:
             raise ValueError("sage.align=true aligns the VLA's image-patch tokens: it needs "
                              "policy.kind=vla and env.camera=true")
+        if self.sage.params not in ("auto",) + GUIDANCE:
+            raise ValueError(f"sage.params '{self.sage.params}' unknown; allowed: auto, "
+                             f"{', '.join(GUIDANCE)}")
+        if self.sage.guidance != "gt_all" and not self.sage.expert:
+            raise ValueError(f"sage.params={self.sage.guidance} needs the concept expert: "
+                             "sage.expert=<dir> (python -m sage_jax.expert.pretrain --out <dir>)")
+        if self.sage.expert and not vision:
+            raise ValueError("sage.expert (the concept expert) reads the first frame's part "
+                             "points and F_VLA: it needs policy.kind=vla and env.camera=true")
 
 
 class RunnerState(PyTreeNode):
@@ -91,7 +118,8 @@ class Trainer:
             distributed.check_batch(cfg.num_envs, mesh,
                                     cfg.grpo.group_size if cfg.algo == "grpo" else None)
         reward = {"mode": "sparse"} if cfg.sage.reward == "sparse" else {"mode": "concept"}
-        self.env = tasks.make(cfg.task, reward=reward, **cfg.env)
+        env_cfg = {**cfg.env, "tracking": bool(cfg.sage.expert)}
+        self.env = tasks.make(cfg.task, reward=reward, **env_cfg)
         self.algo_cfg = cfg.ppo if cfg.algo == "ppo" else cfg.grpo
         self.rollout_steps = (cfg.ppo.rollout_steps if cfg.algo == "ppo"
                               else self.env.config.episode_steps)
@@ -126,15 +154,72 @@ class Trainer:
         self.align = cfg.sage.align
         if self.align:
             self.teacher = alignment.teacher_init(3 * cfg.vla.patch ** 2, cfg.vla.dim)
+        self.concept_expert = cfg.sage.expert is not None
+        if self.concept_expert:
+            self._load_structural(cfg.sage.expert)
+        self.guide = self._guide if self.concept_expert else None
+
+    def _load_structural(self, directory: str) -> None:
+        """The frozen pre-trained structural head, and this task's concept among its classes."""
+        self.structural, self.structural_cfg, _ = st.load(directory)
+        name = self.env.blueprint.name
+        if name not in st.CONCEPT_IDS:
+            raise ValueError(f"task '{self.cfg.task}' is an instance of '{name}', which the "
+                             f"concept expert does not know; it knows {list(st.CONCEPT_IDS)}")
+        self.concept_id = st.CONCEPT_IDS.index(name)
 
     def _vla_init(self, key: jax.Array) -> dict:
-        """VLA parameters, the state statistics and (with sage.align) the Adapter."""
-        k_vla, k_adapter = jax.random.split(key)
+        """VLA parameters, the state statistics, the Adapter (with sage.align or the concept
+        expert) and the dynamic head (with the concept expert)."""
+        k_vla, k_adapter, k_tracker = jax.random.split(key, 3)
         params = state_policy.with_obs_norm(self.vla.init(k_vla), self.obs_dim, self.cfg.policy)
-        if self.align:
-            params["adapter"] = alignment.adapter_init(k_adapter, self.cfg.vla.dim,
-                                                       self.cfg.vla.dim)
+        d = self.cfg.vla.dim
+        if self.align or self.concept_expert:
+            params["adapter"] = alignment.adapter_init(k_adapter, d, d)
+        if self.concept_expert:
+            params["tracker"] = tracker.init(k_tracker, self.cfg.tracker, d,
+                                             self.structural_cfg.encoder.dim, st.OUTPUTS)
         return params
+
+    def _instance(self, obs: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
+        """The frozen structural head on one observation's first-frame part points: this
+        concept's estimate (fractions [MAX_PARAMS + 1], P_k^0 last) and the object tokens."""
+        own, tokens = st.instantiate(self.structural, self.structural_cfg, self.concept_id,
+                                     obs["object_points"])
+        return jax.lax.stop_gradient(own), jax.lax.stop_gradient(tokens)
+
+    def _track(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
+        """P_k^t as a fraction of the estimated joint range from one observation: the dynamic
+        head on Adapter(F_VLA) and the structural head's object tokens and P_0; []."""
+        own, tokens = self._instance(obs)
+        f_vla, _ = self.vla.features(params, obs)
+        adapted = alignment.adapter(params["adapter"], f_vla)
+        return tracker.apply(params["tracker"], self.cfg.tracker, adapted, tokens, own)
+
+    def _guide(self, params: dict, state: State) -> State:
+        """A batched state [B] with the concept expert's guide: its instance (P_s, P_k^0) for
+        `estimated` and `gt_k`, and its tracked P_k^t (used by `estimated`, logged by all)."""
+        mode = self.cfg.sage.guidance
+        blueprint = self.env.blueprint
+
+        def one(obs, info):
+            own, _ = self._instance(obs)
+            fraction = self._track(params, obs)
+            if mode == "gt_all":
+                p, p_s, q0 = info.params, info.p_s, info.q0
+            else:
+                p = blueprint.unflatten(st.decode(jnp.int32(self.concept_id), own))
+                if "target" in p:  # the instruction names the part
+                    p = {**p, "target": info.params["target"]}
+                p_s = blueprint.structural_params(p)
+                lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+                q0 = lo + own[-1] * (hi - lo) if mode == "estimated" else info.q0
+            lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+            return Guide(params=p, p_s=p_s, q0=q0, q=lo + fraction * (hi - lo),
+                         tracked=jnp.asarray(mode == "estimated"))
+
+        guide = jax.vmap(one)(state.obs, state.info)
+        return state.replace(info=state.info.replace(guide=guide))
 
     def _vla_apply(self, params: dict, obs: dict[str, jax.Array]):
         """The VLA on a batch of observations [N, ...]: (distribution [N, A], value [N])."""
@@ -168,7 +253,8 @@ class Trainer:
             env_state = self._reset(self._reset_keys(k_reset))
         with jax.named_scope("rollout"):
             env_state, traj, last_value = rollout(self.env, self.apply, runner.params,
-                                                  env_state, k_roll, self.rollout_steps)
+                                                  env_state, k_roll, self.rollout_steps,
+                                                  self.guide)
         with jax.named_scope("advantages"):
             advantage, target = self._advantages(traj, last_value)
         batch = ppo.Batch(obs=traj.obs, action=traj.action, log_prob=traj.log_prob,
@@ -212,17 +298,30 @@ class Trainer:
             loss = loss + lambda_align * l_align
             metrics = {**metrics, "loss": loss, "loss_align": l_align,
                        "lambda_align": lambda_align}
-        return loss, metrics
+        return self._with_tracking(params, batch.obs, loss, metrics)
+
+    def _with_tracking(self, params: dict, obs: dict[str, jax.Array], loss: jax.Array,
+                       metrics: dict[str, jax.Array]) -> tuple[jax.Array, dict[str, jax.Array]]:
+        """The loss plus the dynamic head's supervision by the simulator's P_k^t (training only)
+        with the concept expert; as it is without."""
+        if not self.concept_expert:
+            return loss, metrics
+        estimate = jax.vmap(lambda o: self._track(params, o))(obs)
+        sq, abs_err = tracker.tracking_loss(estimate, obs["privileged"][:, PK_FRACTION])
+        loss = loss + self.cfg.tracker.weight * sq
+        return loss, {**metrics, "loss": loss, "loss_track": sq, "tracking_error_fit": abs_err}
 
     def _align_loss(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
         """L_align between Adapter(F_VLA) of the patch tokens and the frozen teacher's features
         of the same patches' point maps, over a batch of observations [N, ...]; []."""
         f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
-        patches = f_vla[:, : self.vla.num_patches].reshape(-1, f_vla.shape[-1])
+        patches = f_vla[:, : self.vla.num_patches]
+        adapted = jax.vmap(lambda f: alignment.adapter(params["adapter"], f))(patches)
         maps = jax.vmap(lambda d: alignment.patch_point_maps(self.env.camera, d,
                                                              self.cfg.vla.patch))(obs["depth"])
-        teacher = alignment.teacher_features(self.teacher, maps.reshape(patches.shape[0], -1))
-        return align_loss(alignment.adapter(params["adapter"], patches), teacher)
+        teacher = alignment.teacher_features(self.teacher, maps)
+        return align_loss(adapted.reshape(-1, adapted.shape[-1]),
+                          teacher.reshape(-1, teacher.shape[-1]))
 
     def align_weight(self, iteration: jax.Array) -> jax.Array:
         """λ_a(t) at a (global) iteration, t counted from the start of RL; []."""
@@ -253,9 +352,12 @@ class Trainer:
         with jax.named_scope("demonstrations"):
             env_state, demo = sft.collect(self.env, self.expert, self.apply, runner.params,
                                           env_state, k_roll, self.env.config.episode_steps,
-                                          beta, c.expert_noise, self.cfg.ppo.gamma)
+                                          beta, c.expert_noise, self.cfg.ppo.gamma, self.guide)
         value_coef = self.cfg.ppo.value_coef if self.cfg.algo == "ppo" else 0.0
-        loss = lambda p, b: sft.sft_loss(p, self.apply, b, value_coef, self.lambda_kcs)
+
+        def loss(p, b):
+            return self._with_tracking(p, b.obs,
+                                       *sft.sft_loss(p, self.apply, b, value_coef, self.lambda_kcs))
         flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), demo)
         with jax.named_scope("update"):
             params = state_policy.update_obs_norm(runner.params, demo.obs)

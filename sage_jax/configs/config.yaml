@@ -25,6 +25,7 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   terminate_on_success: false
   engage_distance: 0.03
   grasp_opening: 0.6
+  object_points: 256 # the target part's first-frame points the concept expert reads (camera)
 sage:
   reward: concept  # or sparse (success only, the baseline)
   kcs: true        # λ_k·L_kcs on the action mean's translation
@@ -32,6 +33,8 @@ sage:
   align: false     # λ_a(t)·L_align (needs policy.kind=vla env.camera=true)
   lambda_align: 0.5
   align_horizon: 1.0 # λ_a reaches 0 after this fraction of the RL iterations
+  expert: null     # a pre-trained structural head (python -m sage_jax.expert.pretrain --out DIR)
+  params: auto     # estimated | gt_k | gt_all (auto: estimated with an expert, else gt_all)
 sft:               # sage_jax.algos.sft.SFTConfig
   iterations: 40
   epochs: 8
@@ -54,6 +57,11 @@ vla:               # sage_jax.policy.vla.VLAConfig
   instruction_length: 8
   condition_on_v_star: false
   init_log_std: -0.5
+tracker:           # sage_jax.expert.tracker.TrackerConfig (the dynamic head; with sage.expert)
+  dim: 64
+  depth: 2         # the paper's: 5
+  heads: 4
+  weight: 1.0      # of its supervision by the simulator's P_k^t
 
 run_dir: null      # default runs/<task>-<algo>-<time>
 resume: null       # a run directory to continue from its last checkpoint

@@ -47,8 +47,8 @@ def adapter_init(key: jax.Array, in_dim: int, out_dim: int) -> dict:
 
 
 def adapter(params: dict, features: jax.Array) -> jax.Array:
-    """Adapter(F_VLA) with the batch's own statistics (it is applied to training batches only);
-    [N, D] -> [N, out]."""
+    """Adapter(F_VLA) of one observation's tokens, normalised with their own statistics (so a
+    rollout step and a training batch see the same function); [N, D] -> [N, out]."""
     stats = {"mean": jnp.zeros(features.shape[-1]), "var": jnp.ones(features.shape[-1])}
     normed, _ = layers.batch_norm(params["norm"], stats, features, train=True)
     return layers.mlp(params["mlp"], normed, jax.nn.gelu)

@@ -23,7 +23,6 @@ import optax
 from sage_jax.concepts import library
 from sage_jax.expert import dataset, metrics
 from sage_jax.expert import structural as st
-from sage_jax.io import checkpoint
 from sage_jax.nn.point_encoder import PointEncoderConfig
 
 
@@ -93,6 +92,10 @@ def main() -> None:
     parser.add_argument("--eval-per-category", type=int, default=128)
     parser.add_argument("--paper-size", action="store_true",
                         help="the paper's encoder: 128 groups × 32 points, 12 layers, 6 heads")
+    parser.add_argument("--points", type=int, default=dataset.DatasetConfig.num_points,
+                        help="points per cloud")
+    parser.add_argument("--resolution", type=int, default=dataset.DatasetConfig.resolution,
+                        help="camera rays per side (the env's camera_width to match training)")
     parser.add_argument("--out", default="expert_ckpt", help="checkpoint directory")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
@@ -102,13 +105,14 @@ def main() -> None:
     encoder = (PointEncoderConfig(groups=128, group_size=32, dim=384, depth=12, heads=6)
                if args.paper_size else PointEncoderConfig())
     model = st.StructuralConfig(encoder=encoder)
-    data = dataset.generate_split("train", cfg.per_category, seed=cfg.seed)
+    clouds = dataset.DatasetConfig(num_points=args.points, resolution=args.resolution)
+    data = dataset.generate_split("train", cfg.per_category, seed=cfg.seed, cfg=clouds)
     params = train(cfg, model, data)
-    checkpoint.save(args.out, cfg.steps, params, keep=1)
+    st.save(args.out, cfg.steps, params, model, clouds)
     report = {}
     for split, seed in (("train", cfg.seed + 1), ("test", cfg.seed + 1)):
         report.update(evaluate(params, model, dataset.generate_split(
-            split, cfg.eval_per_category, seed=seed)))
+            split, cfg.eval_per_category, seed=seed, cfg=clouds)))
     for category, row in report.items():
         print(f"{category:>18} ({row['split']}): identification {row['accuracy_pct']:5.1f} % | "
               f"distance {row['distance_mm']:6.2f} mm")

@@ -8,6 +8,8 @@ P_s and the part's geometry from the parameters."""
 from __future__ import annotations
 
 import dataclasses
+import json
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -15,7 +17,8 @@ import numpy as np
 import optax
 
 from sage_jax.concepts import library
-from sage_jax.expert.dataset import CONCEPT_IDS, MAX_PARAMS
+from sage_jax.expert.dataset import CONCEPT_IDS, MAX_PARAMS, DatasetConfig
+from sage_jax.io import checkpoint
 from sage_jax.nn import layers
 from sage_jax.nn import point_encoder as pe
 from sage_jax.nn.layers import Params
@@ -84,6 +87,15 @@ def decode(concept: jax.Array, estimate: jax.Array) -> jax.Array:
     return lo + estimate[:MAX_PARAMS] * (hi - lo)
 
 
+def instantiate(params: Params, cfg: StructuralConfig, concept: int, points: jax.Array
+                ) -> tuple[jax.Array, jax.Array]:
+    """`concept`'s estimate for a cloud [N, 3] — its free parameters and P_k^0 as fractions
+    of their ranges [MAX_PARAMS + 1] (`decode` gives the parameters) — and the object tokens
+    [G, D]."""
+    _, estimates, tokens = apply(params, cfg, points)
+    return estimates[concept], tokens
+
+
 def loss(params: Params, cfg: StructuralConfig, batch: dict[str, jax.Array]
          ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Cross-entropy of the concept + squared error of the true concept's estimate (its real
@@ -113,3 +125,38 @@ def train_step(optimizer: optax.GradientTransformation, cfg: StructuralConfig):
         return optax.apply_updates(params, updates), opt_state, metrics
 
     return step
+
+
+CONFIG_FILE = "expert.json"
+
+
+def save(directory: str | pathlib.Path, step: int, params: Params, cfg: StructuralConfig,
+         data: DatasetConfig) -> pathlib.Path:
+    """A pre-trained head: its parameters (a checkpoint) and, beside them, its sizes and the
+    clouds it was trained on (`expert.json`)."""
+    path = checkpoint.save(directory, step, params, keep=1)
+    meta = {"encoder": dataclasses.asdict(cfg.encoder), "hidden": cfg.hidden,
+            "dataset": dataclasses.asdict(data), "concepts": list(CONCEPT_IDS)}
+    (pathlib.Path(directory) / CONFIG_FILE).write_text(json.dumps(meta, indent=1))
+    return path
+
+
+def load(directory: str | pathlib.Path) -> tuple[Params, StructuralConfig, DatasetConfig]:
+    """The pre-trained head `save` wrote: (params, its config, the dataset config); a
+    CheckpointError names a missing or mismatched directory."""
+    directory = pathlib.Path(directory)
+    meta_path = directory / CONFIG_FILE
+    if not meta_path.is_file():
+        raise checkpoint.CheckpointError(
+            f"{directory} is not a concept-expert checkpoint (no {CONFIG_FILE}); write one with "
+            "python -m sage_jax.expert.pretrain --out <dir>")
+    meta = json.loads(meta_path.read_text())
+    if tuple(meta["concepts"]) != CONCEPT_IDS:
+        raise checkpoint.CheckpointError(
+            f"{meta_path} was trained on concepts {meta['concepts']}, this library has "
+            f"{list(CONCEPT_IDS)}")
+    cfg = StructuralConfig(encoder=pe.PointEncoderConfig(**meta["encoder"]),
+                           hidden=meta["hidden"])
+    template = init(jax.random.PRNGKey(0), cfg)
+    _, params = checkpoint.load(checkpoint.latest(directory), template)
+    return params, cfg, DatasetConfig(**meta["dataset"])

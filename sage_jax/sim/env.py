@@ -40,6 +40,7 @@ from sage_jax.types import PyTreeNode
 HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "hand_pitch", "hand_roll")
 FINGER_JOINTS = ("finger_left", "finger_right")
 ACTION_SIZE = 7
+PK_FRACTION = 3  # obs["privileged"][PK_FRACTION]: the simulator's P_k^t as a fraction of the range
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +78,8 @@ class EnvConfig:
     terminate_on_success: bool = False
     engage_distance: float = 0.03
     grasp_opening: float = 0.6
+    object_points: int = 256
+    tracking: bool = False  # the guide carries a tracker's P_k^t: log its error (trainer sets it)
     reward: rewards.RewardConfig = dataclasses.field(default_factory=rewards.RewardConfig)
 
     @property
@@ -96,10 +99,26 @@ class EnvConfig:
                              "half_range, absolute")
 
 
+class Guide(PyTreeNode):
+    """The concept instance the guidance (φ_prog, φ_afford, v*) is computed from: free
+    parameters, P_s, P_k^0 [] and a tracker's P_k^t [], the latter used only where `tracked` []
+    (else the simulator's). Every new episode starts with the true instance; a trainer with a
+    concept expert puts the expert's estimate here before each step (with `EnvConfig.tracking`
+    the step logs |P_k^t estimated − simulated| as a fraction of the range). Success is always
+    the simulator's."""
+
+    params: Params
+    p_s: StructuralParams
+    q0: jax.Array
+    q: jax.Array
+    tracked: jax.Array
+
+
 class EpisodeInfo(PyTreeNode):
     """Per-env episode bookkeeping: rng [2], step [] int32, the object's free parameters, the
     target part's index [] int32, its model fields, P_s, the initial P_k, the latched success
-    flag []."""
+    flag [], the guide, and (with the camera) the target part's points in the episode's first
+    frame [N, 3] with their count of visible pixels []."""
 
     rng: jax.Array
     step: jax.Array
@@ -109,6 +128,9 @@ class EpisodeInfo(PyTreeNode):
     p_s: StructuralParams
     q0: jax.Array
     succeeded: jax.Array
+    guide: Guide
+    object_points: jax.Array
+    object_visible: jax.Array
 
 
 class State(PyTreeNode):
@@ -169,8 +191,10 @@ class ArticulationEnv:
         """A new random object, initial joint state and gripper pose."""
         info, qpos, ctrl = self._new_episode(rng)
         data = self._start(self._data0, info, qpos, ctrl, jnp.ones((), bool))
+        image = self._render(data, info)
+        info = self._first_frame(info, image, jnp.ones((), bool))
         zero = jnp.zeros((), jnp.float32)
-        return State(data=data, obs=self._observe(data, info), reward=zero,
+        return State(data=data, obs=self._observe(data, info, image), reward=zero,
                      done=jnp.zeros((), bool), truncated=jnp.zeros((), bool),
                      metrics=self._metric_template(), info=info)
 
@@ -191,9 +215,13 @@ class ArticulationEnv:
             qpos = qpos.at[self._hand_qadr[:3]].set(jitter)
             qpos = qpos.at[self._finger_qadr].set(self._finger_open)
             ctrl = jnp.asarray(self._ctrl_home).at[:3].set(jitter)
+            guide = Guide(params=params, p_s=p_s, q0=q0, q=q0, tracked=jnp.zeros((), bool))
+            n = self.config.object_points if self.camera is not None else 0
             info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
                                target=target, fields=fields, p_s=p_s, q0=q0,
-                               succeeded=jnp.zeros((), bool))
+                               succeeded=jnp.zeros((), bool), guide=guide,
+                               object_points=jnp.zeros((n, 3), jnp.float32),
+                               object_visible=jnp.zeros((), jnp.int32))
             return info, qpos, ctrl
 
     def _start(self, data: mjx.Data, info: EpisodeInfo, qpos: jax.Array, ctrl: jax.Array,
@@ -210,6 +238,24 @@ class ArticulationEnv:
             data = mjx.kinematics(info.fields.apply(self.mjx_model), data)
         return data
 
+    def _render(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array] | None:
+        """The camera's depth, segmentation and point map (camera.render); None without it."""
+        if self.camera is None:
+            return None
+        return self.camera.render(info.fields.apply(self.mjx_model), data, info.target)
+
+    def _first_frame(self, info: EpisodeInfo, image: dict[str, jax.Array] | None,
+                     new: jax.Array) -> EpisodeInfo:
+        """Where `new`, the target part's points [N, 3] from the episode's first camera frame
+        (what the concept expert instantiates its concept from); without the camera, as is."""
+        if image is None:
+            return info
+        key = jax.random.fold_in(info.rng, 1)
+        points, count = cam.part_point_cloud(key, image["points"], image["seg"],
+                                             self.config.object_points)
+        return info.replace(object_points=jnp.where(new, points, info.object_points),
+                            object_visible=jnp.where(new, count, info.object_visible))
+
     # ---- step ------------------------------------------------------------------------------
     def step(self, state: State, action: jax.Array) -> State:
         """Apply one 7-D action for `substeps` physics steps, score it, autoreset if done."""
@@ -224,6 +270,8 @@ class ArticulationEnv:
         blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         with jax.named_scope("reward"):
             terms = self.reward_terms(data, info)
+            if self.config.tracking:
+                terms["tracking_error"] = self.tracking_error(state.data, info)
         succeeded = info.succeeded | terms["success"]
         step = info.step + 1
         truncated = (step >= self.config.episode_steps) | blowup
@@ -239,7 +287,9 @@ class ArticulationEnv:
         new_info, qpos, ctrl = self._new_episode(info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, info)
         data = self._start(data, info, qpos, ctrl, done)
-        obs = self._observe(data, info)
+        image = self._render(data, info)
+        info = self._first_frame(info, image, done)
+        obs = self._observe(data, info, image)
         return State(data=data, obs=obs, reward=reward, done=done, truncated=truncated,
                      metrics=metrics, info=info)
 
@@ -271,19 +321,31 @@ class ArticulationEnv:
         """Ground-truth P_k^t of the target part from the simulator."""
         return KinematicParams(q=data.qpos[jnp.asarray(self._part_qadr)[info.target]])
 
+    def guided_params(self, data: mjx.Data, info: EpisodeInfo) -> KinematicParams:
+        """P_k^t as the guidance sees it: the guide's where tracked, else the simulator's."""
+        return KinematicParams(q=jnp.where(info.guide.tracked, info.guide.q,
+                                           self.kinematic_params(data, info).q))
+
     def grasp_set(self, data: mjx.Data, info: EpisodeInfo):
-        """G_set in the world frame at the current P_k."""
+        """G_set in the world frame at the current P_k (the true instance)."""
         return self.blueprint.grasp_set(info.params, info.p_s,
                                         self.kinematic_params(data, info))
 
-    def nearest_grasp(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
-        """The grasp of G_set nearest the TCP by the pose distance Dist: position [3], quat [4]."""
+    def guided_grasp_set(self, data: mjx.Data, info: EpisodeInfo):
+        """G_set of the guide's instance at the guide's P_k^t (world frame)."""
+        g = info.guide
+        return self.blueprint.grasp_set(g.params, g.p_s, self.guided_params(data, info))
+
+    def _nearest(self, data: mjx.Data, grasps) -> tuple[jax.Array, jax.Array]:
         tcp_pos, tcp_quat = self.tcp_pose(data)
-        grasps = self.grasp_set(data, info)
         dist = jax.vmap(lambda p, q: rewards.pose_distance(tcp_pos, tcp_quat, p, q))(
             grasps.pos, grasps.quat)
         k = jnp.argmin(dist)
         return grasps.pos[k], grasps.quat[k]
+
+    def nearest_grasp(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
+        """The grasp of G_set nearest the TCP by the pose distance Dist: position [3], quat [4]."""
+        return self._nearest(data, self.grasp_set(data, info))
 
     def holding(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
         """Whether the gripper holds the part: TCP within `engage_distance` of a grasp of G_set
@@ -295,26 +357,28 @@ class ArticulationEnv:
                 & (self.gripper_opening(data) < self.config.grasp_opening))
 
     def kcs_target(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
-        """v*_t at the grasp of G_set nearest the TCP (the point the gripper holds), signed
-        toward the goal [3], and whether the gripper holds the part []: L_kcs supervises the
-        action only there, where moving along the joint is what the task needs (on approach and
-        insertion the direction to the grasp is)."""
-        v_star = interaction_direction(info.p_s, self.nearest_grasp(data, info)[0],
-                                       self.task.goal_sign)
+        """v*_t of the guide at its grasp nearest the TCP (the point the gripper holds), signed
+        toward the goal [3], and whether the gripper holds the part [] (the simulator's): L_kcs
+        supervises the action only there, where moving along the joint is what the task needs
+        (on approach and insertion the direction to the grasp is)."""
+        grasp = self._nearest(data, self.guided_grasp_set(data, info))[0]
+        v_star = interaction_direction(info.guide.p_s, grasp, self.task.goal_sign)
         return v_star, self.holding(data, info)
 
     def reward_terms(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
-        """Every raw reward term and the total r_t, from ground-truth P_k^t (bounded terms)."""
+        """Every raw reward term and the total r_t (bounded terms): success from the
+        simulator, φ_prog and φ_afford from the guide."""
         rc = self.config.reward
-        p_s = info.p_s
-        span = p_s.joint_range[1] - p_s.joint_range[0]
+        p_s, guide = info.p_s, info.guide
         dq = self.kinematic_params(data, info).q - info.q0
         success = rewards.joint_success(dq, self.task.goal_sign, p_s.joint_range,
                                         self.config.success_mode)
         # ΔP_k^goal: the change success requires, as a fraction of the range (module docstring).
-        prog = rewards.phi_prog(dq / span, 0.5 * self.task.goal_sign, rc.sigma)
+        span = guide.p_s.joint_range[1] - guide.p_s.joint_range[0]
+        guided_dq = self.guided_params(data, info).q - guide.q0
+        prog = rewards.phi_prog(guided_dq / span, 0.5 * self.task.goal_sign, rc.sigma)
         tcp_pos, tcp_quat = self.tcp_pose(data)
-        g = self.grasp_set(data, info)
+        g = self.guided_grasp_set(data, info)
         afford = rewards.phi_afford(tcp_pos, tcp_quat, g.pos, g.quat, rc.rho, rc.w_p, rc.w_q)
         r_ac = rewards.concept_reward(prog, afford, rc.w_prog, rc.w_afford)
         alpha = 1.0 if rc.mode == "sparse" else rc.alpha
@@ -322,17 +386,24 @@ class ArticulationEnv:
         return {"success": success, "phi_prog": prog, "phi_afford": afford, "r_ac": r_ac,
                 "reward": reward}
 
+    def tracking_error(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
+        """|P_k^t of the guide − the simulator's| as a fraction of the true joint range; []."""
+        span = info.p_s.joint_range[1] - info.p_s.joint_range[0]
+        return jnp.abs(info.guide.q - self.kinematic_params(data, info).q) / span
+
     def _metric_template(self) -> dict[str, jax.Array]:
         names = ("success", "phi_prog", "phi_afford", "r_ac", "reward", "episode_success",
-                 "blowup")
+                 "blowup") + (("tracking_error",) if self.config.tracking else ())
         return {k: jnp.zeros((), jnp.float32) for k in names}
 
-    def _observe(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
+    def _observe(self, data: mjx.Data, info: EpisodeInfo,
+                 image: dict[str, jax.Array] | None) -> dict[str, jax.Array]:
         """proprio [14]: TCP pos, TCP rotation (first two columns), gripper opening, TCP
         velocity, elapsed fraction of the episode (fixed-horizon episodes make time part of the
         state); privileged [11]: nearest grasp of G_set − TCP, P_k fraction, ΔP_k fraction, axis
         direction, axis origin − TCP; instruction [] int32 (index into the task's
-        instructions); with the camera: depth [H, W], seg [H, W] (the target part labelled)."""
+        instructions); with the camera: depth [H, W], seg [H, W] (the target part labelled),
+        object_points [N, 3] (the target part's points in the episode's first frame)."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
             rot = tf.quat_to_mat(tcp_quat)
@@ -349,9 +420,9 @@ class ArticulationEnv:
                 ((q - p_s.joint_range[0]) / span)[None], ((q - info.q0) / span)[None],
                 p_s.axis_dir, p_s.axis_origin - tcp_pos])
             obs = {"proprio": proprio, "privileged": privileged, "instruction": info.target}
-            if self.camera is not None:
-                image = self.camera.render(info.fields.apply(self.mjx_model), data, info.target)
+            if image is not None:
                 obs["depth"], obs["seg"] = image["depth"], image["seg"]
+                obs["object_points"] = info.object_points
             return obs
 
     def with_part_position(self, state: State, q: jax.Array) -> State:

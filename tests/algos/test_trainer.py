@@ -175,7 +175,9 @@ def test_config_yaml_env_section_matches_env_config_defaults():
 
     cfg = yaml.safe_load((pathlib.Path(__file__).parents[2] / "sage_jax/configs/config.yaml")
                          .read_text())
-    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name != "reward"}
+    # `tracking` is the trainer's to set (on with the concept expert).
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig)
+                if f.name not in ("reward", "tracking")}
     assert cfg["env"] == defaults
 
 
@@ -205,12 +207,14 @@ def test_config_yaml_policy_sections_match_their_defaults():
     import yaml
 
     from sage_jax.algos.sft import SFTConfig
+    from sage_jax.expert.tracker import TrackerConfig
     from sage_jax.policy.state_policy import StatePolicyConfig
     from sage_jax.policy.vla import VLAConfig
 
     cfg = yaml.safe_load((pathlib.Path(__file__).parents[2] / "sage_jax/configs/config.yaml")
                          .read_text())
     assert cfg["vla"] == dataclasses.asdict(VLAConfig())
+    assert cfg["tracker"] == dataclasses.asdict(TrackerConfig())
     policy = dataclasses.asdict(StatePolicyConfig())
     policy["hidden"] = list(policy["hidden"])
     assert cfg["policy"] == policy

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+import pytest
 
 from sage_jax.expert import dataset
 from sage_jax.expert import structural as st
@@ -52,7 +53,6 @@ def test_heads_overfit_a_tiny_dataset():
 
 def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
     from sage_jax.expert import pretrain
-    from sage_jax.io import checkpoint
 
     parts = []
     for category in ("drawer", "bucket"):
@@ -62,10 +62,9 @@ def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
     data = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     cfg = pretrain.PretrainConfig(steps=3, batch=4)
     params = pretrain.train(cfg, CFG, data, log_every=0)
-    checkpoint.save(tmp_path, cfg.steps, params, keep=1)
-    step, loaded = checkpoint.load(checkpoint.latest(tmp_path),
-                                   st.init(jax.random.PRNGKey(1), CFG))
-    assert step == 3
+    st.save(tmp_path, cfg.steps, params, CFG, SMALL)
+    loaded, model, clouds = st.load(tmp_path)
+    assert model == CFG and clouds == SMALL
     points = jnp.asarray(data["points"][:2])
     ours = jax.vmap(lambda x: st.apply(params, CFG, x)[0])(points)
     back = jax.vmap(lambda x: st.apply(loaded, CFG, x)[0])(points)
@@ -74,3 +73,15 @@ def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
     assert report["drawer"]["split"] == "train" and report["bucket"]["split"] == "test"
     for row in report.values():
         assert 0.0 <= row["accuracy_pct"] <= 100.0 and np.isfinite(row["distance_mm"])
+
+
+def test_loading_names_a_directory_that_is_not_an_expert(tmp_path):
+    from sage_jax.io.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="not a concept-expert checkpoint"):
+        st.load(tmp_path)
+    st.save(tmp_path, 0, st.init(jax.random.PRNGKey(0), CFG), CFG, SMALL)
+    meta = tmp_path / st.CONFIG_FILE
+    meta.write_text(meta.read_text().replace('"bucket"', '"pail"'))
+    with pytest.raises(CheckpointError, match="trained on concepts"):
+        st.load(tmp_path)

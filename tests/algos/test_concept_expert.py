@@ -1,0 +1,110 @@
+"""The concept expert in training: a pre-trained structural head loaded from its checkpoint,
+the dynamic head supervised by the simulator's P_k^t, and `sage.params` choosing which
+parameters guide the rewards and v*."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sage_jax.algos import grpo
+from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
+from sage_jax.expert import structural as st
+from sage_jax.expert.dataset import DatasetConfig
+from sage_jax.expert.tracker import TrackerConfig
+from sage_jax.nn.point_encoder import PointEncoderConfig
+from sage_jax.policy.state_policy import StatePolicyConfig
+from sage_jax.policy.vla import VLAConfig
+
+HEAD = st.StructuralConfig(PointEncoderConfig(groups=8, group_size=8, dim=16, depth=1, heads=2),
+                           hidden=16)
+
+
+@pytest.fixture(scope="module")
+def expert_dir(tmp_path_factory):
+    """A structural head 'pre-trained' for 0 steps, saved as pretrain saves it."""
+    directory = tmp_path_factory.mktemp("expert")
+    st.save(directory, 0, st.init(jax.random.PRNGKey(0), HEAD), HEAD,
+            DatasetConfig(num_points=64, resolution=16))
+    return str(directory)
+
+
+def _config(expert, params="auto", **sage):
+    return TrainConfig(algo="grpo", num_envs=4, total_steps=4 * 5 * 2, warmup="none",
+                       env={"episode_steps": 5, "camera": True, "camera_width": 16,
+                            "camera_height": 16, "object_points": 64},
+                       sage=SageConfig(expert=expert, params=params, **sage),
+                       policy=StatePolicyConfig(kind="vla"),
+                       vla=VLAConfig(dim=16, depth=2, heads=2, patch=8),
+                       tracker=TrackerConfig(dim=16, depth=1, heads=2),
+                       grpo=grpo.GRPOConfig(group_size=2, epochs=1, minibatches=2))
+
+
+@functools.cache
+def _trainer(expert, params):
+    return Trainer(_config(expert, params))
+
+
+def test_the_trainer_loads_the_pretrained_head(expert_dir):
+    trainer = _trainer(expert_dir, "auto")
+    saved, _, _ = st.load(expert_dir)
+    for a, b in zip(jax.tree.leaves(trainer.structural), jax.tree.leaves(saved)):
+        np.testing.assert_array_equal(a, b)
+    assert trainer.cfg.sage.guidance == "estimated" and trainer.env.config.tracking
+
+
+def test_an_estimated_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir):
+    trainer = _trainer(expert_dir, "estimated")
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    after, metrics = jax.jit(trainer.iteration)(runner)
+    assert 0.0 < float(metrics["loss_track"]) < 1.0
+    assert 0.0 < float(metrics["reward/tracking_error"]) < 1.0
+    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()),
+                         runner.params["tracker"], after.params["tracker"])
+    assert min(jax.tree.leaves(moved)) > 0
+    # The structural head is frozen: it is not among the trained parameters.
+    assert "structural" not in after.params
+    info = after.env_state.info
+    assert bool(jnp.all(info.guide.tracked))
+    # An untrained head's P_s is not the simulator's.
+    assert not np.allclose(info.guide.p_s.part_pos, info.p_s.part_pos, atol=1e-3)
+
+
+@pytest.mark.parametrize("mode", ["estimated", "gt_k", "gt_all"])
+def test_params_mode_picks_the_guides_source(expert_dir, mode):
+    trainer = _trainer(expert_dir, mode)
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(1))
+    state = jax.jit(trainer.guide)(runner.params, runner.env_state)
+    guide, info = state.info.guide, state.info
+    same_p_s = np.allclose(guide.p_s.part_pos, info.p_s.part_pos, atol=1e-6)
+    same_q0 = np.allclose(guide.q0, info.q0, atol=1e-6)
+    assert (same_p_s, same_q0, bool(jnp.all(guide.tracked))) == {
+        "estimated": (False, False, True), "gt_k": (False, True, False),
+        "gt_all": (True, True, False)}[mode]
+    # Every mode carries the tracker's estimate, in the guide's joint range.
+    lo, hi = guide.p_s.joint_range[:, 0], guide.p_s.joint_range[:, 1]
+    assert bool(jnp.all((guide.q >= lo) & (guide.q <= hi)))
+
+
+def test_config_errors_name_what_the_expert_needs(expert_dir):
+    with pytest.raises(ValueError, match="sage.params=estimated needs the concept expert"):
+        TrainConfig(sage=SageConfig(params="estimated"))
+    with pytest.raises(ValueError, match="sage.params 'exact' unknown"):
+        TrainConfig(sage=SageConfig(params="exact"))
+    with pytest.raises(ValueError, match="policy.kind=vla and env.camera=true"):
+        TrainConfig(sage=SageConfig(expert=expert_dir))
+    assert TrainConfig().sage.guidance == "gt_all"
+
+
+def test_a_config_from_the_cli_reaches_the_expert(expert_dir):
+    from sage_jax.algos import loop
+
+    cfg = loop.train_config({"task": "drawer", "algo": {"name": "grpo"},
+                             "env": {"camera": True},
+                             "sage": {"expert": expert_dir, "params": "gt_k"},
+                             "policy": {"kind": "vla"}, "tracker": {"depth": 5}})
+    assert (cfg.sage.guidance, cfg.tracker.depth) == ("gt_k", 5)
+    with pytest.raises(loop.ConfigError, match="tracker.width"):
+        loop.train_config({"tracker": {"width": 3}})
