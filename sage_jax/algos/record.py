@@ -37,13 +37,16 @@ def _step_record(env: ArticulationEnv, state: State, action: jax.Array, geoms: n
     grasps = env.grasp_set(data, info)
     model = info.fields.apply(env.mjx_model)
     kin = mjx.kinematics(model, data)
+    # The tracker's P_k^t on this row's observation and the row's own error (the step's
+    # metric is the state's before the action).
+    tracked = ({"p_k_estimated": info.guide.q,
+                "tracking_error": env.tracking_error(data, info)} if env.config.tracking else {})
     return {
         "tcp_pos": tcp_pos, "tcp_quat": tcp_quat, "action": action,
         "p_k": env.kinematic_params(data, info).q, "v_star": v_star, "holding": holding,
-        **({"p_k_estimated": info.guide.q} if env.config.tracking else {}),
         "qpos": data.qpos,
         "grasp_pos": grasps.pos, "grasp_quat": grasps.quat,
-        **{k: v for k, v in state.metrics.items()},
+        **{k: v for k, v in state.metrics.items()}, **tracked,
         "geom_pos": kin.geom_xpos[geoms],
         "geom_quat": jax.vmap(tf.mat_to_quat)(kin.geom_xmat[geoms].reshape(-1, 3, 3)),
     }

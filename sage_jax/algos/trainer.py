@@ -15,18 +15,15 @@ from sage_jax.algos.demos import ScriptedExpert
 from sage_jax.algos.gae import gae
 from sage_jax.algos.rollout import Transition, rollout
 from sage_jax.expert import alignment, tracker
-from sage_jax.expert import structural as st
+from sage_jax.expert.concept_expert import GUIDANCE, ConceptExpert
 from sage_jax.guidance.losses import align_loss, align_weight
 from sage_jax.policy import state_policy
 from sage_jax.policy.vla import VLA, VLAConfig
 from sage_jax.sim import tasks
-from sage_jax.sim.env import PK_FRACTION, Guide, State
+from sage_jax.sim.env import PK_FRACTION, State
 from sage_jax.types import PyTreeNode
 
 ALGOS = ("ppo", "grpo")
-# Where the guidance's concept parameters come from (sage.params): the concept expert's P_s
-# and tracked P_k^t, its P_s with the simulator's P_k, or the simulator's P_s and P_k.
-GUIDANCE = ("estimated", "gt_k", "gt_all")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,71 +149,40 @@ class Trainer:
                                                             cfg.policy)
             self.apply = state_policy.apply
         self.align = cfg.sage.align
-        if self.align:
+        self.concept_expert = (ConceptExpert(cfg.sage.expert, self.env.blueprint.name,
+                                             cfg.sage.guidance, cfg.tracker)
+                               if cfg.sage.expert else None)
+        # The teacher L_align aligns to: the expert's encoder, else random features.
+        self.teacher_dim = (self.concept_expert.token_dim if self.concept_expert
+                            else cfg.vla.dim)
+        if self.align and not self.concept_expert:
             self.teacher = alignment.teacher_init(3 * cfg.vla.patch ** 2, cfg.vla.dim)
-        self.concept_expert = cfg.sage.expert is not None
-        if self.concept_expert:
-            self._load_structural(cfg.sage.expert)
         self.guide = self._guide if self.concept_expert else None
-
-    def _load_structural(self, directory: str) -> None:
-        """The frozen pre-trained structural head, and this task's concept among its classes."""
-        self.structural, self.structural_cfg, _ = st.load(directory)
-        name = self.env.blueprint.name
-        if name not in st.CONCEPT_IDS:
-            raise ValueError(f"task '{self.cfg.task}' is an instance of '{name}', which the "
-                             f"concept expert does not know; it knows {list(st.CONCEPT_IDS)}")
-        self.concept_id = st.CONCEPT_IDS.index(name)
 
     def _vla_init(self, key: jax.Array) -> dict:
         """VLA parameters, the state statistics, the Adapter (with sage.align or the concept
         expert) and the dynamic head (with the concept expert)."""
         k_vla, k_adapter, k_tracker = jax.random.split(key, 3)
         params = state_policy.with_obs_norm(self.vla.init(k_vla), self.obs_dim, self.cfg.policy)
-        d = self.cfg.vla.dim
         if self.align or self.concept_expert:
-            params["adapter"] = alignment.adapter_init(k_adapter, d, d)
+            params["adapter"] = alignment.adapter_init(k_adapter, self.cfg.vla.dim,
+                                                       self.teacher_dim)
         if self.concept_expert:
-            params["tracker"] = tracker.init(k_tracker, self.cfg.tracker, d,
-                                             self.structural_cfg.encoder.dim, st.OUTPUTS)
+            params["tracker"] = self.concept_expert.init_tracker(k_tracker, self.teacher_dim)
         return params
 
-    def _instance(self, obs: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
-        """The frozen structural head on one observation's first-frame part points: this
-        concept's estimate (fractions [MAX_PARAMS + 1], P_k^0 last) and the object tokens."""
-        own, tokens = st.instantiate(self.structural, self.structural_cfg, self.concept_id,
-                                     obs["object_points"])
-        return jax.lax.stop_gradient(own), jax.lax.stop_gradient(tokens)
-
     def _track(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
-        """P_k^t as a fraction of the estimated joint range from one observation: the dynamic
-        head on Adapter(F_VLA) and the structural head's object tokens and P_0; []."""
-        own, tokens = self._instance(obs)
+        """The concept expert's P_k^t (a fraction of the estimated range) for one observation,
+        from Adapter(F_VLA); []."""
         f_vla, _ = self.vla.features(params, obs)
         adapted = alignment.adapter(params["adapter"], f_vla)
-        return tracker.apply(params["tracker"], self.cfg.tracker, adapted, tokens, own)
+        return self.concept_expert.track(params["tracker"], adapted, obs["object_points"])
 
     def _guide(self, params: dict, state: State) -> State:
-        """A batched state [B] with the concept expert's guide: its instance (P_s, P_k^0) for
-        `estimated` and `gt_k`, and its tracked P_k^t (used by `estimated`, logged by all)."""
-        mode = self.cfg.sage.guidance
-        blueprint = self.env.blueprint
-
+        """A batched state [B] with the concept expert's guide (concept_expert.py)."""
         def one(obs, info):
-            own, _ = self._instance(obs)
-            fraction = self._track(params, obs)
-            if mode == "gt_all":
-                p, p_s, q0 = info.params, info.p_s, info.q0
-            else:
-                p = blueprint.unflatten(st.decode(jnp.int32(self.concept_id), own))
-                if "target" in p:  # the instruction names the part
-                    p = {**p, "target": info.params["target"]}
-                p_s = blueprint.structural_params(p)
-                lo, hi = p_s.joint_range[0], p_s.joint_range[1]
-                q0 = lo + own[-1] * (hi - lo) if mode == "estimated" else info.q0
-            lo, hi = p_s.joint_range[0], p_s.joint_range[1]
-            return Guide(params=p, p_s=p_s, q0=q0, q=lo + fraction * (hi - lo),
-                         tracked=jnp.asarray(mode == "estimated"))
+            return self.concept_expert.guide(self.env.blueprint, obs["object_points"],
+                                             self._track(params, obs), info)
 
         guide = jax.vmap(one)(state.obs, state.info)
         return state.replace(info=state.info.replace(guide=guide))
@@ -313,13 +279,18 @@ class Trainer:
 
     def _align_loss(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
         """L_align between Adapter(F_VLA) of the patch tokens and the frozen teacher's features
-        of the same patches' point maps, over a batch of observations [N, ...]; []."""
+        of the same patches' point maps (the concept expert's encoder, else random features),
+        over a batch of observations [N, ...]; []."""
         f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
         patches = f_vla[:, : self.vla.num_patches]
         adapted = jax.vmap(lambda f: alignment.adapter(params["adapter"], f))(patches)
-        maps = jax.vmap(lambda d: alignment.patch_point_maps(self.env.camera, d,
+        camera = self.env.camera
+        maps = jax.vmap(lambda d: alignment.patch_point_maps(camera, d,
                                                              self.cfg.vla.patch))(obs["depth"])
-        teacher = alignment.teacher_features(self.teacher, maps)
+        if self.concept_expert:
+            teacher = jax.vmap(lambda m: self.concept_expert.teacher_features(camera, m))(maps)
+        else:
+            teacher = alignment.teacher_features(self.teacher, maps)
         return align_loss(adapted.reshape(-1, adapted.shape[-1]),
                           teacher.reshape(-1, teacher.shape[-1]))
 

@@ -2,9 +2,10 @@
 tokens and a frozen geometry teacher's features of the same patches.
 
 The teacher is the VGGT stand-in of DESIGN.md: frozen features of each patch's 3-D point map,
-which the ray-cast depth gives exactly. Until the concept expert's trained point encoder takes
-its place, the frozen encoder is a fixed random two-layer network (random features of the
-point map), drawn from `TEACHER_SEED` so every run aligns to the same teacher.
+which the ray-cast depth gives exactly. With a pre-trained concept expert, the frozen encoder
+is its structural point encoder, each patch's points one group (`encoder_features`); without
+one, a fixed random two-layer network (random features of the point map), drawn from
+`TEACHER_SEED` so every run aligns to the same teacher.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sage_jax.nn import layers
+from sage_jax.nn import point_encoder as pe
 from sage_jax.sim.camera import Camera
 
 TEACHER_SEED = 1234
@@ -38,6 +40,18 @@ def teacher_init(in_dim: int, dim: int) -> dict:
 def teacher_features(params: dict, point_maps: jax.Array) -> jax.Array:
     """Frozen teacher features of patch point maps; [..., in] -> [..., dim]."""
     return jax.lax.stop_gradient(layers.mlp(params, point_maps, jnp.tanh))
+
+
+def encoder_features(params: dict, cfg: pe.PointEncoderConfig, camera: Camera,
+                     point_maps: jax.Array) -> jax.Array:
+    """The frozen structural encoder's tokens of one frame's patches, each patch's points a
+    group, in the world frame about the frame's centroid (as the encoder was trained);
+    [P, p² · 3] (patch_point_maps) -> [P, D]."""
+    world = point_maps.reshape(point_maps.shape[0], -1, 3) + jnp.asarray(camera.origin)
+    world = world - jnp.mean(world.reshape(-1, 3), axis=0)
+    centres = jnp.mean(world, axis=1)
+    return jax.lax.stop_gradient(pe.encode_groups(params, cfg, centres,
+                                                  world - centres[:, None, :]))
 
 
 def adapter_init(key: jax.Array, in_dim: int, out_dim: int) -> dict:

@@ -63,12 +63,19 @@ def init(key: jax.Array, cfg: PointEncoderConfig) -> Params:
     }
 
 
-def apply(params: Params, cfg: PointEncoderConfig, points: jax.Array
-          ) -> tuple[jax.Array, jax.Array]:
-    """Object tokens [G, D] and their centres [G, 3] of one cloud [N, 3] (N >= group_size)."""
-    centres, local = group(points, cfg.groups, cfg.group_size)
+def encode_groups(params: Params, cfg: PointEncoderConfig, centres: jax.Array,
+                  local: jax.Array) -> jax.Array:
+    """Tokens [G, D] of given groups: centres [G, 3] and their points relative to them
+    [G, k, 3] (any k)."""
     tokens = jnp.max(layers.mlp(params["pointnet"], local, jax.nn.gelu), axis=1)  # [G, D]
     x = tokens + layers.mlp(params["centre"], centres, jax.nn.gelu)
     for block in params["blocks"]:
         x = attention.transformer_block(block, x, cfg.heads)
-    return layers.layer_norm(params["norm"], x), centres
+    return layers.layer_norm(params["norm"], x)
+
+
+def apply(params: Params, cfg: PointEncoderConfig, points: jax.Array
+          ) -> tuple[jax.Array, jax.Array]:
+    """Object tokens [G, D] and their centres [G, 3] of one cloud [N, 3] (N >= group_size)."""
+    centres, local = group(points, cfg.groups, cfg.group_size)
+    return encode_groups(params, cfg, centres, local), centres

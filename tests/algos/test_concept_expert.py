@@ -18,7 +18,7 @@ from sage_jax.nn.point_encoder import PointEncoderConfig
 from sage_jax.policy.state_policy import StatePolicyConfig
 from sage_jax.policy.vla import VLAConfig
 
-HEAD = st.StructuralConfig(PointEncoderConfig(groups=8, group_size=8, dim=16, depth=1, heads=2),
+HEAD = st.StructuralConfig(PointEncoderConfig(groups=8, group_size=8, dim=24, depth=1, heads=2),
                            hidden=16)
 
 
@@ -43,23 +43,27 @@ def _config(expert, params="auto", **sage):
 
 
 @functools.cache
-def _trainer(expert, params):
-    return Trainer(_config(expert, params))
+def _trainer(expert, params, align=False):
+    return Trainer(_config(expert, params, align=align))
 
 
 def test_the_trainer_loads_the_pretrained_head(expert_dir):
     trainer = _trainer(expert_dir, "auto")
     saved, _, _ = st.load(expert_dir)
-    for a, b in zip(jax.tree.leaves(trainer.structural), jax.tree.leaves(saved)):
+    loaded = jax.tree.leaves(trainer.concept_expert.structural)
+    for a, b in zip(loaded, jax.tree.leaves(saved), strict=True):
         np.testing.assert_array_equal(a, b)
     assert trainer.cfg.sage.guidance == "estimated" and trainer.env.config.tracking
 
 
-def test_an_estimated_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir):
-    trainer = _trainer(expert_dir, "estimated")
+def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir):
+    trainer = _trainer(expert_dir, "estimated", align=True)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     after, metrics = jax.jit(trainer.iteration)(runner)
     assert 0.0 < float(metrics["loss_track"]) < 1.0
+    # L_align against the expert's frozen encoder (patch tokens of width its dim).
+    assert 0.0 < float(metrics["loss_align"]) < 2.0
+    assert runner.params["adapter"]["mlp"]["layer1"]["w"].shape[-1] == HEAD.encoder.dim
     assert 0.0 < float(metrics["reward/tracking_error"]) < 1.0
     moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()),
                          runner.params["tracker"], after.params["tracker"])
@@ -108,3 +112,20 @@ def test_a_config_from_the_cli_reaches_the_expert(expert_dir):
     assert (cfg.sage.guidance, cfg.tracker.depth) == ("gt_k", 5)
     with pytest.raises(loop.ConfigError, match="tracker.width"):
         loop.train_config({"tracker": {"width": 3}})
+
+
+def test_rollout_logs_carry_the_tracked_p_k_and_its_error(expert_dir, tmp_path):
+    from sage_jax.algos import loop
+    from sage_jax.io import mcap
+
+    trainer = _trainer(expert_dir, "estimated")
+    params = jax.jit(trainer.init)(jax.random.PRNGKey(2)).params
+    recording = loop.recorder_of(trainer)(jax.random.split(jax.random.PRNGKey(3), 2), params)
+    steps = mcap.read(mcap.write(tmp_path / "log.mcap", recording))
+    span = recording.concept["joint_range"][:, 1] - recording.concept["joint_range"][:, 0]
+    assert steps["p_k_estimated"].shape == steps["p_k"].shape == (4, 2)
+    # Each row's error is its own: the estimate on that row's observation against its P_k^t.
+    np.testing.assert_allclose(steps["tracking_error"],
+                               np.abs(steps["p_k_estimated"] - steps["p_k"]) / span,
+                               rtol=1e-4, atol=1e-6)
+    assert float(np.max(steps["tracking_error"])) > 0

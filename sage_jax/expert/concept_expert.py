@@ -1,0 +1,85 @@
+"""The concept expert of one task (paper §3.2): the frozen pre-trained structural head
+instantiates the task's concept from the target part's points in the episode's first frame
+(P_s, P_k^0 and the object tokens), the dynamic head tracks P_k^t from Adapter(F_VLA), and
+together they give the env's Guide — the instance the rewards and v* follow — for one of the
+`sage.params` modes (GUIDANCE)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sage_jax.expert import alignment, tracker
+from sage_jax.expert import structural as st
+from sage_jax.nn.layers import Params
+from sage_jax.sim.camera import Camera
+from sage_jax.sim.env import EpisodeInfo, Guide
+
+# Where the guidance's concept parameters come from: the expert's P_s, P_k^0 and tracked
+# P_k^t; its P_s with the simulator's P_k; or the simulator's P_s and P_k.
+GUIDANCE = ("estimated", "gt_k", "gt_all")
+
+
+class ConceptExpert:
+    """The pre-trained structural head in `directory` (frozen) for the concept `concept`, and
+    the dynamic head's config; the dynamic head's parameters are the trainer's."""
+
+    def __init__(self, directory: str, concept: str, mode: str,
+                 tracker_cfg: tracker.TrackerConfig):
+        if mode not in GUIDANCE:
+            raise ValueError(f"guidance '{mode}' unknown; allowed: {GUIDANCE}")
+        self.structural, self.cfg, _ = st.load(directory)
+        if concept not in st.CONCEPT_IDS:
+            raise ValueError(f"the concept expert in {directory} does not know the concept "
+                             f"'{concept}'; it knows {list(st.CONCEPT_IDS)}")
+        self.concept_id = st.CONCEPT_IDS.index(concept)
+        self.mode = mode
+        self.tracker_cfg = tracker_cfg
+
+    @property
+    def token_dim(self) -> int:
+        """Width of the structural encoder's tokens (and of its teacher features)."""
+        return self.cfg.encoder.dim
+
+    def init_tracker(self, key: jax.Array, feature_dim: int) -> Params:
+        """The dynamic head's parameters for adapted features of width `feature_dim`."""
+        return tracker.init(key, self.tracker_cfg, feature_dim, self.token_dim, st.OUTPUTS)
+
+    def instance(self, points: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The frozen structural head on one first-frame part cloud [N, 3]: the concept's
+        estimate (fractions of the ranges [MAX_PARAMS + 1], P_k^0 last) and the object tokens
+        [G, D]."""
+        own, tokens = st.instantiate(self.structural, self.cfg, self.concept_id, points)
+        return jax.lax.stop_gradient(own), jax.lax.stop_gradient(tokens)
+
+    def track(self, tracker_params: Params, adapted: jax.Array, points: jax.Array
+              ) -> jax.Array:
+        """P_k^t as a fraction of the estimated joint range from one observation's
+        Adapter(F_VLA) [N, D] and first-frame part cloud [M, 3]; []."""
+        own, tokens = self.instance(points)
+        return tracker.apply(tracker_params, self.tracker_cfg, adapted, tokens, own)
+
+    def guide(self, blueprint, points: jax.Array, fraction: jax.Array, info: EpisodeInfo
+              ) -> Guide:
+        """One env's guide: the expert's instance (free parameters, P_s; P_k^0 only for
+        `estimated`) unless `gt_all`, and the tracked P_k^t `fraction` (used by `estimated`;
+        carried by all, so its error is logged)."""
+        if self.mode == "gt_all":
+            p, p_s, q0 = info.params, info.p_s, info.q0
+        else:
+            own, _ = self.instance(points)
+            p = blueprint.unflatten(st.decode(jnp.int32(self.concept_id), own))
+            if "target" in p:  # the instruction names the part
+                p = {**p, "target": info.params["target"]}
+            p_s = blueprint.structural_params(p)
+            lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+            q0 = lo + own[-1] * (hi - lo) if self.mode == "estimated" else info.q0
+        lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+        return Guide(params=p, p_s=p_s, q0=q0, q=lo + fraction * (hi - lo),
+                     tracked=jnp.asarray(self.mode == "estimated"))
+
+    def teacher_features(self, camera: Camera, point_maps: jax.Array) -> jax.Array:
+        """L_align's teacher with this expert: its encoder's tokens of one frame's patch point
+        maps; [P, p² · 3] -> [P, D]."""
+        return alignment.encoder_features(self.structural["encoder"], self.cfg.encoder, camera,
+                                          point_maps)
