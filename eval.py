@@ -3,7 +3,8 @@ checkpoint, or `checkpoint=<path>`; its own task and config), or
 `python eval.py task=drawer policy=expert|random`.
 
 A trained policy acts with its mean action, on fresh random instances. Prints success with a
-95 % Wilson interval, mean return and the mean of every reward term, and writes them as JSON
+95 % Wilson interval, mean return, the mean of every reward term and (a run with a concept
+expert) the P_k^t tracking error, and writes them as JSON
 (`out=...`); `mcap=<path>` also logs `mcap_envs` of the rollouts to an MCAP file for
 Foxglove, and `video=<path>.gif` renders them (needs MUJOCO_GL=egl or osmesa)."""
 
@@ -84,6 +85,9 @@ def main(argv: list[str]) -> dict:
                "terms": {k: float(np.mean(v)) for k, v in metrics.items()}}
     print(f"{env.task.name} / {name}: success {wins}/{n} = {wins / n:.1%} "
           f"(95 % CI {lo:.1%}–{hi:.1%}), return {summary['return']:.2f}")
+    if "tracking_error" in summary["terms"]:  # a run with a concept expert
+        summary["tracking_error"] = summary["terms"]["tracking_error"]
+        print(f"  P_k^t tracking error: {summary['tracking_error']:.1%} of the joint range")
     for k, v in summary["terms"].items():
         print(f"  mean {k:<16} {v:.4f}")
     if args["out"]:

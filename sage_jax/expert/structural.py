@@ -1,9 +1,10 @@
 """The concept expert's structural head and concept identification (paper §3.2): from the
-target part's point cloud at t = 0, the point encoder's tokens are average-pooled; a classifier
-names the concept (the stand-in for the VLM's choice), and a 3-layer ReLU MLP estimates, for
-every concept, its free parameters (each as a fraction of its range) and P_k^0 (as a fraction
-of the joint range). The identified concept's estimate instantiates it: its blueprint rebuilds
-P_s and the part's geometry from the parameters."""
+target part's point cloud at t = 0, the point encoder's tokens are average-pooled and joined by
+the cloud's centroid and bounding box; a classifier names the concept (the stand-in for the
+VLM's choice), and a 3-layer ReLU MLP estimates, for every concept, its free parameters (each
+as a fraction of its range) and P_k^0 (as a fraction of the joint range). The identified
+concept's estimate instantiates it: its blueprint rebuilds P_s and the part's geometry from the
+parameters."""
 
 from __future__ import annotations
 
@@ -25,6 +26,9 @@ from sage_jax.nn.layers import Params
 
 NUM_CONCEPTS = len(CONCEPT_IDS)
 OUTPUTS = MAX_PARAMS + 1  # the free parameters, then P_k^0
+# The cloud's centroid and bounding box enter the heads in decimetres: in metres they are ~20×
+# smaller than the layer-normed tokens, and the heads hardly learned the object's pose.
+GEOMETRY_SCALE = 10.0
 
 
 def _ranges() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -53,7 +57,7 @@ class StructuralConfig:
 
 def init(key: jax.Array, cfg: StructuralConfig) -> Params:
     k_enc, k_id, k_par = jax.random.split(key, 3)
-    d, h = cfg.encoder.dim + 3, cfg.hidden  # pooled tokens and the cloud's centroid
+    d, h = cfg.encoder.dim + 9, cfg.hidden  # pooled tokens, the cloud's centroid and box
     return {"encoder": pe.init(k_enc, cfg.encoder),
             "identify": layers.mlp_init(k_id, (d, h, NUM_CONCEPTS)),
             "estimate": layers.mlp_init(k_par, (d, h, h, NUM_CONCEPTS * OUTPUTS))}
@@ -66,7 +70,8 @@ def apply(params: Params, cfg: StructuralConfig, points: jax.Array
     cloud [N, 3] (world frame)."""
     centroid = jnp.mean(points, axis=0)
     tokens, _ = pe.apply(params["encoder"], cfg.encoder, points - centroid)
-    pooled = jnp.concatenate([jnp.mean(tokens, axis=0), centroid])
+    box = jnp.concatenate([centroid, jnp.min(points, axis=0), jnp.max(points, axis=0)])
+    pooled = jnp.concatenate([jnp.mean(tokens, axis=0), GEOMETRY_SCALE * box])
     logits = layers.mlp(params["identify"], pooled, jax.nn.relu)
     raw = layers.mlp(params["estimate"], pooled, jax.nn.relu).reshape(NUM_CONCEPTS, OUTPUTS)
     return logits, jax.nn.sigmoid(raw), tokens

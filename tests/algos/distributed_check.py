@@ -64,8 +64,9 @@ whole = loop.run(cfg, tmp / "whole", {}, checkpoint_every=1, progress=False, plo
                  devices=1)
 loop.run(cfg, tmp / "cut", {}, checkpoint_every=1, max_iterations=3, progress=False,
          plot=False, devices=4)
+# Back on one device: the same functions as `whole` (the compilation cache serves them).
 resumed = loop.run(cfg, tmp / "cut", {}, resume=True, checkpoint_every=1, progress=False,
-                   plot=False, devices=2)
+                   plot=False, devices=1)
 out["resume"] = {"iterations": [r["iteration"] for r in resumed],
                  "max_rel_diff": max(abs(a[k] - b[k]) / (1.0 + abs(a[k]))
                                      for a, b in zip(whole, resumed, strict=True) for k in a

@@ -1,0 +1,76 @@
+"""How far the concept expert's instance is from the simulator's, in the terms the guidance
+uses: on B fresh episodes of a task (camera at the env's default resolution), the estimated
+G_set's grasp positions against the true ones (mm), the joint axis direction (degrees), its
+origin (mm, revolute joints), the joint range and P_k^0 (% of the true range).
+
+    python -m benchmarks.expert_guidance --expert benchmarks/results/expert_cpu32 \\
+        --tasks drawer door --batch 256
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sage_jax.concepts.blueprints import KinematicParams
+from sage_jax.expert.concept_expert import ConceptExpert
+from sage_jax.expert.tracker import TrackerConfig
+from sage_jax.sim import tasks
+
+
+def instance_errors(env, expert: ConceptExpert, keys: jax.Array) -> dict[str, np.ndarray]:
+    """Per episode [B]: the errors of the expert's instance (P_s, G_set, P_k^0) at reset."""
+    def one(key):
+        state = env.reset(key)
+        info = state.info
+        guide = expert.guide(env.blueprint, state.obs["object_points"], jnp.float32(0.0), info)
+        true_g = env.blueprint.grasp_set(info.params, info.p_s, KinematicParams(q=info.q0))
+        est_g = env.blueprint.grasp_set(guide.params, guide.p_s, KinematicParams(q=guide.q0))
+        span = info.p_s.joint_range[1] - info.p_s.joint_range[0]
+        cos = jnp.clip(jnp.dot(guide.p_s.axis_dir, info.p_s.axis_dir), -1.0, 1.0)
+        return {"grasp_mm": 1000 * jnp.mean(jnp.linalg.norm(est_g.pos - true_g.pos, axis=-1)),
+                "axis_deg": jnp.degrees(jnp.arccos(cos)),
+                "origin_mm": 1000 * jnp.linalg.norm(guide.p_s.axis_origin
+                                                    - info.p_s.axis_origin),
+                "range_pct": 100 * jnp.abs(guide.p_s.joint_range[1] - info.p_s.joint_range[1])
+                / span,
+                "q0_pct": 100 * jnp.abs(guide.q0 - info.q0) / span,
+                "visible": info.object_visible}
+
+    return jax.device_get(jax.jit(jax.vmap(one))(keys))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--expert", required=True, help="a pretrain checkpoint directory")
+    parser.add_argument("--tasks", nargs="+", default=["drawer"])
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    rows = []
+    for name in args.tasks:
+        env = tasks.make(name, camera=True)
+        expert = ConceptExpert(args.expert, env.blueprint.name, "estimated", TrackerConfig())
+        errors = instance_errors(env, expert, jax.random.split(jax.random.PRNGKey(args.seed),
+                                                               args.batch))
+        seen = errors.pop("visible") > 0
+        row = {"task": name, "batch": args.batch, "seed": args.seed,
+               "part_in_view": float(seen.mean()),
+               **{k: float(np.mean(v[seen])) for k, v in errors.items()},
+               **{f"{k}_median": float(np.median(v[seen])) for k, v in errors.items()},
+               "device": jax.devices()[0].device_kind}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
