@@ -113,16 +113,18 @@ def part_point_cloud(key: jax.Array, points: jax.Array, seg: jax.Array,
     """N points of the target part (labels part + handle) drawn from a point map, with Gaussian
     sensor noise; [H, W, 3], [H, W] -> points [N, 3], count of visible part pixels [].
 
-    Points are drawn with replacement when fewer pixels are visible than N; with none visible
+    Systematic sampling over the visible part pixels (in image order, one random offset): each
+    pixel is drawn N / count times, rounded either way, so the cloud covers the part evenly; it
+    costs O(H·W + N log H·W), not a draw per (point, pixel) pair. With no part pixel visible
     every point is the map's first point and the count is 0 (the caller decides what that means).
     """
     flat = points.reshape(-1, 3)
     mask = jnp.isin(seg.reshape(-1), jnp.asarray(TARGET_LABELS))
-    count = jnp.sum(mask)
+    visible = jnp.cumsum(mask)  # part pixels up to and including each pixel
+    count = visible[-1]
     k_idx, k_noise = jax.random.split(key)
-    logits = jnp.where(mask, 0.0, -jnp.inf)
-    logits = jnp.where(count > 0, logits, 0.0)
-    idx = jax.random.categorical(k_idx, logits, shape=(num_points,))
-    idx = jnp.where(count > 0, idx, 0)
+    u = (jnp.arange(num_points) + jax.random.uniform(k_idx)) * (count / num_points)
+    idx = jnp.searchsorted(visible, u, side="right")  # the pixel holding the u-th part pixel
+    idx = jnp.where(count > 0, jnp.minimum(idx, flat.shape[0] - 1), 0)
     cloud = flat[idx] + noise_std * jax.random.normal(k_noise, (num_points, 3))
     return cloud, count

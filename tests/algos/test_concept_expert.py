@@ -76,20 +76,27 @@ def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir)
     assert not np.allclose(info.guide.p_s.part_pos, info.p_s.part_pos, atol=1e-3)
 
 
-@pytest.mark.parametrize("mode", ["estimated", "gt_k", "gt_all"])
-def test_params_mode_picks_the_guides_source(expert_dir, mode):
-    trainer = _trainer(expert_dir, mode)
-    runner = jax.jit(trainer.init)(jax.random.PRNGKey(1))
-    state = jax.jit(trainer.guide)(runner.params, runner.env_state)
-    guide, info = state.info.guide, state.info
-    same_p_s = np.allclose(guide.p_s.part_pos, info.p_s.part_pos, atol=1e-6)
-    same_q0 = np.allclose(guide.q0, info.q0, atol=1e-6)
-    assert (same_p_s, same_q0, bool(jnp.all(guide.tracked))) == {
-        "estimated": (False, False, True), "gt_k": (False, True, False),
-        "gt_all": (True, True, False)}[mode]
-    # Every mode carries the tracker's estimate, in the guide's joint range.
-    lo, hi = guide.p_s.joint_range[:, 0], guide.p_s.joint_range[:, 1]
-    assert bool(jnp.all((guide.q >= lo) & (guide.q <= hi)))
+def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
+    from sage_jax.expert.concept_expert import ConceptExpert
+
+    env, reset, _ = env_fns("drawer", camera=True, camera_width=16, camera_height=16,
+                            object_points=64)
+    state = reset(jax.random.split(jax.random.PRNGKey(1), 2))
+    info, points = state.info, state.obs["object_points"]
+    fraction = jnp.array([0.25, 0.75])
+    for mode, expected in {"estimated": (False, False, True), "gt_k": (False, True, False),
+                           "gt_all": (True, True, False)}.items():
+        expert = ConceptExpert(expert_dir, env.blueprint.name, mode, TrackerConfig())
+        guide = jax.vmap(lambda p, f, i, e=expert: e.guide(env.blueprint, p, f, i))(
+            points, fraction, info)
+        same_p_s = np.allclose(guide.p_s.part_pos, info.p_s.part_pos, atol=1e-6)
+        same_q0 = np.allclose(guide.q0, info.q0, atol=1e-6)
+        assert (same_p_s, same_q0, bool(jnp.all(guide.tracked))) == expected, mode
+        # Every mode carries the tracked P_k^t, placed in the guide's joint range.
+        lo, hi = guide.p_s.joint_range[:, 0], guide.p_s.joint_range[:, 1]
+        np.testing.assert_allclose(guide.q, lo + fraction * (hi - lo), rtol=1e-5, atol=1e-7)
+    with pytest.raises(ValueError, match="does not know the concept 'urdf_object'"):
+        ConceptExpert(expert_dir, "urdf_object", "estimated", TrackerConfig())
 
 
 def test_config_errors_name_what_the_expert_needs(expert_dir):

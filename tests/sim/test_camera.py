@@ -55,8 +55,13 @@ def test_point_cloud_draws_only_target_part_points():
     points = jnp.arange(12.0).reshape(2, 2, 3)
     cloud, count = cam.part_point_cloud(jax.random.PRNGKey(0), points, seg, 64)
     assert cloud.shape == (64, 3) and int(count) == 2
-    allowed = {tuple(points[0, 0].tolist()), tuple(points[1, 0].tolist())}
-    assert {tuple(p) for p in np.asarray(cloud).tolist()} == allowed
+    drawn = [tuple(p) for p in np.asarray(cloud).tolist()]
+    part, handle = tuple(points[0, 0].tolist()), tuple(points[1, 0].tolist())
+    assert set(drawn) == {part, handle}
+    assert drawn.count(part) == drawn.count(handle) == 32  # the part is covered evenly
+    none, zero = cam.part_point_cloud(jax.random.PRNGKey(0), points,
+                                      jnp.full((2, 2), cam.FLOOR), 8)
+    assert int(zero) == 0 and np.all(np.asarray(none) == np.asarray(points[0, 0]))
 
 
 def test_env_camera_observation_shapes():
