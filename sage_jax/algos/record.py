@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from sage_jax.algos.rollout import GuideFn, guided
 from sage_jax.concepts import transforms as tf
 from sage_jax.io import mcap, video
 from sage_jax.sim.env import ArticulationEnv, State
@@ -19,8 +20,6 @@ _TYPES = {mujoco.mjtGeom.mjGEOM_BOX: mcap.BOX, mujoco.mjtGeom.mjGEOM_SPHERE: mca
           mujoco.mjtGeom.mjGEOM_CAPSULE: mcap.CAPSULE, mujoco.mjtGeom.mjGEOM_MESH: mcap.MESH}
 # (params, batched state, key) -> actions [B, 7]; params may be None (scripted policies).
 ParamPolicy = Callable[[object, State, jax.Array], jax.Array]
-# (params, batched state) -> the state guided by the concept expert (algos/rollout.py).
-ParamGuide = Callable[[object, State], State]
 
 
 def drawn_geoms(env: ArticulationEnv) -> np.ndarray:
@@ -53,7 +52,7 @@ def _step_record(env: ArticulationEnv, state: State, action: jax.Array, geoms: n
 
 
 def recorder(env: ArticulationEnv, policy: ParamPolicy, num_steps: int | None = None,
-             guide: ParamGuide | None = None) -> Callable[..., mcap.Recording]:
+             guide: GuideFn | None = None) -> Callable[..., mcap.Recording]:
     """`record(keys, params=None) -> Recording` of `policy` from fresh resets, one env per key,
     for `num_steps` control steps (default: the episode less one step, so no autoreset happens
     in the record); with `guide`, each state is guided by the concept expert (its P_k^t
@@ -61,18 +60,17 @@ def recorder(env: ArticulationEnv, policy: ParamPolicy, num_steps: int | None = 
     an argument, so new params do not recompile)."""
     num_steps = num_steps or env.config.episode_steps - 1
     geoms = drawn_geoms(env)
-    guided = guide or (lambda params, state: state)
 
     def body(params, carry, _):
         state, key = carry
         key, sub = jax.random.split(key)
         action = policy(params, state, sub)
-        nxt = guided(params, jax.vmap(env.step)(state, action))
+        nxt = guided(guide, params, jax.vmap(env.step)(state, action))
         return (nxt, key), jax.vmap(lambda s, a: _step_record(env, s, a, geoms))(nxt, action)
 
     @jax.jit
     def run(keys, params):
-        state = guided(params, jax.vmap(env.reset)(keys))
+        state = guided(guide, params, jax.vmap(env.reset)(keys))
         _, steps = jax.lax.scan(lambda c, x: body(params, c, x), (state, keys[0]), None,
                                 length=num_steps)
         return steps, state.info.p_s, state.info.target, state.info.fields.geom_size[:, geoms]
