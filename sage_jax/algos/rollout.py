@@ -43,27 +43,28 @@ def rollout(env: ArticulationEnv, apply: PolicyApply, params: dict, state: State
             ) -> tuple[State, Transition, jax.Array]:
     """Run `length` steps from a batched state [B]; returns the final state, the transitions
     [T, B, ...] and the value of the final observation [B]. With `guide`, every state is
-    guided by the concept expert's estimate before it is stepped."""
+    guided by the concept expert's estimate before it is stepped (at the top of the step, so
+    XLA shares F_VLA between the guide and the policy), and so is the returned state."""
     step = jax.vmap(env.step)
     kcs_target = jax.vmap(env.kcs_target)
 
     def body(carry, _):
         state, key = carry
         key, sub = jax.random.split(key)
+        with jax.named_scope("concept_expert"):
+            state = guided(guide, params, state)
         with jax.named_scope("policy"):
             dist, value = apply(params, state.obs)
             action = dist.sample(sub)
         with jax.named_scope("env"):
             nxt = step(state, action)
-        with jax.named_scope("concept_expert"):
-            nxt = guided(guide, params, nxt)
         v_star, engaged = kcs_target(state.data, state.info)
         tr = Transition(obs=state.obs, action=action, log_prob=dist.log_prob(action),
                         value=value, reward=nxt.reward, done=nxt.done, truncated=nxt.truncated,
                         v_star=v_star, kcs_mask=engaged, metrics=nxt.metrics)
         return (nxt, key), tr
 
-    state = guided(guide, params, state)
     (state, _), transitions = jax.lax.scan(body, (state, key), None, length=length)
+    state = guided(guide, params, state)
     _, last_value = apply(params, state.obs)
     return state, transitions, last_value

@@ -77,20 +77,21 @@ def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, pa
     def body(carry, _):
         state, key = carry
         key, k_student, k_noise, k_mix = jax.random.split(key, 4)
+        state = guided(guide, params, state)  # at the top: F_VLA is shared with the student
         label = label_fn(state)
         dist, _ = apply(params, state.obs)
         noisy = label + noise * jax.random.normal(k_noise, label.shape)
         use_expert = jax.random.uniform(k_mix, label.shape[:1]) < beta
         action = jnp.where(use_expert[:, None], noisy, dist.sample(k_student))
-        nxt = guided(guide, params, step(state, action))
+        nxt = step(state, action)
         v_star, engaged = kcs_target(state.data, state.info)
         demo = Demo(obs=state.obs, label=label, target=jnp.zeros_like(nxt.reward),
                     v_star=v_star, kcs_mask=engaged, reward=nxt.reward, done=nxt.done,
                     truncated=nxt.truncated, metrics=nxt.metrics)
         return (nxt, key), demo
 
-    state = guided(guide, params, state)
     (state, _), demo = jax.lax.scan(body, (state, key), None, length=length)
+    state = guided(guide, params, state)
     # Discounted return-to-go: GAE with V = 0 and λ = 1 (truncation bootstraps with V = 0).
     zeros = jnp.zeros_like(demo.reward)
     _, returns = gae(demo.reward, zeros, demo.done, demo.truncated, zeros[0], gamma, 1.0)
