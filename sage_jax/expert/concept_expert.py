@@ -32,6 +32,11 @@ class ConceptExpert:
         if concept not in st.CONCEPT_IDS:
             raise ValueError(f"the concept expert in {directory} does not know the concept "
                              f"'{concept}'; it knows {list(st.CONCEPT_IDS)}")
+        if concept not in st.TRAINED_CONCEPTS and mode != "gt_all":
+            raise ValueError(
+                f"the concept '{concept}' is held out of the concept expert's pre-training "
+                f"(trained: {list(st.TRAINED_CONCEPTS)}), so its estimate is untrained; train "
+                "a training category's task, or guide with sage.params=gt_all")
         self.concept_id = st.CONCEPT_IDS.index(concept)
         self.mode = mode
         self.tracker_cfg = tracker_cfg

@@ -1,7 +1,8 @@
 """Synthetic concept instances for pre-training the concept expert: per category, random
 instances of its concept with a random initial joint state P_k^0, and the target part's point
 cloud as the front camera sees it (self-occlusion included, Gaussian sensor noise), labelled
-with the concept id, P_s and P_k^0. Deterministic per seed."""
+with the concept id, P_s and P_k^0, and with the shared concept class and its generic P_s
+(concepts/classes.py). Deterministic per seed."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sage_jax.concepts import library
+from sage_jax.concepts import classes, library
 from sage_jax.sim import tasks
 from sage_jax.sim.env import ArticulationEnv
 
@@ -44,7 +45,11 @@ def _instance(env: ArticulationEnv, cfg: DatasetConfig, key: jax.Array) -> dict[
     q0 = lo + jax.random.uniform(k_q) * (hi - lo)
     cloud, visible = env.part_point_cloud(env.with_part_position(state, q0), k_cloud,
                                           cfg.num_points, cfg.resolution, cfg.noise_std)
-    return {"points": cloud, "visible": visible, "p_k0": q0,
+    generic = classes.generic_part(env.blueprint, state.info.params)
+    return {"concept_class": classes.class_of(p_s),
+            **{f"generic_{f.name}": getattr(generic, f.name)
+               for f in dataclasses.fields(generic)},
+            "points": cloud, "visible": visible, "p_k0": q0,
             "params": _padded(env.blueprint.flatten(state.info.params)),
             "axis_origin": p_s.axis_origin,
             "axis_dir": p_s.axis_dir, "joint_range": p_s.joint_range,
@@ -56,8 +61,8 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
              ) -> dict[str, np.ndarray]:
     """`num` labelled instances of `category`: points [num, N, 3], concept [num] (index into
     CONCEPT_IDS), the free parameters [num, MAX_PARAMS] (`Blueprint.flatten` order, zero
-    padded), P_s fields, p_k0
-    [num], visible [num] (pixels of the part in view; where 0, the cloud is meaningless and a
+    padded), P_s fields, p_k0 [num], concept_class [num] (index into classes.CLASSES) and the
+    generic P_s fields (generic_<GenericPart field>), visible [num] (pixels of the part in view; where 0, the cloud is meaningless and a
     consumer drops the row)."""
     if category not in library.CATEGORIES:
         raise KeyError(f"unknown category '{category}'; allowed: {sorted(library.CATEGORIES)}")

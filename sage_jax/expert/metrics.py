@@ -1,6 +1,6 @@
 """How well a concept instance explains an observed part (the paper's reliability table):
 the distance from the observed part's points to the surface of the part rebuilt from concept
-parameters."""
+parameters — a concept's own blueprint, or a concept class's generic bounding box."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import jax
 import jax.numpy as jnp
 
 from sage_jax.concepts import transforms as tf
+from sage_jax.concepts.classes import GenericPart
+from sage_jax.concepts.classes import part_pose as generic_part_pose
 from sage_jax.concepts.assets import GeomPose
 from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params
 
@@ -42,3 +44,15 @@ def part_surface_distance(blueprint: Blueprint, params: Params, q: jax.Array,
             dists.append(_surface_distance(blueprint.geom_type(name), g, local))
         per_part.append(jnp.min(jnp.stack(dists), axis=0))
     return jnp.stack(per_part)[blueprint.target(params)]
+
+
+def box_surface_distance(part: GenericPart, revolute: jax.Array, q: jax.Array,
+                         points: jax.Array) -> jax.Array:
+    """Distance of each point [N, 3] (world) to the surface of a concept class's generic part
+    (its body and handle boxes) at joint position q; [N]."""
+    pose = generic_part_pose(part, revolute, q)
+    local = (points - pose.pos) @ tf.quat_to_mat(pose.quat)
+    per_box = [_surface_distance("box", GeomPose(pos=c, quat=jnp.array([1.0, 0, 0, 0]), size=h),
+                                 local - c)
+               for c, h in zip(part.box_center, part.box_half, strict=True)]
+    return jnp.min(jnp.stack(per_box), axis=0)

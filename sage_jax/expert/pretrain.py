@@ -3,9 +3,12 @@ training categories, then report the paper's reliability metrics on fresh instan
 training categories and of the held-out ones.
 
     python -m sage_jax.expert.pretrain --per-category 512 --steps 3000 --out expert_ckpt
+    python -m sage_jax.expert.pretrain --evaluate expert_ckpt        # report on a checkpoint
 
 Metrics per category: identification accuracy (%) and the mean distance (mm) from the observed
-part's points to the part rebuilt from the estimated parameters of its (true) concept.
+part's points to the part rebuilt from the estimated parameters of its (true) concept; and the
+same for the shared concept class (concepts/classes.py), whose generic part is also rebuilt
+from the true generic P_s (the floor of the class's two-box shape).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from sage_jax.concepts import library
+from sage_jax.concepts import classes, library
 from sage_jax.expert import dataset, metrics
 from sage_jax.expert import structural as st
 from sage_jax.nn.point_encoder import PointEncoderConfig
@@ -55,33 +58,65 @@ def train(cfg: PretrainConfig, model: st.StructuralConfig, data: dict[str, np.nd
     return params
 
 
-def _scores(params, model: st.StructuralConfig, concept_id: int, points: jax.Array,
-            joint_range: jax.Array) -> tuple[float, float]:
-    """Identification accuracy and mean surface distance (m) of clouds [B, N, 3] of one
-    concept, its estimate rebuilt with its own blueprint."""
+def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array]) -> dict:
+    """Over clouds of one concept [B, N, 3]: concept identification accuracy and the mean
+    surface distance (m) of its own blueprint rebuilt from its estimate; class identification
+    accuracy and the mean distance of the generic part rebuilt from the true class's estimate,
+    and from the true generic P_s (the floor of the class's box shape)."""
+    concept_id, concept_class = int(batch["concept"][0]), batch["concept_class"]
     blueprint = library.get(dataset.CONCEPT_IDS[concept_id])
-    logits, estimates, _ = jax.vmap(lambda x: st.apply(params, model, x))(points)
-    own = estimates[:, concept_id]
+    points, joint_range = batch["points"], batch["joint_range"]
+    out = jax.vmap(lambda x: st.apply(params, model, x))(points)
+    own = out.estimates[:, concept_id]
     q = joint_range[:, 0] + own[:, -1] * (joint_range[:, 1] - joint_range[:, 0])
     estimated = jax.vmap(lambda e: st.decode(jnp.int32(concept_id), e))(own)
     distance = jax.vmap(lambda v, qq, x: jnp.mean(metrics.part_surface_distance(
         blueprint, blueprint.unflatten(v), qq, x)))(estimated, q, points)
-    return (float(jnp.mean(jnp.argmax(logits, -1) == concept_id)),
-            float(jnp.mean(distance)))
+    revolute = concept_class != classes.SLIDE
+
+    def generic_distance(estimate, cls, centroid, is_revolute, x):
+        part, u_q = st.decode_generic(estimate, cls, centroid)
+        q_class = part.joint_range[0] + u_q * (part.joint_range[1] - part.joint_range[0])
+        return jnp.mean(metrics.box_surface_distance(part, is_revolute, q_class, x))
+
+    class_distance = jax.vmap(generic_distance)(
+        st.row_of(out.generic, concept_class), concept_class, out.centroid, revolute, points)
+    truth = st.generic_labels(batch)
+    floor = jax.vmap(lambda part, r, q0, x: jnp.mean(metrics.box_surface_distance(
+        part, r, q0, x)))(truth, revolute, batch["p_k0"], points)
+    predicted = np.bincount(np.asarray(jnp.argmax(out.class_logits, -1)),
+                            minlength=st.NUM_CLASSES) / points.shape[0]
+    return {"accuracy_pct": 100.0 * float(jnp.mean(jnp.argmax(out.concept_logits, -1)
+                                                    == concept_id)),
+            "distance_mm": 1000.0 * float(jnp.mean(distance)),
+            "class": "+".join(classes.CLASSES[i] for i in np.unique(np.asarray(concept_class))),
+            "classes_predicted": {c: float(f) for c, f in zip(classes.CLASSES, predicted)
+                                  if f > 0},
+            "class_accuracy_pct": 100.0 * float(jnp.mean(jnp.argmax(out.class_logits, -1)
+                                                          == concept_class)),
+            "class_distance_mm": 1000.0 * float(jnp.mean(class_distance)),
+            "class_floor_mm": 1000.0 * float(jnp.mean(floor))}
 
 
 def evaluate(params, model: st.StructuralConfig, data: dict[str, np.ndarray]) -> dict:
-    """Per category: identification accuracy and mean surface distance (mm), visible rows."""
+    """Per category (visible rows): identification accuracy (%) and mean surface distance
+    (mm), of the concept and of the concept class (`_scores`)."""
     out = {}
     for category in sorted(set(data["category"].tolist())):
         rows = (data["category"] == category) & (data["visible"] > 0)
-        accuracy, distance = _scores(params, model, int(data["concept"][rows][0]),
-                                     jnp.asarray(data["points"][rows]),
-                                     jnp.asarray(data["joint_range"][rows]))
+        batch = {k: jnp.asarray(v[rows]) for k, v in data.items() if k != "category"}
         out[category] = {"split": library.CATEGORIES[category].split,
-                         "instances": int(rows.sum()), "accuracy_pct": 100.0 * accuracy,
-                         "distance_mm": 1000.0 * distance}
+                         "instances": int(rows.sum()), **_scores(params, model, batch)}
     return out
+
+
+def split_averages(report: dict) -> dict:
+    """Per split: the mean of each figure over its categories."""
+    keys = ("accuracy_pct", "distance_mm", "class_accuracy_pct", "class_distance_mm",
+            "class_floor_mm")
+    return {split: {k: float(np.mean([r[k] for r in report.values() if r["split"] == split]))
+                    for k in keys}
+            for split in sorted({r["split"] for r in report.values()})}
 
 
 def main() -> None:
@@ -97,30 +132,40 @@ def main() -> None:
     parser.add_argument("--resolution", type=int, default=dataset.DatasetConfig.resolution,
                         help="camera rays per side (the env's camera_width to match training)")
     parser.add_argument("--out", default="expert_ckpt", help="checkpoint directory")
+    parser.add_argument("--evaluate", default=None, metavar="DIR",
+                        help="report on the checkpoint in DIR (its own cloud settings) instead "
+                             "of training one")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
     cfg = PretrainConfig(per_category=args.per_category, steps=args.steps, batch=args.batch,
                          eval_per_category=args.eval_per_category)
-    encoder = (PointEncoderConfig(groups=128, group_size=32, dim=384, depth=12, heads=6)
-               if args.paper_size else PointEncoderConfig())
-    model = st.StructuralConfig(encoder=encoder)
-    clouds = dataset.DatasetConfig(num_points=args.points, resolution=args.resolution)
-    data = dataset.generate_split("train", cfg.per_category, seed=cfg.seed, cfg=clouds)
-    params = train(cfg, model, data)
-    st.save(args.out, cfg.steps, params, model, clouds)
+    if args.evaluate:
+        params, model, clouds = st.load(args.evaluate)
+    else:
+        encoder = (PointEncoderConfig(groups=128, group_size=32, dim=384, depth=12, heads=6)
+                   if args.paper_size else PointEncoderConfig())
+        model = st.StructuralConfig(encoder=encoder)
+        clouds = dataset.DatasetConfig(num_points=args.points, resolution=args.resolution)
+        data = dataset.generate_split("train", cfg.per_category, seed=cfg.seed, cfg=clouds)
+        params = train(cfg, model, data)
+        st.save(args.out, cfg.steps, params, model, clouds)
     report = {}
-    for split, seed in (("train", cfg.seed + 1), ("test", cfg.seed + 1)):
+    for split in ("train", "test"):  # fresh instances: another seed than training's
         report.update(evaluate(params, model, dataset.generate_split(
-            split, cfg.eval_per_category, seed=seed, cfg=clouds)))
-    for category, row in report.items():
-        print(f"{category:>18} ({row['split']}): identification {row['accuracy_pct']:5.1f} % | "
-              f"distance {row['distance_mm']:6.2f} mm")
+            split, cfg.eval_per_category, seed=cfg.seed + 1, cfg=clouds)))
+    averages = split_averages(report)
+    for name, row in [*report.items(), *((f"{s} average", r) for s, r in averages.items())]:
+        print(f"{name:>18}: identification {row['accuracy_pct']:5.1f} % | distance "
+              f"{row['distance_mm']:6.2f} mm | class {row.get('class', '(all)')}: "
+              f"{row['class_accuracy_pct']:5.1f} %, {row['class_distance_mm']:6.2f} mm "
+              f"(true P_s: {row['class_floor_mm']:5.2f} mm)")
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(
-            {"config": dataclasses.asdict(cfg), "encoder": dataclasses.asdict(encoder),
-             "device": jax.devices()[0].device_kind, "categories": report}, indent=1))
-
+            {"config": dataclasses.asdict(cfg), "encoder": dataclasses.asdict(model.encoder),
+             "dataset": dataclasses.asdict(clouds), "evaluated": args.evaluate,
+             "device": jax.devices()[0].device_kind, "categories": report,
+             "averages": averages}, indent=1))
 
 if __name__ == "__main__":
     main()

@@ -4,7 +4,12 @@ the cloud's centroid and bounding box; a classifier names the concept (the stand
 VLM's choice), and a 3-layer ReLU MLP estimates, for every concept, its free parameters (each
 as a fraction of its range) and P_k^0 (as a fraction of the joint range). The identified
 concept's estimate instantiates it: its blueprint rebuilds P_s and the part's geometry from the
-parameters."""
+parameters.
+
+Beside them, a second classifier names the shared concept class (concepts/classes.py: slide,
+vertical or horizontal hinge) and a second MLP estimates each class's generic P_s and P_k^0,
+so that a category whose own concept was never trained on is still identified and instantiated
+as a class it shares with the training categories."""
 
 from __future__ import annotations
 
@@ -17,18 +22,32 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from sage_jax.concepts import library
+from sage_jax.concepts import classes, library
+from sage_jax.concepts.classes import GenericPart
 from sage_jax.expert.dataset import CONCEPT_IDS, MAX_PARAMS, DatasetConfig
 from sage_jax.io import checkpoint
 from sage_jax.nn import layers
 from sage_jax.nn import point_encoder as pe
 from sage_jax.nn.layers import Params
+from sage_jax.types import PyTreeNode
 
 NUM_CONCEPTS = len(CONCEPT_IDS)
+# What pre-training fits (the training categories' concepts); the others' estimates are
+# untrained, and a held-out category is instantiated only as its concept class.
+TRAINED_CONCEPTS = tuple(sorted({library.CATEGORIES[c].concept
+                                 for c in library.categories(library.TRAIN)}))
 OUTPUTS = MAX_PARAMS + 1  # the free parameters, then P_k^0
 # The cloud's centroid and bounding box enter the heads in decimetres: in metres they are ~20×
 # smaller than the layer-normed tokens, and the heads hardly learned the object's pose.
 GEOMETRY_SCALE = 10.0
+NUM_CLASSES = len(classes.CLASSES)
+# A class's generic P_s relative to the cloud's centroid: joint origin [3], heading (cos, sin),
+# axis [3], body and handle boxes (centres [2, 3], half extents [2, 3]), joint range [2], then
+# P_k^0 as a fraction of the range. Lengths in decimetres (GEOMETRY_SCALE), angles in radians.
+GENERIC_OUTPUTS = 3 + 2 + 3 + 6 + 6 + 2 + 1
+# Joint ranges in the estimate's units: a slide's in decimetres, a hinge's in radians.
+RANGE_UNIT = np.array([GEOMETRY_SCALE if c == "slide" else 1.0 for c in classes.CLASSES],
+                      np.float32)
 
 
 def _ranges() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -56,25 +75,82 @@ class StructuralConfig:
 
 
 def init(key: jax.Array, cfg: StructuralConfig) -> Params:
-    k_enc, k_id, k_par = jax.random.split(key, 3)
+    k_enc, k_id, k_par, k_cls, k_gen = jax.random.split(key, 5)
     d, h = cfg.encoder.dim + 9, cfg.hidden  # pooled tokens, the cloud's centroid and box
     return {"encoder": pe.init(k_enc, cfg.encoder),
             "identify": layers.mlp_init(k_id, (d, h, NUM_CONCEPTS)),
-            "estimate": layers.mlp_init(k_par, (d, h, h, NUM_CONCEPTS * OUTPUTS))}
+            "estimate": layers.mlp_init(k_par, (d, h, h, NUM_CONCEPTS * OUTPUTS)),
+            "classify": layers.mlp_init(k_cls, (d, h, NUM_CLASSES)),
+            "estimate_generic": layers.mlp_init(k_gen, (d, h, h, NUM_CLASSES * GENERIC_OUTPUTS))}
 
 
-def apply(params: Params, cfg: StructuralConfig, points: jax.Array
-          ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Concept logits [C], per-concept estimates in [0, 1] [C, MAX_PARAMS + 1] (free
-    parameters, then P_k^0, as fractions of their ranges) and the object tokens [G, D] of one
-    cloud [N, 3] (world frame)."""
+class HeadOutput(PyTreeNode):
+    """The structural head on one cloud: concept logits [C], per-concept estimates in [0, 1]
+    [C, MAX_PARAMS + 1] (free parameters, then P_k^0, as fractions of their ranges), class
+    logits [K], per-class generic estimates [K, GENERIC_OUTPUTS] (`decode_generic`), the
+    cloud's centroid [3] and the object tokens [G, D]."""
+
+    concept_logits: jax.Array
+    estimates: jax.Array
+    class_logits: jax.Array
+    generic: jax.Array
+    centroid: jax.Array
+    tokens: jax.Array
+
+
+def apply(params: Params, cfg: StructuralConfig, points: jax.Array) -> HeadOutput:
+    """The structural head on one cloud [N, 3] (world frame)."""
     centroid = jnp.mean(points, axis=0)
     tokens, _ = pe.apply(params["encoder"], cfg.encoder, points - centroid)
     box = jnp.concatenate([centroid, jnp.min(points, axis=0), jnp.max(points, axis=0)])
     pooled = jnp.concatenate([jnp.mean(tokens, axis=0), GEOMETRY_SCALE * box])
-    logits = layers.mlp(params["identify"], pooled, jax.nn.relu)
     raw = layers.mlp(params["estimate"], pooled, jax.nn.relu).reshape(NUM_CONCEPTS, OUTPUTS)
-    return logits, jax.nn.sigmoid(raw), tokens
+    generic = layers.mlp(params["estimate_generic"], pooled, jax.nn.relu)
+    return HeadOutput(concept_logits=layers.mlp(params["identify"], pooled, jax.nn.relu),
+                      estimates=jax.nn.sigmoid(raw),
+                      class_logits=layers.mlp(params["classify"], pooled, jax.nn.relu),
+                      generic=generic.reshape(NUM_CLASSES, GENERIC_OUTPUTS),
+                      centroid=centroid, tokens=tokens)
+
+
+def encode_generic(part: GenericPart, concept_class: jax.Array, centroid: jax.Array,
+                   q0_fraction: jax.Array) -> jax.Array:
+    """A class's generic P_s and P_k^0 (a fraction of the range) as the head estimates them,
+    relative to the cloud's centroid [3]; [GENERIC_OUTPUTS]."""
+    s = GEOMETRY_SCALE
+    return jnp.concatenate([
+        s * (part.origin - centroid), jnp.stack([jnp.cos(part.yaw), jnp.sin(part.yaw)]),
+        part.axis, s * part.box_center.reshape(-1), s * part.box_half.reshape(-1),
+        jnp.asarray(RANGE_UNIT)[concept_class] * part.joint_range, q0_fraction[None]])
+
+
+def decode_generic(estimate: jax.Array, concept_class: jax.Array, centroid: jax.Array
+                   ) -> tuple[GenericPart, jax.Array]:
+    """The inverse of `encode_generic` (the axis normalised, the box sizes kept positive):
+    the generic part and P_k^0 as a fraction of its range []."""
+    s = GEOMETRY_SCALE
+    axis = estimate[5:8]
+    part = GenericPart(
+        origin=centroid + estimate[0:3] / s, yaw=jnp.arctan2(estimate[4], estimate[3]),
+        axis=axis / jnp.maximum(jnp.linalg.norm(axis), 1e-6),
+        box_center=estimate[8:14].reshape(2, 3) / s,
+        box_half=jnp.abs(estimate[14:20]).reshape(2, 3) / s,
+        joint_range=estimate[20:22] / jnp.asarray(RANGE_UNIT)[concept_class])
+    return part, estimate[22]
+
+
+def generic_labels(batch: dict[str, jax.Array]) -> GenericPart:
+    """A batch's true generic P_s (the dataset's generic_* fields), [B, ...]."""
+    return GenericPart(**{f.name: batch[f"generic_{f.name}"]
+                          for f in dataclasses.fields(GenericPart)})
+
+
+def generic_targets(batch: dict[str, jax.Array]) -> jax.Array:
+    """A batch's generic labels as the head estimates them [B, GENERIC_OUTPUTS]."""
+    span = batch["joint_range"][:, 1] - batch["joint_range"][:, 0]
+    u_q = (batch["p_k0"] - batch["joint_range"][:, 0]) / span
+    centroid = jnp.mean(batch["points"], axis=1)
+    return jax.vmap(encode_generic)(generic_labels(batch), batch["concept_class"], centroid, u_q)
 
 
 def targets(batch: dict[str, jax.Array]) -> jax.Array:
@@ -97,28 +173,40 @@ def instantiate(params: Params, cfg: StructuralConfig, concept: int, points: jax
     """`concept`'s estimate for a cloud [N, 3] — its free parameters and P_k^0 as fractions
     of their ranges [MAX_PARAMS + 1] (`decode` gives the parameters) — and the object tokens
     [G, D]."""
-    _, estimates, tokens = apply(params, cfg, points)
-    return estimates[concept], tokens
+    out = apply(params, cfg, points)
+    return out.estimates[concept], out.tokens
 
 
 def loss(params: Params, cfg: StructuralConfig, batch: dict[str, jax.Array]
          ) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Cross-entropy of the concept + squared error of the true concept's estimate (its real
-    parameters and P_k^0, as fractions of their ranges), over a batch; rows with no visible
-    part pixels are left out."""
-    logits, estimates, _ = jax.vmap(lambda x: apply(params, cfg, x))(batch["points"])
-    concept = batch["concept"]
+    """Cross-entropy of the concept and of its class + squared error of the true concept's
+    estimate (its real parameters and P_k^0, as fractions of their ranges) and of the true
+    class's generic estimate, over a batch; rows with no visible part pixels are left out."""
+    out = jax.vmap(lambda x: apply(params, cfg, x))(batch["points"])
+    concept, concept_class = batch["concept"], batch["concept_class"]
     keep = (batch["visible"] > 0).astype(jnp.float32)
     n = jnp.maximum(jnp.sum(keep), 1.0)
-    ce = optax.softmax_cross_entropy_with_integer_labels(logits, concept)
-    own = jnp.take_along_axis(estimates, concept[:, None, None], axis=1)[:, 0]  # [B, OUTPUTS]
+    mean = lambda x: jnp.sum(keep * x) / n  # noqa: E731
+    own = row_of(out.estimates, concept)  # [B, OUTPUTS]
     mask = jnp.concatenate([jnp.asarray(PARAM_VALID)[concept],
                             jnp.ones((concept.shape[0], 1), bool)], axis=1)
     sq = jnp.sum(jnp.where(mask, (own - targets(batch)) ** 2, 0.0), axis=1) / jnp.sum(mask, 1)
-    id_loss, est_loss = jnp.sum(keep * ce) / n, jnp.sum(keep * sq) / n
-    accuracy = jnp.sum(keep * (jnp.argmax(logits, -1) == concept)) / n
-    return id_loss + est_loss, {"identification_loss": id_loss, "estimate_loss": est_loss,
-                                "accuracy": accuracy}
+    generic_sq = jnp.mean((row_of(out.generic, concept_class) - generic_targets(batch)) ** 2, 1)
+    terms = {
+        "identification_loss": mean(optax.softmax_cross_entropy_with_integer_labels(
+            out.concept_logits, concept)),
+        "estimate_loss": mean(sq),
+        "class_loss": mean(optax.softmax_cross_entropy_with_integer_labels(
+            out.class_logits, concept_class)),
+        "generic_loss": mean(generic_sq)}
+    return sum(terms.values()), {
+        **terms, "accuracy": mean(jnp.argmax(out.concept_logits, -1) == concept),
+        "class_accuracy": mean(jnp.argmax(out.class_logits, -1) == concept_class)}
+
+
+def row_of(per_label: jax.Array, label: jax.Array) -> jax.Array:
+    """Each row's entry for its own label: [B, L, F], [B] -> [B, F]."""
+    return jnp.take_along_axis(per_label, label[:, None, None], axis=1)[:, 0]
 
 
 def train_step(optimizer: optax.GradientTransformation, cfg: StructuralConfig):

@@ -97,6 +97,9 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
         np.testing.assert_allclose(guide.q, lo + fraction * (hi - lo), rtol=1e-5, atol=1e-7)
     with pytest.raises(ValueError, match="does not know the concept 'urdf_object'"):
         ConceptExpert(expert_dir, "urdf_object", "estimated", TrackerConfig())
+    with pytest.raises(ValueError, match="'bucket' is held out of the concept expert's"):
+        ConceptExpert(expert_dir, "bucket", "gt_k", TrackerConfig())
+    assert ConceptExpert(expert_dir, "bucket", "gt_all", TrackerConfig()).mode == "gt_all"
 
 
 def test_config_errors_name_what_the_expert_needs(expert_dir):

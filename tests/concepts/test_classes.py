@@ -1,0 +1,56 @@
+"""Shared concept classes: every category's target part falls in a class, the held-out
+categories' classes occur among the training ones, and the generic part (two boxes on a joint)
+explains the camera's points of the part."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sage_jax.concepts import classes, library
+from sage_jax.expert import dataset, metrics
+from sage_jax.expert import structural as st
+
+SMALL = dataset.DatasetConfig(num_points=64, resolution=16, noise_std=0.0)
+EXPECTED = {"drawer": "slide", "door": "vertical_hinge", "microwave": "vertical_hinge",
+            "laptop": "horizontal_hinge", "faucet": "vertical_hinge",
+            "kitchen_pot": "slide", "bucket": "horizontal_hinge"}
+
+
+@pytest.mark.parametrize("category", sorted(EXPECTED))
+def test_each_categorys_part_has_its_class(category):
+    blueprint = library.get(library.CATEGORIES[category].concept)
+    for seed in range(3):
+        ps = blueprint.structural_params(blueprint.sample(jax.random.PRNGKey(seed)))
+        assert classes.CLASSES[int(classes.class_of(ps))] == EXPECTED[category]
+
+
+def test_held_out_classes_are_trained_classes():
+    trained = {EXPECTED[c] for c in library.categories("train") if c in EXPECTED}
+    assert {EXPECTED[c] for c in library.categories("test")} <= trained
+
+
+def test_part_boxes_bound_the_body_and_the_handle():
+    drawer = library.get("prismatic_drawer")
+    p = drawer.sample(jax.random.PRNGKey(0))
+    center, half = classes.part_boxes(drawer, p)
+    front = drawer.part_specs(p)[0].geoms["part_front"]
+    # The body box holds the front panel; the handle box sits in front of it (-x).
+    np.testing.assert_array_less(np.abs(front.pos - center[0]) + front.size, half[0] + 1e-6)
+    assert float(center[1, 0] + half[1, 0]) <= float(front.pos[0] - front.size[0]) + 1e-6
+
+
+@pytest.mark.parametrize("category", ["drawer", "door", "kitchen_pot", "bucket"])
+def test_the_true_generic_part_explains_the_points(category):
+    """Points on the part lie within a few mm of its generic boxes at P_k^0 (the boxes are
+    looser than the geoms: the floor of the class's shape), and a P_k^0 off by a fifth of the range is worse."""
+    d = {k: jnp.asarray(v) for k, v in dataset.generate(category, 4, seed=0, cfg=SMALL).items()}
+    truth = st.generic_labels(d)
+    revolute = d["concept_class"] != classes.SLIDE
+    distance = jax.vmap(metrics.box_surface_distance)
+    seen = np.asarray(d["visible"] > 0)
+    floor = distance(truth, revolute, d["p_k0"], d["points"])[seen]
+    span = d["joint_range"][:, 1] - d["joint_range"][:, 0]
+    off = distance(truth, revolute, d["p_k0"] + 0.2 * span, d["points"])[seen]
+    assert float(jnp.mean(floor)) < 6e-3
+    assert float(jnp.mean(off)) > float(jnp.mean(floor)) + 5e-3
