@@ -9,10 +9,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from sage_jax.concepts import blueprints as bp
 from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import GeomPose
-from sage_jax.concepts.blueprints import (Blueprint, BodyPose, KinematicParams, Params,
-                                          StructuralParams, moved_pose)
 from sage_jax.types import PyTreeNode
 
 CLASSES = ("slide", "vertical_hinge", "horizontal_hinge")
@@ -36,7 +35,7 @@ class GenericPart(PyTreeNode):
     joint_range: jax.Array
 
 
-def class_of(ps: StructuralParams) -> jax.Array:
+def class_of(ps: bp.StructuralParams) -> jax.Array:
     """The concept class (index into CLASSES) of a target part's P_s; [] int32."""
     vertical = jnp.abs(ps.axis_dir[2]) > _VERTICAL_COS
     return jnp.where(ps.revolute, jnp.where(vertical, VERTICAL_HINGE, HORIZONTAL_HINGE),
@@ -56,7 +55,7 @@ def _geom_half_extents(kind: str, geom: GeomPose) -> jax.Array:
     raise ValueError(f"no bounding box for geom type '{kind}'")
 
 
-def _bounding_box(blueprint: Blueprint, geoms: dict[str, GeomPose]
+def _bounding_box(blueprint: bp.Blueprint, geoms: dict[str, GeomPose]
                   ) -> tuple[jax.Array, jax.Array]:
     """Lower and upper corners [3] of the geoms' bounding box in their frame."""
     half = jnp.stack([_geom_half_extents(blueprint.geom_type(n), g) for n, g in geoms.items()])
@@ -64,7 +63,7 @@ def _bounding_box(blueprint: Blueprint, geoms: dict[str, GeomPose]
     return jnp.min(pos - half, axis=0), jnp.max(pos + half, axis=0)
 
 
-def part_boxes(blueprint: Blueprint, p: Params) -> tuple[jax.Array, jax.Array]:
+def part_boxes(blueprint: bp.Blueprint, p: bp.Params) -> tuple[jax.Array, jax.Array]:
     """The target part's two bounding boxes in the part frame — its body's, then its handle's
     (a part that is all handle, as a bucket's, or has none, as a laptop's lid, has its one box
     twice): centres [2, 3] and half extents [2, 3]."""
@@ -79,7 +78,7 @@ def part_boxes(blueprint: Blueprint, p: Params) -> tuple[jax.Array, jax.Array]:
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
-def generic_part(blueprint: Blueprint, p: Params) -> GenericPart:
+def generic_part(blueprint: bp.Blueprint, p: bp.Params) -> GenericPart:
     """The generic P_s of the instance `p`'s target part."""
     ps = blueprint.structural_params(p)
     center, half = part_boxes(blueprint, p)
@@ -88,11 +87,11 @@ def generic_part(blueprint: Blueprint, p: Params) -> GenericPart:
                        box_center=center, box_half=half, joint_range=ps.joint_range)
 
 
-def part_pose(part: GenericPart, revolute: jax.Array, q: jax.Array) -> BodyPose:
+def part_pose(part: GenericPart, revolute: jax.Array, q: jax.Array) -> bp.BodyPose:
     """World pose of the generic part's frame at joint position q."""
     heading = tf.yaw_quat(part.yaw)
-    ps = StructuralParams(axis_origin=part.origin, axis_dir=part.axis,
+    ps = bp.StructuralParams(axis_origin=part.origin, axis_dir=part.axis,
                           joint_range=part.joint_range, revolute=revolute,
                           part_pos=part.origin, part_quat=heading, part_extents=part.box_half[0],
                           handle_pos=part.origin, handle_quat=heading)
-    return moved_pose(ps, KinematicParams(q=q), part.origin, heading)
+    return bp.moved_pose(ps, bp.KinematicParams(q=q), part.origin, heading)

@@ -61,9 +61,9 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
              ) -> dict[str, np.ndarray]:
     """`num` labelled instances of `category`: points [num, N, 3], concept [num] (index into
     CONCEPT_IDS), the free parameters [num, MAX_PARAMS] (`Blueprint.flatten` order, zero
-    padded), P_s fields, p_k0 [num], concept_class [num] (index into classes.CLASSES) and the
-    generic P_s fields (generic_<GenericPart field>), visible [num] (pixels of the part in view; where 0, the cloud is meaningless and a
-    consumer drops the row)."""
+    padded), P_s fields, p_k0 [num], concept_class [num] (index into classes.CLASSES), the
+    generic P_s fields (generic_<GenericPart field>) and visible [num] (pixels of the part in
+    view; where 0, the cloud is meaningless and a consumer drops the row)."""
     if category not in library.CATEGORIES:
         raise KeyError(f"unknown category '{category}'; allowed: {sorted(library.CATEGORIES)}")
     cfg = cfg or DatasetConfig()

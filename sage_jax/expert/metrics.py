@@ -7,9 +7,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from sage_jax.concepts import classes
 from sage_jax.concepts import transforms as tf
-from sage_jax.concepts.classes import GenericPart
-from sage_jax.concepts.classes import part_pose as generic_part_pose
 from sage_jax.concepts.assets import GeomPose
 from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params
 
@@ -46,11 +45,11 @@ def part_surface_distance(blueprint: Blueprint, params: Params, q: jax.Array,
     return jnp.stack(per_part)[blueprint.target(params)]
 
 
-def box_surface_distance(part: GenericPart, revolute: jax.Array, q: jax.Array,
+def box_surface_distance(part: classes.GenericPart, revolute: jax.Array, q: jax.Array,
                          points: jax.Array) -> jax.Array:
     """Distance of each point [N, 3] (world) to the surface of a concept class's generic part
     (its body and handle boxes) at joint position q; [N]."""
-    pose = generic_part_pose(part, revolute, q)
+    pose = classes.part_pose(part, revolute, q)
     local = (points - pose.pos) @ tf.quat_to_mat(pose.quat)
     per_box = [_surface_distance("box", GeomPose(pos=c, quat=jnp.array([1.0, 0, 0, 0]), size=h),
                                  local - c)

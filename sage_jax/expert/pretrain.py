@@ -84,16 +84,16 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array]) -> 
     truth = st.generic_labels(batch)
     floor = jax.vmap(lambda part, r, q0, x: jnp.mean(metrics.box_surface_distance(
         part, r, q0, x)))(truth, revolute, batch["p_k0"], points)
-    predicted = np.bincount(np.asarray(jnp.argmax(out.class_logits, -1)),
-                            minlength=st.NUM_CLASSES) / points.shape[0]
-    return {"accuracy_pct": 100.0 * float(jnp.mean(jnp.argmax(out.concept_logits, -1)
-                                                    == concept_id)),
+    identified = np.asarray(jnp.argmax(out.concept_logits, -1))
+    classified = np.asarray(jnp.argmax(out.class_logits, -1))
+    share = np.bincount(classified, minlength=st.NUM_CLASSES) / classified.shape[0]
+    true_classes = np.asarray(concept_class)
+    return {"accuracy_pct": 100.0 * float(np.mean(identified == concept_id)),
             "distance_mm": 1000.0 * float(jnp.mean(distance)),
-            "class": "+".join(classes.CLASSES[i] for i in np.unique(np.asarray(concept_class))),
-            "classes_predicted": {c: float(f) for c, f in zip(classes.CLASSES, predicted)
-                                  if f > 0},
-            "class_accuracy_pct": 100.0 * float(jnp.mean(jnp.argmax(out.class_logits, -1)
-                                                          == concept_class)),
+            "class": "+".join(classes.CLASSES[i] for i in np.unique(true_classes)),
+            "classes_predicted": {c: float(f)
+                                  for c, f in zip(classes.CLASSES, share, strict=True) if f},
+            "class_accuracy_pct": 100.0 * float(np.mean(classified == true_classes)),
             "class_distance_mm": 1000.0 * float(jnp.mean(class_distance)),
             "class_floor_mm": 1000.0 * float(jnp.mean(floor))}
 

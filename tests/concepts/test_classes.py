@@ -43,7 +43,8 @@ def test_part_boxes_bound_the_body_and_the_handle():
 @pytest.mark.parametrize("category", ["drawer", "door", "kitchen_pot", "bucket"])
 def test_the_true_generic_part_explains_the_points(category):
     """Points on the part lie within a few mm of its generic boxes at P_k^0 (the boxes are
-    looser than the geoms: the floor of the class's shape), and a P_k^0 off by a fifth of the range is worse."""
+    looser than the geoms: the floor of the class's shape); a P_k^0 a fifth of the range off
+    is worse."""
     d = {k: jnp.asarray(v) for k, v in dataset.generate(category, 4, seed=0, cfg=SMALL).items()}
     truth = st.generic_labels(d)
     revolute = d["concept_class"] != classes.SLIDE
