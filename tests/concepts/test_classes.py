@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from sage_jax.concepts import classes, library
+from sage_jax.concepts import transforms as tf
 from sage_jax.expert import dataset, metrics
 from sage_jax.expert import structural as st
 
@@ -18,11 +19,15 @@ EXPECTED = {"drawer": "slide", "door": "vertical_hinge", "microwave": "vertical_
 
 
 @pytest.mark.parametrize("category", sorted(EXPECTED))
-def test_each_categorys_part_has_its_class(category):
+def test_each_categorys_part_has_its_class_and_a_yawed_frame(category):
     blueprint = library.get(library.CATEGORIES[category].concept)
     for seed in range(3):
-        ps = blueprint.structural_params(blueprint.sample(jax.random.PRNGKey(seed)))
+        p = blueprint.sample(jax.random.PRNGKey(seed))
+        ps = blueprint.structural_params(p)
         assert classes.CLASSES[int(classes.class_of(ps))] == EXPECTED[category]
+        # The generic heading rebuilds the part frame (part frames are yawed only).
+        heading = tf.yaw_quat(classes.generic_part(blueprint, p).yaw)
+        np.testing.assert_allclose(np.abs(heading @ ps.part_quat), 1.0, atol=1e-5)
 
 
 def test_held_out_classes_are_trained_classes():
