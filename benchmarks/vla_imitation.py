@@ -34,7 +34,7 @@ def demonstrations(trainer: Trainer, params: dict, key: jax.Array, episodes: int
     @jax.jit
     def episode(k):
         k_reset, k_roll = jax.random.split(k)
-        state = trainer._reset(jax.random.split(k_reset, cfg.num_envs))
+        state = jax.vmap(trainer.env.reset)(jax.random.split(k_reset, cfg.num_envs))
         _, demo = sft.collect(trainer.env, trainer.expert, trainer.apply, params, state, k_roll,
                               trainer.env.config.episode_steps, jnp.float32(1.0),
                               cfg.sft.expert_noise, cfg.ppo.gamma)

@@ -139,6 +139,12 @@ def decode_generic(estimate: jax.Array, concept_class: jax.Array, centroid: jax.
     return part, estimate[22]
 
 
+def q0_fractions(batch: dict[str, jax.Array]) -> jax.Array:
+    """A batch's P_k^0 as fractions of its joint ranges [B]."""
+    lo, hi = batch["joint_range"][:, 0], batch["joint_range"][:, 1]
+    return (batch["p_k0"] - lo) / (hi - lo)
+
+
 def generic_labels(batch: dict[str, jax.Array]) -> GenericPart:
     """A batch's true generic P_s (the dataset's generic_* fields), [B, ...]."""
     return GenericPart(**{f.name: batch[f"generic_{f.name}"]
@@ -147,19 +153,16 @@ def generic_labels(batch: dict[str, jax.Array]) -> GenericPart:
 
 def generic_targets(batch: dict[str, jax.Array]) -> jax.Array:
     """A batch's generic labels as the head estimates them [B, GENERIC_OUTPUTS]."""
-    span = batch["joint_range"][:, 1] - batch["joint_range"][:, 0]
-    u_q = (batch["p_k0"] - batch["joint_range"][:, 0]) / span
     centroid = jnp.mean(batch["points"], axis=1)
-    return jax.vmap(encode_generic)(generic_labels(batch), batch["concept_class"], centroid, u_q)
+    return jax.vmap(encode_generic)(generic_labels(batch), batch["concept_class"], centroid,
+                                    q0_fractions(batch))
 
 
 def targets(batch: dict[str, jax.Array]) -> jax.Array:
     """A batch's labels as fractions of their ranges [B, MAX_PARAMS + 1]."""
     lo, hi = jnp.asarray(PARAM_LO)[batch["concept"]], jnp.asarray(PARAM_HI)[batch["concept"]]
     u = jnp.clip((batch["params"] - lo) / jnp.maximum(hi - lo, 1e-9), 0.0, 1.0)
-    span = batch["joint_range"][:, 1] - batch["joint_range"][:, 0]
-    u_q = (batch["p_k0"] - batch["joint_range"][:, 0]) / span
-    return jnp.concatenate([u, u_q[:, None]], axis=1)
+    return jnp.concatenate([u, q0_fractions(batch)[:, None]], axis=1)
 
 
 def decode(concept: jax.Array, estimate: jax.Array) -> jax.Array:
