@@ -24,8 +24,13 @@ class ScriptedExpert:
 
     The approach target stands off the grasp by `pregrasp_distance` along its approach axis,
     shrinking to 0 as the lateral error falls below `funnel_radius` and the orientation error
-    below `funnel_angle`; the fingers close within `close_radius` of the grasp, and the pull
-    starts once the env says the gripper holds the part (`env.holding`). Round a hinge the pull
+    below `funnel_angle`; the fingers close within `close_radius` of the grasp and stay closed
+    while the env says the gripper holds the part (`env.holding`: within its engage distance,
+    fingers shut), which is also when the pull runs. The hold is what makes the fingers
+    imitable: without it they would open whenever the pull drifts the TCP past
+    `close_radius`, a few millimetres no camera resolves. The pull eases to a hold over the
+    last `ease_fraction` of the joint range toward the goal, so the part rests at its limit
+    in the closed fingers instead of being dragged out of them. Round a hinge the pull
     is slowed so that the grasp turns by at most `turn_fraction` of the action's rotation step
     per control step (the wrist keeps up with a short lever)."""
 
@@ -37,6 +42,7 @@ class ScriptedExpert:
     pull_speed: float = 0.02
     hold_gain: float = 0.5
     turn_fraction: float = 0.5
+    ease_fraction: float = 0.05
 
     def act(self, state: State) -> jax.Array:
         """The 7-D action for one env state; [7]."""
@@ -50,22 +56,32 @@ class ScriptedExpert:
         misalignment = jnp.maximum(lateral / self.funnel_radius,
                                    jnp.linalg.norm(rot) / self.funnel_angle)
         standoff = self.pregrasp_distance * jnp.clip(misalignment, 0.0, 1.0)
-        at_grasp = jnp.linalg.norm(offset) < self.close_radius
-        holding = at_grasp & env.holding(data, info)
+        holding = env.holding(data, info)
+        close = holding | (jnp.linalg.norm(offset) < self.close_radius)
         v_star = interaction_direction(info.p_s, g_pos, env.task.goal_sign)
         cfg = env.config
         speed = jnp.where(info.p_s.revolute,
                           jnp.minimum(self.pull_speed, self.turn_fraction * cfg.max_delta_rot
                                       * _distance_to_axis(info.p_s, g_pos)),
-                          self.pull_speed)
+                          self.pull_speed) * self._ease(state)
         target = jnp.where(holding,
                            tcp_pos + speed * v_star + self.hold_gain * (g_pos - tcp_pos),
                            g_pos - standoff * approach)
         return jnp.concatenate([
             jnp.clip((target - tcp_pos) / cfg.max_delta_pos, -1.0, 1.0),
             jnp.clip(rot / cfg.max_delta_rot, -1.0, 1.0),
-            jnp.where(at_grasp, 1.0, -1.0)[None],
+            jnp.where(close, 1.0, -1.0)[None],
         ])
+
+
+    def _ease(self, state: State) -> jax.Array:
+        """1 while the part is farther than `ease_fraction` of its range from the goal end, falling
+        linearly to 0 there; []."""
+        p_s = state.info.p_s
+        lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+        q = self.env.kinematic_params(state.data, state.info).q
+        left = jnp.where(self.env.task.goal_sign > 0, hi - q, q - lo) / (hi - lo)
+        return jnp.clip(left / self.ease_fraction, 0.0, 1.0)
 
 
 def _distance_to_axis(p_s, point: jax.Array) -> jax.Array:

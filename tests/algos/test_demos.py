@@ -30,3 +30,27 @@ def test_without_closing_the_fingers_the_drawer_stays_shut():
     keys = jax.random.split(jax.random.PRNGKey(21), 4)
     _, metrics = demos.run_expert(env, keys, expert=OpenHanded(env))
     assert np.all(np.asarray(metrics["episode_success"][-1]) == 0)
+
+
+@pytest.mark.parametrize("name", ["drawer", "door"])
+def test_the_fingers_close_once_and_hold_through_the_pull(name):
+    """With the SFT warm-up's action noise, the expert's finger command changes about once an
+    episode (closing on the handle), not each time the pull drifts the TCP a few millimetres
+    or the part reaches its limit: that chatter is what no camera student can imitate."""
+    env = tasks.make(name)
+    expert = demos.ScriptedExpert(env)
+    keys = jax.random.split(jax.random.PRNGKey(22), 4)
+
+    @jax.jit
+    def finger_commands(keys):
+        def body(state, key):
+            label = jax.vmap(expert.act)(state)
+            noisy = label + 0.1 * jax.random.normal(key, label.shape)
+            return jax.vmap(env.step)(state, noisy), (label[:, 6], state.metrics["success"])
+        steps = jax.random.split(keys[0], env.config.episode_steps)
+        return jax.lax.scan(body, jax.vmap(env.reset)(keys), steps)[1]
+
+    fingers, success = (np.asarray(x) for x in finger_commands(keys))
+    changes = (np.diff(fingers, axis=0) != 0).sum(axis=0)
+    assert changes.mean() <= 1.5, changes
+    assert np.all(success[-1] == 1.0), success[-1]
