@@ -1,11 +1,15 @@
 """Imitation benchmark: how closely each student fits the scripted expert's actions offline.
 Demonstrations of fresh episodes (β = 1: the expert acts, with its SFT noise), then `--steps`
 Adam steps of the SFT loss on them; the action MSE on those demonstrations and on demonstrations
-of other episodes, every `--every` steps. A student whose held-out error stays high cannot see
-what the expert acts on; one that fits offline but not in the warm-up is under-trained online.
+of other episodes, every `--every` steps; then the student's own success, acting alone (its mean
+action) for one episode on fresh objects. A student whose held-out error stays high cannot see
+what the expert acts on. A low offline error is not enough: on the expert's own states the
+TCP's place along the expert's path gives the object away, so `vla_blank` (the camera student
+with every image blanked, in its demonstrations and its episodes) is the control that shows
+whether the image is used; only closed-loop success tells the two apart.
 
     python -m benchmarks.vla_imitation --task drawer --envs 64 --episodes 4 --steps 2000 \
-        --students state vla vla_camera --json benchmarks/results/vla_imitation_cpu.json
+        --students state vla vla_camera vla_blank --json benchmarks/results/vla_imitation_cpu.json
 """
 
 from __future__ import annotations
@@ -19,16 +23,25 @@ import jax.numpy as jnp
 import optax
 
 from benchmarks.learning import resolved_config
-from sage_jax.algos import loop, sft
+from sage_jax.algos import demos, loop, sft
 from sage_jax.algos.trainer import Trainer
 from sage_jax.policy import state_policy
 
 STUDENTS = {"state": ["policy.kind=state"], "vla": ["policy.kind=vla"],
-            "vla_camera": ["policy.kind=vla", "env.camera=true"]}
+            "vla_camera": ["policy.kind=vla", "env.camera=true"],
+            "vla_blank": ["policy.kind=vla", "env.camera=true"]}
+BLANK = {"vla_blank"}  # students whose images are blanked
 
 
-def demonstrations(trainer: Trainer, params: dict, key: jax.Array, episodes: int) -> sft.Demo:
-    """`episodes` episodes of every env with the expert acting, flattened to [N, ...]."""
+def blanked(obs: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """The observation with an empty image: depth 0 (no hit) and background labels."""
+    return {**obs, "depth": jnp.zeros_like(obs["depth"]), "seg": jnp.zeros_like(obs["seg"])}
+
+
+def demonstrations(trainer: Trainer, params: dict, key: jax.Array, episodes: int,
+                   blank: bool = False) -> sft.Demo:
+    """`episodes` episodes of every env with the expert acting, flattened to [N, ...] (the
+    images blanked where `blank`)."""
     cfg = trainer.cfg
 
     @jax.jit
@@ -38,16 +51,17 @@ def demonstrations(trainer: Trainer, params: dict, key: jax.Array, episodes: int
         _, demo = sft.collect(trainer.env, trainer.expert, trainer.apply, params, state, k_roll,
                               trainer.env.config.episode_steps, jnp.float32(1.0),
                               cfg.sft.expert_noise, cfg.ppo.gamma)
-        return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), demo)
+        demo = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), demo)
+        return demo.replace(obs=blanked(demo.obs)) if blank else demo
 
     parts = [episode(k) for k in jax.random.split(key, episodes)]
     return jax.tree.map(lambda *x: jnp.concatenate(x), *parts)
 
 
 def fit(trainer: Trainer, params: dict, train: sft.Demo, held_out: sft.Demo, steps: int,
-        batch: int, every: int, key: jax.Array) -> list[dict]:
-    """Adam (the SFT learning rate) on minibatches of `train`; the action MSE on as many of its
-    rows as `held_out` has, and on `held_out`, every `every` steps."""
+        batch: int, every: int, key: jax.Array) -> tuple[dict, list[dict]]:
+    """Adam (the SFT learning rate) on minibatches of `train`; the fitted params, and the action
+    MSE on as many of its rows as `held_out` has and on `held_out`, every `every` steps."""
     optimizer = optax.adam(trainer.cfg.sft.learning_rate)
     opt_state = optimizer.init(params)
     rows_in_train = train.label.shape[0]
@@ -73,7 +87,18 @@ def fit(trainer: Trainer, params: dict, train: sft.Demo, held_out: sft.Demo, ste
                          "held_out_mse": float(action_mse(params, held_out))})
         if i < steps:
             params, opt_state = step(params, opt_state, jax.random.fold_in(key, i))
-    return rows
+    return params, rows
+
+
+def closed_loop_success(trainer: Trainer, params: dict, key: jax.Array,
+                        blank: bool = False) -> float:
+    """Fraction of one fresh episode per env that the student solves alone, acting its mean
+    action (the image blanked where `blank`); []."""
+    see = blanked if blank else (lambda obs: obs)
+    policy = lambda state, k: trainer.apply(params, see(state.obs))[0].mean
+    rollout = demos.episode_rollout(trainer.env, policy)
+    _, metrics = rollout(jax.random.split(key, trainer.cfg.num_envs))
+    return float(jnp.mean(metrics["episode_success"][-1]))
 
 
 def main() -> None:
@@ -96,16 +121,19 @@ def main() -> None:
         jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
         start = time.perf_counter()
         trainer = Trainer(loop.train_config(resolved))
-        k_init, k_train, k_held, k_fit = jax.random.split(jax.random.PRNGKey(args.seed), 4)
-        params = trainer.init(k_init).params
-        train = demonstrations(trainer, params, k_train, args.episodes)
-        held_out = demonstrations(trainer, params, k_held, 1)
+        keys = jax.random.split(jax.random.PRNGKey(args.seed), 5)
+        blank = student in BLANK
+        params = trainer.init(keys[0]).params
+        train = demonstrations(trainer, params, keys[1], args.episodes, blank)
+        held_out = demonstrations(trainer, params, keys[2], 1, blank)
         params = state_policy.update_obs_norm(params, train.obs)
-        curve = fit(trainer, params, train, held_out, args.steps, args.batch, args.every, k_fit)
+        params, curve = fit(trainer, params, train, held_out, args.steps, args.batch, args.every,
+                            keys[3])
+        success = closed_loop_success(trainer, params, keys[4], blank)
         row = {"student": student, "task": args.task, "overrides": STUDENTS[student] + args.set,
                "demonstrations": int(train.label.shape[0]), "curve": curve,
                "final_train_mse": curve[-1]["train_mse"],
-               "final_held_out_mse": curve[-1]["held_out_mse"],
+               "final_held_out_mse": curve[-1]["held_out_mse"], "closed_loop_success": success,
                "seconds": time.perf_counter() - start, "device": jax.devices()[0].device_kind}
         results.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "curve"}), flush=True)
