@@ -2,11 +2,12 @@
 Demonstrations of fresh episodes (β = 1: the expert acts, with its SFT noise), then `--steps`
 Adam steps of the SFT loss on them; the action MSE on those demonstrations and on demonstrations
 of other episodes, every `--every` steps; then the student's own success, acting alone (its mean
-action) for one episode on fresh objects. A student whose held-out error stays high cannot see
-what the expert acts on. A low offline error is not enough: on the expert's own states the
-TCP's place along the expert's path gives the object away, so `vla_blank` (the camera student
-with every image blanked, in its demonstrations and its episodes) is the control that shows
-whether the image is used; only closed-loop success tells the two apart.
+action, and a sample of its Gaussian as RL acts) for one episode on fresh objects. A student
+whose held-out error stays high cannot see what the expert acts on. A low offline error is not
+enough: on the expert's own states the TCP's place along the expert's path gives the object
+away, so `vla_blank` (the camera student with every image blanked, in its demonstrations and
+its episodes) is the control that shows whether the image is used; only closed-loop success
+tells the two apart.
 
     python -m benchmarks.vla_imitation --task drawer --envs 64 --episodes 4 --steps 2000 \
         --students state vla vla_camera vla_blank --json benchmarks/results/vla_imitation_cpu.json
@@ -90,12 +91,16 @@ def fit(trainer: Trainer, params: dict, train: sft.Demo, held_out: sft.Demo, ste
     return params, rows
 
 
-def closed_loop_success(trainer: Trainer, params: dict, key: jax.Array,
-                        blank: bool = False) -> float:
+def closed_loop_success(trainer: Trainer, params: dict, key: jax.Array, blank: bool = False,
+                        sample: bool = False) -> float:
     """Fraction of one fresh episode per env that the student solves alone, acting its mean
-    action (the image blanked where `blank`); []."""
+    action or, with `sample`, a sample of its Gaussian (the image blanked where `blank`); []."""
     see = blanked if blank else (lambda obs: obs)
-    policy = lambda state, k: trainer.apply(params, see(state.obs))[0].mean
+
+    def policy(state, k):
+        dist = trainer.apply(params, see(state.obs))[0]
+        return dist.sample(k) if sample else dist.mean
+
     rollout = demos.episode_rollout(trainer.env, policy)
     _, metrics = rollout(jax.random.split(key, trainer.cfg.num_envs))
     return float(jnp.mean(metrics["episode_success"][-1]))
@@ -129,11 +134,14 @@ def main() -> None:
         params = state_policy.update_obs_norm(params, train.obs)
         params, curve = fit(trainer, params, train, held_out, args.steps, args.batch, args.every,
                             keys[3])
-        success = closed_loop_success(trainer, params, keys[4], blank)
+        success = {mode: closed_loop_success(trainer, params, keys[4], blank, mode == "sampled")
+                   for mode in ("mean", "sampled")}
         row = {"student": student, "task": args.task, "overrides": STUDENTS[student] + args.set,
                "demonstrations": int(train.label.shape[0]), "curve": curve,
                "final_train_mse": curve[-1]["train_mse"],
-               "final_held_out_mse": curve[-1]["held_out_mse"], "closed_loop_success": success,
+               "final_held_out_mse": curve[-1]["held_out_mse"],
+               "closed_loop_success": success["mean"],
+               "closed_loop_success_sampled": success["sampled"],
                "seconds": time.perf_counter() - start, "device": jax.devices()[0].device_kind}
         results.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "curve"}), flush=True)
