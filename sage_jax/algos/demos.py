@@ -73,7 +73,6 @@ class ScriptedExpert:
             jnp.where(close, 1.0, -1.0)[None],
         ])
 
-
     def _ease(self, state: State) -> jax.Array:
         """1 while the part is farther than `ease_fraction` of its range from the goal end, falling
         linearly to 0 there; []."""
