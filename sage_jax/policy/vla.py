@@ -42,16 +42,19 @@ class VLAConfig:
             raise ValueError(f"vla dim {self.dim} is not divisible by heads {self.heads}")
 
 
+PIXEL_FEATURES = 1 + 2 * NUM_LABELS  # depth, the label one-hot, depth masked by each label
+
+
 def _patches(obs: dict[str, jax.Array], patch: int) -> jax.Array:
-    """Per-patch features: depth pixels and the segmentation one-hot histogram;
-    depth [H, W], seg [H, W] -> [H/p · W/p, p² + NUM_LABELS]."""
+    """Per-patch features, pixel by pixel (as a ViT embeds RGB-D): the depth, the label one-hot
+    and the depth masked by each label, so the embedding reads where in the patch the handle is
+    and how far; depth [H, W], seg [H, W] -> [H/p · W/p, p² · PIXEL_FEATURES]."""
     depth, seg = obs["depth"], obs["seg"]
     h, w = depth.shape
-    grid = lambda x: x.reshape(h // patch, patch, w // patch, patch, *x.shape[2:]).swapaxes(1, 2)
-    d = grid(depth).reshape(-1, patch * patch)
     onehot = jax.nn.one_hot(seg, NUM_LABELS)
-    s = grid(onehot).reshape(-1, patch * patch, NUM_LABELS).mean(axis=1)
-    return jnp.concatenate([d, s], axis=-1)
+    pixels = jnp.concatenate([depth[..., None], onehot, depth[..., None] * onehot], axis=-1)
+    grid = pixels.reshape(h // patch, patch, w // patch, patch, PIXEL_FEATURES).swapaxes(1, 2)
+    return grid.reshape((h // patch) * (w // patch), patch * patch * PIXEL_FEATURES)
 
 
 class VLA:
@@ -90,7 +93,8 @@ class VLA:
             "log_std": jnp.full((self.action_dim,), c.init_log_std, jnp.float32),
         }
         if self.vision:
-            params["patches"] = layers.linear_init(next(keys), c.patch ** 2 + NUM_LABELS, c.dim)
+            params["patches"] = layers.linear_init(next(keys), c.patch ** 2 * PIXEL_FEATURES,
+                                                    c.dim)
         else:
             params["state"] = layers.linear_init(next(keys), self.obs_shapes["privileged"][0],
                                                  c.dim)

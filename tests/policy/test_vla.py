@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sage_jax.policy import tokenizer
-from sage_jax.policy.vla import VLA, VLAConfig
+from sage_jax.policy.vla import NUM_LABELS, PIXEL_FEATURES, VLA, VLAConfig, _patches
+from sage_jax.sim.camera import HANDLE, PART
 
 SHAPES_VISION = {"proprio": (14,), "privileged": (11,), "depth": (16, 16), "seg": (16, 16)}
 SHAPES_STATE = {"proprio": (14,), "privileged": (11,)}
@@ -21,6 +22,20 @@ def _obs(shapes, batch, key=0):
         else:
             out[name] = jax.random.normal(k, (batch, *shape))
     return out
+
+
+def test_patch_features_place_the_handle_pixel_and_its_depth():
+    """A handle pixel's depth reaches its patch's features at that pixel, in the handle's
+    masked-depth channel: a per-patch label histogram would lose where in the patch it is."""
+    depth = jnp.full((8, 8), 0.9).at[5, 2].set(0.7)
+    seg = jnp.full((8, 8), PART).at[5, 2].set(HANDLE)
+    features = _patches({"depth": depth, "seg": seg}, 4)
+    assert features.shape == (4, 16 * PIXEL_FEATURES)
+    pixels = np.asarray(features).reshape(4, 16, PIXEL_FEATURES)  # patch, pixel in it, channel
+    masked_handle = pixels[..., 1 + NUM_LABELS + HANDLE]
+    assert masked_handle[2, 1 * 4 + 2] == pytest.approx(0.7)  # patch (1, 0), pixel (1, 2)
+    assert np.count_nonzero(masked_handle) == 1
+    assert pixels[2, 1 * 4 + 2, 1 + HANDLE] == 1.0 and pixels[2, 0, 1 + PART] == 1.0
 
 
 def test_tokenizer_pads_and_marks_unknown_words():
