@@ -9,16 +9,6 @@ from sage_jax.algos import demos
 from sage_jax.sim import tasks
 
 
-@pytest.mark.parametrize("name", ["drawer", "drawer_close", "door"])
-def test_scripted_expert_passes_the_success_threshold(name):
-    env = tasks.make(name)
-    keys = jax.random.split(jax.random.PRNGKey(20), 4)
-    final, metrics = demos.run_expert(env, keys)
-    success = np.asarray(metrics["episode_success"][-1])
-    assert success.tolist() == [1.0, 1.0, 1.0, 1.0]
-    assert np.all(np.asarray(metrics["blowup"]) == 0)
-
-
 def test_without_closing_the_fingers_the_drawer_stays_shut():
     """Pull with open fingers: friction is what opens the drawer, not a kinematic attach."""
     env = tasks.make("drawer")
@@ -32,11 +22,12 @@ def test_without_closing_the_fingers_the_drawer_stays_shut():
     assert np.all(np.asarray(metrics["episode_success"][-1]) == 0)
 
 
-@pytest.mark.parametrize("name", ["drawer", "door"])
-def test_the_fingers_close_once_and_hold_through_the_pull(name):
-    """With the SFT warm-up's action noise, the expert's finger command changes about once an
-    episode (closing on the handle), not each time the pull drifts the TCP a few millimetres
-    or the part reaches its limit: that chatter is what no camera student can imitate."""
+@pytest.mark.parametrize("name", ["drawer", "drawer_close", "door"])
+def test_scripted_expert_succeeds_closing_its_fingers_once(name):
+    """With the SFT warm-up's action noise the expert passes the success threshold on every
+    instance, and its finger command changes about once an episode (closing on the handle),
+    not each time the pull drifts the TCP a few millimetres or the part reaches its limit:
+    that chatter is what no camera student can imitate."""
     env = tasks.make(name)
     expert = demos.ScriptedExpert(env)
     keys = jax.random.split(jax.random.PRNGKey(22), 4)
@@ -46,11 +37,14 @@ def test_the_fingers_close_once_and_hold_through_the_pull(name):
         def body(state, key):
             label = jax.vmap(expert.act)(state)
             noisy = label + 0.1 * jax.random.normal(key, label.shape)
-            return jax.vmap(env.step)(state, noisy), (label[:, 6], state.metrics["success"])
+            nxt = jax.vmap(env.step)(state, noisy)
+            return nxt, (label[:, 6], nxt.metrics["episode_success"], nxt.metrics["blowup"])
         steps = jax.random.split(keys[0], env.config.episode_steps)
         return jax.lax.scan(body, jax.vmap(env.reset)(keys), steps)[1]
 
-    fingers, success = (np.asarray(x) for x in finger_commands(keys))
+    fingers, success, blowup = (np.asarray(x) for x in finger_commands(keys))
     changes = (np.diff(fingers, axis=0) != 0).sum(axis=0)
     assert changes.mean() <= 1.5, changes
-    assert np.all(success[-1] == 1.0), success[-1]
+    # The last step's latched flag is the episode's success (the env resets right after).
+    assert success[-1].tolist() == [1.0, 1.0, 1.0, 1.0]
+    assert np.all(blowup == 0)
