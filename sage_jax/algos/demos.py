@@ -79,7 +79,7 @@ class ScriptedExpert:
         p_s = state.info.p_s
         lo, hi = p_s.joint_range[0], p_s.joint_range[1]
         q = self.env.kinematic_params(state.data, state.info).q
-        left = jnp.where(self.env.task.goal_sign > 0, hi - q, q - lo) / (hi - lo)
+        left = (hi - q if self.env.task.goal_sign > 0 else q - lo) / (hi - lo)
         return jnp.clip(left / self.ease_fraction, 0.0, 1.0)
 
 
