@@ -19,13 +19,18 @@ from sage_jax.sim.env import ArticulationEnv, State
 from sage_jax.types import PyTreeNode
 
 WARMUPS = ("none", "sft")
+STUDENT_ACTIONS = ("sample", "mean")
 
 
 @dataclasses.dataclass(frozen=True)
 class SFTConfig:
     """`iterations` warm-up iterations of one episode per env each; β (the expert's share of
     executed actions) decays linearly to 0 over the first `expert_fraction` of them; Gaussian
-    `expert_noise` on the expert's executed actions widens the states it visits."""
+    `expert_noise` on the expert's executed actions widens the states it visits; the student
+    executes a sample of its Gaussian or (`student_action=mean`) its mean. The expert drives
+    `expert_envs` (a fraction) of the envs throughout: its own states stay in every
+    iteration's data, as DAgger's aggregate dataset keeps them, and the student does not
+    forget them while it trains on its own states."""
 
     iterations: int = 40
     epochs: int = 8
@@ -34,12 +39,19 @@ class SFTConfig:
     max_grad_norm: float = 1.0
     expert_noise: float = 0.1
     expert_fraction: float = 0.5
+    student_action: str = "sample"
+    expert_envs: float = 0.0
 
     def __post_init__(self):
         if self.iterations < 0 or self.epochs < 1 or self.minibatches < 1:
             raise ValueError("sft iterations must be >= 0, epochs and minibatches >= 1")
         if not 0.0 < self.expert_fraction <= 1.0:
             raise ValueError(f"sft expert_fraction must be in (0, 1], got {self.expert_fraction}")
+        if not 0.0 <= self.expert_envs < 1.0:
+            raise ValueError(f"sft expert_envs must be in [0, 1), got {self.expert_envs}")
+        if self.student_action not in STUDENT_ACTIONS:
+            raise ValueError(f"sft student_action '{self.student_action}' unknown; allowed: "
+                             f"{STUDENT_ACTIONS}")
 
 
 class Demo(PyTreeNode):
@@ -66,10 +78,12 @@ def expert_share(iteration: jax.Array, cfg: SFTConfig) -> jax.Array:
 
 def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, params: dict,
             state: State, key: jax.Array, length: int, beta: jax.Array, noise: float,
-            gamma: float, guide: GuideFn | None = None) -> tuple[State, Demo]:
-    """Roll out the β-mixture of expert and student for `length` steps from a batched state
-    [B] (guided by the concept expert where `guide` is given, as in rollout.py); returns the
-    final state and the labelled steps [T, B, ...]."""
+            gamma: float, guide: GuideFn | None = None,
+            student_mean: bool = False, expert_envs: int = 0) -> tuple[State, Demo]:
+    """Roll out the β-mixture of expert and student (its sample, or its mean where
+    `student_mean`) for `length` steps from a batched state [B], the first `expert_envs` envs
+    driven by the expert alone (guided by the concept expert where `guide` is given, as in
+    rollout.py); returns the final state and the labelled steps [T, B, ...]."""
     step = jax.vmap(env.step)
     label_fn = jax.vmap(expert.act)
     kcs_target = jax.vmap(env.kcs_target)
@@ -81,8 +95,10 @@ def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, pa
         label = label_fn(state)
         dist, _ = apply(params, state.obs)
         noisy = label + noise * jax.random.normal(k_noise, label.shape)
-        use_expert = jax.random.uniform(k_mix, label.shape[:1]) < beta
-        action = jnp.where(use_expert[:, None], noisy, dist.sample(k_student))
+        expert_only = jnp.arange(label.shape[0]) < expert_envs
+        use_expert = expert_only | (jax.random.uniform(k_mix, label.shape[:1]) < beta)
+        student = dist.mean if student_mean else dist.sample(k_student)
+        action = jnp.where(use_expert[:, None], noisy, student)
         nxt = step(state, action)
         v_star, engaged = kcs_target(state.data, state.info)
         demo = Demo(obs=state.obs, label=label, target=jnp.zeros_like(nxt.reward),

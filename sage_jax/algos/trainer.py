@@ -123,6 +123,7 @@ class Trainer:
         self.steps_per_iteration = cfg.num_envs * self.rollout_steps
         self.sft_iterations = cfg.sft.iterations if cfg.warmup == "sft" else 0
         self.sft_steps_per_iteration = cfg.num_envs * self.env.config.episode_steps
+        self.sft_expert_envs = round(cfg.sft.expert_envs * cfg.num_envs)
         rl_steps = cfg.total_steps - self.sft_iterations * self.sft_steps_per_iteration
         self.num_iterations = max(0, rl_steps) // self.steps_per_iteration
         if self.sft_iterations + self.num_iterations == 0:
@@ -315,7 +316,9 @@ class Trainer:
 
     def sft_iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
         """One warm-up iteration: one episode per env of the β-mixture of expert and student
-        from fresh resets, labelled by the expert, then `epochs` × `minibatches` SFT steps."""
+        (the expert alone in the first `sft_expert_envs` envs) from fresh resets, labelled by
+        the expert, then `epochs` × `minibatches` SFT steps. The rollout metrics are the
+        mixture's envs' only."""
         c = self.cfg.sft
         key, k_reset, k_roll, k_update = jax.random.split(runner.key, 4)
         env_state = self._reset(jax.random.split(k_reset, self.cfg.num_envs))
@@ -323,7 +326,8 @@ class Trainer:
         with jax.named_scope("demonstrations"):
             env_state, demo = sft.collect(self.env, self.expert, self.apply, runner.params,
                                           env_state, k_roll, self.env.config.episode_steps,
-                                          beta, c.expert_noise, self.cfg.ppo.gamma, self.guide)
+                                          beta, c.expert_noise, self.cfg.ppo.gamma, self.guide,
+                                          c.student_action == "mean", self.sft_expert_envs)
         value_coef = self.cfg.ppo.value_coef if self.cfg.algo == "ppo" else 0.0
 
         def loss(p, b):
@@ -335,7 +339,10 @@ class Trainer:
             params, opt_state, loss_metrics = minibatch_epochs(
                 loss, self.sft_optimizer, params, runner.opt_state, flat, k_update,
                 c.epochs, c.minibatches)
-        metrics = {**loss_metrics, **rollout_metrics(demo.metrics, demo.done),
+        mixed = slice(self.sft_expert_envs, None)
+        metrics = {**loss_metrics,
+                   **rollout_metrics(jax.tree.map(lambda x: x[:, mixed], demo.metrics),
+                                     demo.done[:, mixed]),
                    "sft_beta": beta, "warmup": 1.0}
         runner = RunnerState(params=params, opt_state=opt_state, env_state=env_state, key=key,
                              iteration=runner.iteration + 1)

@@ -43,6 +43,8 @@ sft:               # sage_jax.algos.sft.SFTConfig
   max_grad_norm: 1.0
   expert_noise: 0.1
   expert_fraction: 0.5
+  student_action: sample  # or mean: what the student executes while β < 1
+  expert_envs: 0.0   # the fraction of envs the expert drives throughout (DAgger's aggregate)
 policy:
   kind: state      # or vla: the VLA stand-in (set env.camera=true for its image tokens)
   hidden: [128, 128]

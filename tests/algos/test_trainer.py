@@ -141,6 +141,10 @@ def test_config_errors_name_the_key():
         loop.train_config({"sage": {"kcs": "yes"}})
     with pytest.raises(loop.ConfigError, match=r"algo 'sac' unknown"):
         loop.train_config({"algo": {"name": "sac"}})
+    with pytest.raises(loop.ConfigError, match=r"'sft'.*expert_envs must be in \[0, 1\)"):
+        loop.train_config({"sft": {"expert_envs": 1.0}})
+    with pytest.raises(loop.ConfigError, match=r"'sft'.*student_action 'greedy' unknown"):
+        loop.train_config({"sft": {"student_action": "greedy"}})
 
 
 def test_cli_rejects_an_unknown_key():
