@@ -15,7 +15,8 @@ from sage_jax.algos.rollout import PolicyApply
 
 @dataclasses.dataclass(frozen=True)
 class GRPOConfig:
-    """GRPO hyper-parameters; one iteration rolls out one fixed-horizon episode per env."""
+    """GRPO hyper-parameters; one iteration rolls out one fixed-horizon episode per env.
+    `kl_beta` weighs the KL to the reference policy: the one RL starts from (the warm-up's)."""
 
     learning_rate: float = 3e-4
     anneal_lr: bool = True

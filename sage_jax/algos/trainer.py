@@ -95,13 +95,15 @@ class TrainConfig:
 
 
 class RunnerState(PyTreeNode):
-    """The whole training state carried from one iteration to the next."""
+    """The whole training state carried from one iteration to the next; `reference` is GRPO's
+    frozen reference policy (with `algo.kl_beta` > 0: the policy RL started from), else None."""
 
     params: dict
     opt_state: tuple
     env_state: object
     key: jax.Array
     iteration: jax.Array
+    reference: dict | None = None
 
 
 class Trainer:
@@ -200,7 +202,13 @@ class Trainer:
         env_state = self._reset(self._reset_keys(k_env))
         optimizer = self.sft_optimizer if self.sft_iterations else self.optimizer
         return RunnerState(params=params, opt_state=optimizer.init(params),
-                           env_state=env_state, key=key, iteration=jnp.zeros((), jnp.int32))
+                           env_state=env_state, key=key, iteration=jnp.zeros((), jnp.int32),
+                           reference=params if self.uses_reference else None)
+
+    @property
+    def uses_reference(self) -> bool:
+        """Whether the RL loss has a KL to a reference policy (GRPO with kl_beta > 0)."""
+        return self.cfg.algo == "grpo" and self.cfg.grpo.kl_beta > 0
 
     def _reset(self, keys: jax.Array):
         """Fresh envs [B], one per key, split over the mesh's devices when there is one."""
@@ -232,15 +240,15 @@ class Trainer:
             # The state statistics take in this batch before the update (as brax does).
             params = state_policy.update_obs_norm(runner.params, traj.obs)
             lambda_align = self.align_weight(runner.iteration)
-            loss = lambda p, b: self._loss(p, b, lambda_align)
+            loss = lambda p, b: self._loss(p, b, lambda_align, runner.reference)
             params, opt_state, loss_metrics = minibatch_epochs(
                 loss, self.optimizer, params, runner.opt_state, batch, k_update,
                 self.algo_cfg.epochs, self.algo_cfg.minibatches)
         metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
         if self.cfg.algo == "ppo":
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
-        runner = RunnerState(params=params, opt_state=opt_state, env_state=env_state, key=key,
-                             iteration=runner.iteration + 1)
+        runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
+                                key=key, iteration=runner.iteration + 1)
         return runner, metrics
 
     def _advantages(self, traj: Transition, last_value: jax.Array):
@@ -253,12 +261,12 @@ class Trainer:
         adv = jnp.broadcast_to(adv, traj.reward.shape)
         return adv, jnp.zeros_like(adv)
 
-    def _loss(self, params, batch, lambda_align: jax.Array):
+    def _loss(self, params, batch, lambda_align: jax.Array, reference: dict | None = None):
         if self.cfg.algo == "ppo":
             loss, metrics = ppo.ppo_loss(params, self.apply, batch, self.cfg.ppo,
                                          self.lambda_kcs)
         else:
-            loss, metrics = grpo.grpo_loss(params, self.apply, batch, self.cfg.grpo, None,
+            loss, metrics = grpo.grpo_loss(params, self.apply, batch, self.cfg.grpo, reference,
                                            self.lambda_kcs)
         if self.align:
             l_align = self._align_loss(params, batch.obs)
@@ -344,13 +352,15 @@ class Trainer:
                    **rollout_metrics(jax.tree.map(lambda x: x[:, mixed], demo.metrics),
                                      demo.done[:, mixed]),
                    "sft_beta": beta, "warmup": 1.0}
-        runner = RunnerState(params=params, opt_state=opt_state, env_state=env_state, key=key,
-                             iteration=runner.iteration + 1)
+        runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
+                                key=key, iteration=runner.iteration + 1)
         return runner, metrics
 
     def start_rl(self, runner: RunnerState) -> RunnerState:
-        """Hand over from the warm-up to RL: a fresh RL optimiser state, same parameters."""
-        return runner.replace(opt_state=self.optimizer.init(runner.params))
+        """Hand over from the warm-up to RL: a fresh RL optimiser state, same parameters, which
+        become the reference policy where the loss has one."""
+        return runner.replace(opt_state=self.optimizer.init(runner.params),
+                              reference=runner.params if self.uses_reference else None)
 
 
 def _adam(schedule: optax.Schedule, max_grad_norm: float) -> optax.GradientTransformation:
