@@ -11,6 +11,8 @@ tells the two apart.
 
     python -m benchmarks.vla_imitation --task drawer --envs 64 --episodes 4 --steps 2000 \
         --students state vla vla_camera vla_blank --json benchmarks/results/vla_imitation_cpu.json
+
+`vla_wrist` adds the hand's wrist camera (its own patch tokens) to the front camera.
 """
 
 from __future__ import annotations
@@ -30,13 +32,15 @@ from sage_jax.policy import state_policy
 
 STUDENTS = {"state": ["policy.kind=state"], "vla": ["policy.kind=vla"],
             "vla_camera": ["policy.kind=vla", "env.camera=true"],
+            "vla_wrist": ["policy.kind=vla", "env.camera=true", "env.wrist_camera=true"],
             "vla_blank": ["policy.kind=vla", "env.camera=true"]}
 BLANK = {"vla_blank"}  # students whose images are blanked
 
 
 def blanked(obs: dict[str, jax.Array]) -> dict[str, jax.Array]:
-    """The observation with an empty image: depth 0 (no hit) and background labels."""
-    return {**obs, "depth": jnp.zeros_like(obs["depth"]), "seg": jnp.zeros_like(obs["seg"])}
+    """The observation with empty images: depth 0 (no hit) and background labels."""
+    images = ("depth", "seg", "wrist_depth", "wrist_seg")
+    return {**obs, **{k: jnp.zeros_like(obs[k]) for k in images if k in obs}}
 
 
 def demonstrations(trainer: Trainer, params: dict, key: jax.Array, episodes: int,

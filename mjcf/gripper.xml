@@ -18,6 +18,9 @@
       <geom name="wrist" type="capsule" fromto="0 0 0 0.05 0 0" size="0.012" mass="0.05"
             rgba="0.25 0.25 0.28 1"/>
       <site name="tcp" pos="0.1 0 0" size="0.005"/>
+      <!-- Wrist camera above the palm, looking along the approach, 30° down toward the jaws
+           (image up: the hand's +z); its rays pass through the hand's own geoms. -->
+      <camera name="wrist" pos="0.03 0 0.07" xyaxes="0 -1 0 0.5 0 0.866" fovy="70"/>
       <body name="finger_left" pos="0.1 0 0" gravcomp="1">
         <joint name="finger_left" type="slide" axis="0 0 1" range="0 0.045" damping="10"
                armature="0.05"/>

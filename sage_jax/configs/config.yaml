@@ -21,6 +21,7 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   camera: false
   camera_width: 32
   camera_height: 32
+  wrist_camera: false # a second image from the hand's camera (wrist_depth / wrist_seg)
   success_mode: half_range   # or absolute (the paper's looser motion > 0.01)
   terminate_on_success: false
   engage_distance: 0.03

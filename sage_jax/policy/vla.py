@@ -45,11 +45,10 @@ class VLAConfig:
 PIXEL_FEATURES = 1 + 2 * NUM_LABELS  # depth, the label one-hot, depth masked by each label
 
 
-def _patches(obs: dict[str, jax.Array], patch: int) -> jax.Array:
+def _patches(depth: jax.Array, seg: jax.Array, patch: int) -> jax.Array:
     """Per-patch features, pixel by pixel (as a ViT embeds RGB-D): the depth, the label one-hot
     and the depth masked by each label, so the embedding reads where in the patch the handle is
     and how far; depth [H, W], seg [H, W] -> [H/p · W/p, p² · PIXEL_FEATURES]."""
-    depth, seg = obs["depth"], obs["seg"]
     h, w = depth.shape
     onehot = jax.nn.one_hot(seg, NUM_LABELS)
     pixels = jnp.concatenate([depth[..., None], onehot, depth[..., None] * onehot], axis=-1)
@@ -75,7 +74,10 @@ class VLA:
                 raise ValueError(f"camera {h}x{w} is not divisible into {config.patch}x"
                                  f"{config.patch} patches (set vla patch or the camera size)")
             self.num_patches = (h // config.patch) * (w // config.patch)
-        self.num_tokens = (self.num_patches if self.vision else 1) + config.instruction_length + 1
+        # The wrist camera's patch tokens follow the front camera's (same resolution).
+        self.wrist = "wrist_depth" in obs_shapes
+        scene_tokens = self.num_patches * (1 + self.wrist) if self.vision else 1
+        self.num_tokens = scene_tokens + config.instruction_length + 1
 
     def init(self, key: jax.Array) -> dict:
         c = self.config
@@ -95,6 +97,9 @@ class VLA:
         if self.vision:
             params["patches"] = layers.linear_init(next(keys), c.patch ** 2 * PIXEL_FEATURES,
                                                     c.dim)
+            if self.wrist:
+                params["wrist_patches"] = layers.linear_init(
+                    next(keys), c.patch ** 2 * PIXEL_FEATURES, c.dim)
         else:
             params["state"] = layers.linear_init(next(keys), self.obs_shapes["privileged"][0],
                                                  c.dim)
@@ -105,7 +110,7 @@ class VLA:
         c = self.config
         state = normalized_state(params, obs)
         n_proprio = self.obs_shapes["proprio"][0]
-        scene = (layers.linear(params["patches"], _patches(obs, c.patch)) if self.vision
+        scene = (self._scene_tokens(params, obs) if self.vision
                  else layers.linear(params["state"], state[n_proprio:])[None])
         tokens = self.instruction_tokens[obs.get("instruction", 0)]
         words = params["words"][tokens]
@@ -120,6 +125,15 @@ class VLA:
             if i + 1 == c.feature_layer:
                 f_vla = x
         return f_vla, layers.layer_norm(params["norm"], x)
+
+    def _scene_tokens(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
+        """The front camera's patch tokens, then the wrist camera's (own embedding); [P, D]."""
+        patch = self.config.patch
+        tokens = layers.linear(params["patches"], _patches(obs["depth"], obs["seg"], patch))
+        if not self.wrist:
+            return tokens
+        wrist = _patches(obs["wrist_depth"], obs["wrist_seg"], patch)
+        return jnp.concatenate([tokens, layers.linear(params["wrist_patches"], wrist)])
 
     def apply(self, params: dict, obs: dict[str, jax.Array],
               v_star: jax.Array | None = None) -> tuple[DiagNormal, jax.Array, jax.Array]:

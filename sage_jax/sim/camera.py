@@ -44,15 +44,17 @@ def geom_labels(mj: mujoco.MjModel, parts: tuple[str, ...] = ("part",)
 
 @dataclasses.dataclass(frozen=True)
 class Camera:
-    """A fixed world camera of the model, cast at width × height rays."""
+    """A camera of the model, cast at width × height rays: fixed in the world, or riding on a
+    body (a wrist camera), whose own geoms its rays pass through."""
 
     origin: np.ndarray  # [3]
     forward: np.ndarray  # [3], the optical axis
-    dirs: np.ndarray  # [H*W, 3] unit ray directions (world)
+    dirs: np.ndarray  # [H*W, 3] unit ray directions
     labels: np.ndarray  # [ngeom + 1] geom id + 1 -> label (index 0: no hit)
     part_of: np.ndarray  # [ngeom + 1] geom id + 1 -> movable part index (-1: none)
     width: int
     height: int
+    body: int = -1  # the body it rides on (origin, forward, dirs in its frame); -1: the world
 
     @staticmethod
     def from_model(mj: mujoco.MjModel, name: str, width: int, height: int,
@@ -77,16 +79,31 @@ class Camera:
         dirs = local @ rot.T
         dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
         labels, part_of = geom_labels(mj, parts)
-        return Camera(origin=data.cam_xpos[cam].copy(), forward=-rot[:, 2].copy(),
+        origin, forward = data.cam_xpos[cam], -rot[:, 2]
+        body = int(mj.cam_bodyid[cam]) or -1
+        if body >= 0:  # into the body's frame
+            body_rot = data.xmat[body].reshape(3, 3)
+            origin = body_rot.T @ (origin - data.xpos[body])
+            forward, dirs = body_rot.T @ forward, dirs @ body_rot
+        return Camera(origin=origin.astype(np.float32), forward=forward.astype(np.float32),
                       dirs=dirs.astype(np.float32),
                       labels=np.concatenate([[BACKGROUND], labels]).astype(np.int32),
                       part_of=np.concatenate([[-1], part_of]).astype(np.int32),
-                      width=width, height=height)
+                      width=width, height=height, body=body)
+
+    def pose(self, d: mjx.Data) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """World origin [3], optical axis [3] and ray directions [H*W, 3] in this state."""
+        origin, forward, dirs = (jnp.asarray(x, jnp.float32)
+                                 for x in (self.origin, self.forward, self.dirs))
+        if self.body < 0:
+            return origin, forward, dirs
+        rot = d.xmat[self.body]
+        return d.xpos[self.body] + rot @ origin, rot @ forward, dirs @ rot.T
 
     def cast(self, m: mjx.Model, d: mjx.Data) -> tuple[jax.Array, jax.Array]:
         """Ray distance [H*W] (-1 where nothing is hit) and geom id [H*W] (-1: none)."""
-        origin = jnp.asarray(self.origin, jnp.float32)
-        return jax.vmap(lambda v: mjx.ray(m, d, origin, v))(jnp.asarray(self.dirs))
+        origin, _, dirs = self.pose(d)
+        return jax.vmap(lambda v: mjx.ray(m, d, origin, v, bodyexclude=self.body))(dirs)
 
     def render(self, m: mjx.Model, d: mjx.Data, target: jax.Array | int = 0
                ) -> dict[str, jax.Array]:
@@ -97,9 +114,9 @@ class Camera:
             dist, geom = self.cast(m, d)
             hit = geom >= 0
             dist = jnp.where(hit, dist, 0.0)
-            dirs = jnp.asarray(self.dirs)
-            depth = dist * (dirs @ jnp.asarray(self.forward, jnp.float32))
-            points = jnp.asarray(self.origin, jnp.float32) + dist[:, None] * dirs
+            origin, forward, dirs = self.pose(d)
+            depth = dist * (dirs @ forward)
+            points = origin + dist[:, None] * dirs
             part = jnp.asarray(self.part_of)[geom + 1]
             seg = jnp.where((part >= 0) & (part != target), CARCASS,
                             jnp.asarray(self.labels)[geom + 1])

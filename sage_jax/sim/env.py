@@ -74,6 +74,7 @@ class EnvConfig:
     camera: bool = False
     camera_width: int = 32
     camera_height: int = 32
+    wrist_camera: bool = False  # a second image from the hand's own camera (needs camera)
     success_mode: str = "half_range"
     terminate_on_success: bool = False
     engage_distance: float = 0.03
@@ -94,6 +95,9 @@ class EnvConfig:
                              f"sim_dt ({self.sim_dt})")
         if self.episode_steps < 1:
             raise ValueError(f"episode_steps must be >= 1, got {self.episode_steps}")
+        if self.wrist_camera and not self.camera:
+            raise ValueError("wrist_camera needs camera=true (the front camera gives the "
+                             "concept expert its first-frame points)")
         if self.success_mode not in ("half_range", "absolute"):
             raise ValueError(f"success_mode '{self.success_mode}' unknown; allowed: "
                              "half_range, absolute")
@@ -185,6 +189,10 @@ class ArticulationEnv:
                                              self.config.camera_height,
                                              self.blueprint.part_names)
                        if self.config.camera else None)
+        self.wrist_camera = (cam.Camera.from_model(mj, "wrist", self.config.camera_width,
+                                                   self.config.camera_height,
+                                                   self.blueprint.part_names)
+                             if self.config.wrist_camera else None)
 
     # ---- reset -----------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
@@ -239,10 +247,16 @@ class ArticulationEnv:
         return data
 
     def _render(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array] | None:
-        """The camera's depth, segmentation and point map (camera.render); None without it."""
+        """The camera's depth, segmentation and point map (camera.render), and the wrist
+        camera's depth and segmentation as wrist_depth / wrist_seg; None without a camera."""
         if self.camera is None:
             return None
-        return self.camera.render(info.fields.apply(self.mjx_model), data, info.target)
+        model = info.fields.apply(self.mjx_model)
+        image = self.camera.render(model, data, info.target)
+        if self.wrist_camera is not None:
+            wrist = self.wrist_camera.render(model, data, info.target)
+            image = {**image, "wrist_depth": wrist["depth"], "wrist_seg": wrist["seg"]}
+        return image
 
     def _first_frame(self, info: EpisodeInfo, image: dict[str, jax.Array] | None,
                      new: jax.Array) -> EpisodeInfo:
@@ -403,7 +417,8 @@ class ArticulationEnv:
         state); privileged [11]: nearest grasp of G_set − TCP, P_k fraction, ΔP_k fraction, axis
         direction, axis origin − TCP; instruction [] int32 (index into the task's
         instructions); with the camera: depth [H, W], seg [H, W] (the target part labelled),
-        object_points [N, 3] (the target part's points in the episode's first frame)."""
+        object_points [N, 3] (the target part's points in the episode's first frame); with the
+        wrist camera also wrist_depth [H, W], wrist_seg [H, W]."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
             rot = tf.quat_to_mat(tcp_quat)
@@ -423,6 +438,7 @@ class ArticulationEnv:
             if image is not None:
                 obs["depth"], obs["seg"] = image["depth"], image["seg"]
                 obs["object_points"] = info.object_points
+                obs.update({k: v for k, v in image.items() if k.startswith("wrist_")})
             return obs
 
     def with_part_position(self, state: State, q: jax.Array) -> State:

@@ -11,13 +11,14 @@ from sage_jax.sim.camera import HANDLE, PART
 
 SHAPES_VISION = {"proprio": (14,), "privileged": (11,), "depth": (16, 16), "seg": (16, 16)}
 SHAPES_STATE = {"proprio": (14,), "privileged": (11,)}
+SHAPES_WRIST = {**SHAPES_VISION, "wrist_depth": (16, 16), "wrist_seg": (16, 16)}
 
 
 def _obs(shapes, batch, key=0):
     keys = jax.random.split(jax.random.PRNGKey(key), len(shapes))
     out = {}
     for k, (name, shape) in zip(keys, sorted(shapes.items()), strict=True):
-        if name == "seg":
+        if name.endswith("seg"):
             out[name] = jax.random.randint(k, (batch, *shape), 0, 6)
         else:
             out[name] = jax.random.normal(k, (batch, *shape))
@@ -29,7 +30,7 @@ def test_patch_features_place_the_handle_pixel_and_its_depth():
     masked-depth channel: a per-patch label histogram would lose where in the patch it is."""
     depth = jnp.full((8, 8), 0.9).at[5, 2].set(0.7)
     seg = jnp.full((8, 8), PART).at[5, 2].set(HANDLE)
-    features = _patches({"depth": depth, "seg": seg}, 4)
+    features = _patches(depth, seg, 4)
     assert features.shape == (4, 16 * PIXEL_FEATURES)
     pixels = np.asarray(features).reshape(4, 16, PIXEL_FEATURES)  # patch, pixel in it, channel
     masked_handle = pixels[..., 1 + NUM_LABELS + HANDLE]
@@ -45,7 +46,8 @@ def test_tokenizer_pads_and_marks_unknown_words():
     assert list(ids[5:]) == [tokenizer.PAD] * 3
 
 
-@pytest.mark.parametrize("shapes", [SHAPES_VISION, SHAPES_STATE], ids=["vision", "state"])
+@pytest.mark.parametrize("shapes", [SHAPES_VISION, SHAPES_WRIST, SHAPES_STATE],
+                         ids=["vision", "wrist", "state"])
 def test_shapes_under_vmap(shapes):
     cfg = VLAConfig(dim=32, depth=3, heads=4, patch=4, feature_layer=2)
     vla = VLA(cfg, ("open the drawer",), shapes)
@@ -54,6 +56,18 @@ def test_shapes_under_vmap(shapes):
     assert dist.mean.shape == (3, 7) and value.shape == (3,)
     assert f_vla.shape == (3, vla.num_tokens, 32)
     assert bool(jnp.all(jnp.isfinite(dist.mean)))
+    if shapes is SHAPES_WRIST:  # 16 patch tokens of each camera, 8 words, proprio
+        assert vla.num_patches == 16 and vla.num_tokens == 2 * 16 + 8 + 1
+
+
+def test_the_wrist_image_reaches_the_action():
+    vla = VLA(VLAConfig(dim=32, patch=4), ("open the drawer",), SHAPES_WRIST)
+    params = vla.init(jax.random.PRNGKey(3))
+    obs = jax.tree.map(lambda x: x[0], _obs(SHAPES_WRIST, 1))
+    moved = {**obs, "wrist_depth": obs["wrist_depth"] + 1.0}
+    assert not np.allclose(vla.apply(params, obs)[0].mean, vla.apply(params, moved)[0].mean)
+    grads = jax.grad(lambda p: vla.apply(p, obs)[0].mean.sum())(params)
+    assert float(jnp.abs(grads["wrist_patches"]["w"]).sum()) > 0
 
 
 def test_f_vla_is_the_chosen_middle_layer():

@@ -68,6 +68,48 @@ def test_env_camera_observation_shapes():
     env = tasks.make("drawer", camera=True, camera_width=8, camera_height=6)
     sizes = env.observation_size
     assert sizes["depth"] == (6, 8) and sizes["seg"] == (6, 8)
+    assert "wrist_depth" not in sizes
+    wrist = tasks.make("drawer", camera=True, wrist_camera=True, camera_width=8,
+                       camera_height=6).observation_size
+    assert wrist["wrist_depth"] == (6, 8) and wrist["wrist_seg"] == (6, 8)
+    with pytest.raises(ValueError, match="wrist_camera needs camera=true"):
+        tasks.make("drawer", wrist_camera=True)
+
+
+def test_wrist_camera_rides_on_the_hand_and_matches_mj_ray():
+    """At a moved hand, the wrist camera's pose is C MuJoCo's cam_xpos / cam_xmat, and its
+    rays hit what mj_ray hits with the hand's own geoms excluded; the fingers are in view."""
+    env = tasks.make("drawer")
+    camera = cam.Camera.from_model(env.mj_model, "wrist", 12, 10, env.blueprint.part_names)
+    hand = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_BODY, "hand")
+    assert camera.body == hand
+    params = env.blueprint.sample(jax.random.PRNGKey(5))
+    layout = env.blueprint.layout(params)
+    mj = mujoco.MjModel.from_xml_string(env.scene.instance_xml(layout))
+    data = mujoco.MjData(mj)
+    data.qpos[env._hand_qadr] = [0.15, 0.03, -0.08, 0.3, 0.2, 0.4]
+    mujoco.mj_forward(mj, data)
+    m = env.scene.fields(layout).apply(env.scene.mjx_model)
+    d = mjx.kinematics(m, mjx.make_data(m).replace(qpos=jnp.asarray(data.qpos, jnp.float32)))
+    cid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_CAMERA, "wrist")
+    origin, forward, dirs = (np.asarray(x) for x in camera.pose(d))
+    np.testing.assert_allclose(origin, data.cam_xpos[cid], atol=1e-5)
+    np.testing.assert_allclose(forward, -data.cam_xmat[cid].reshape(3, 3)[:, 2], atol=1e-5)
+    dist, geom = jax.jit(camera.cast)(m, d)
+    geomid = np.zeros(1, np.int32)
+    hits = 0
+    for p in range(0, 120, 3):
+        ref = mujoco.mj_ray(mj, data, origin.astype(np.float64), dirs[p].astype(np.float64),
+                            None, 1, hand, geomid)
+        assert (int(geom[p]) >= 0) == (geomid[0] >= 0)
+        if geomid[0] >= 0:
+            hits += 1
+            np.testing.assert_allclose(dist[p], ref, atol=1e-4)
+            assert mj.geom_bodyid[int(geom[p])] != hand
+    assert hits > 20
+    seen = jax.jit(cam.Camera.from_model(env.mj_model, "wrist", 32, 32, env.blueprint.part_names
+                                         ).render)(m, d)["seg"]
+    assert cam.GRIPPER in set(np.unique(np.asarray(seen)).tolist())
 
 
 def test_env_part_point_cloud_lies_on_the_part():
