@@ -40,19 +40,22 @@ def test_sft_loss_hand_values():
 
 
 def test_collect_with_beta_one_replays_the_expert(env_fns):
+    """β = 1 replays the expert; at β = 0 the student acts except in the envs the expert
+    drives alone, and executes its sample (its mean with `student_mean`, key-independent)."""
     env, reset, _ = env_fns("drawer")
     cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=400)
     trainer = Trainer(cfg)
     params = trainer._init_params(jax.random.PRNGKey(0))
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
 
-    @functools.partial(jax.jit, static_argnums=1)
-    def run(beta, expert_envs=0):
-        return sft.collect(env, trainer.expert, trainer.apply, params, reset(keys),
-                           jax.random.PRNGKey(1), env.config.episode_steps, beta, 0.0, 0.99,
-                           expert_envs=expert_envs)
+    @functools.partial(jax.jit, static_argnums=(2, 3))
+    def run(beta, key, expert_envs=0, student_mean=False):
+        return sft.collect(env, trainer.expert, trainer.apply, params, reset(keys), key,
+                           env.config.episode_steps, beta, 0.0, 0.99,
+                           student_mean=student_mean, expert_envs=expert_envs)[1]
 
-    _, with_expert = run(jnp.float32(1.0))
+    k1, k2 = jax.random.split(jax.random.PRNGKey(1))
+    with_expert = run(jnp.float32(1.0), k1)
     _, expert_metrics = demos.run_expert(env, keys)
     np.testing.assert_allclose(with_expert.metrics["reward"], expert_metrics["reward"],
                                atol=1e-5)
@@ -62,46 +65,18 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
     assert float(with_expert.target[-2, 0]) == pytest.approx(r[-2] + 0.99 * r[-1], rel=1e-5)
     # β = 0: the untrained student acts (it does not open the drawer) except in the first two
     # envs, which the expert drives alone; labels stay the expert's.
-    _, with_student = run(jnp.float32(0.0), 2)
+    with_student = run(jnp.float32(0.0), k1, 2)
     np.testing.assert_allclose(with_student.metrics["reward"][:, :2],
                                expert_metrics["reward"][:, :2], atol=1e-5)
     np.testing.assert_array_equal(with_student.metrics["episode_success"][-1], [1, 1, 0, 0])
     label = jax.vmap(trainer.expert.act)(reset(keys))
     np.testing.assert_allclose(with_student.label[0], label, atol=1e-6)
-
-
-def test_student_mean_action_is_executed_without_noise(env_fns):
-    """β = 0 with `student_mean`: two rollout keys give the same trajectory (the student's
-    mean); sampling gives two different ones."""
-    env, reset, _ = env_fns("drawer")
-    trainer = Trainer(TrainConfig(algo="ppo", num_envs=2, total_steps=200))
-    params = trainer._init_params(jax.random.PRNGKey(0))
-    state = reset(jax.random.split(jax.random.PRNGKey(3), 2))
-
-    @functools.partial(jax.jit, static_argnums=1)
-    def proprio(key, student_mean):
-        _, demo = sft.collect(env, trainer.expert, trainer.apply, params, state, key, 5,
-                              jnp.float32(0.0), 0.1, 0.99, student_mean=student_mean)
-        return demo.obs["proprio"]
-
-    keys = jax.random.split(jax.random.PRNGKey(1))
-    np.testing.assert_allclose(proprio(keys[0], True), proprio(keys[1], True), atol=1e-6)
-    assert not np.allclose(proprio(keys[0], False), proprio(keys[1], False), atol=1e-4)
-
-
-def test_warmup_success_counts_only_the_envs_the_student_may_drive():
-    """With `expert_envs`, the warm-up's success is that of the mixture's envs: at β = 0 the
-    untrained student's (0 of 2 episodes), not raised by the expert's two."""
-    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 100 * 2,
-                      sft=sft.SFTConfig(iterations=2, epochs=1, minibatches=1, expert_noise=0.0,
-                                        expert_envs=0.5))
-    trainer = Trainer(cfg)
-    assert trainer.sft_expert_envs == 2
-    runner = trainer.init(jax.random.PRNGKey(0)).replace(iteration=jnp.int32(2))  # β = 0
-    _, metrics = jax.jit(trainer.sft_iteration)(runner)
-    assert float(metrics["sft_beta"]) == 0.0
-    assert float(metrics["episodes"]) == 2.0
-    assert float(metrics["success"]) == 0.0
+    # The student's sample depends on the key, its mean does not.
+    proprio = lambda demo: np.asarray(demo.obs["proprio"][:, 2:])
+    assert not np.allclose(proprio(with_student), proprio(run(jnp.float32(0.0), k2, 2)),
+                           atol=1e-4)
+    np.testing.assert_allclose(proprio(run(jnp.float32(0.0), k1, 2, True)),
+                               proprio(run(jnp.float32(0.0), k2, 2, True)), atol=1e-6)
 
 
 def test_imitation_learns_to_open_drawers():

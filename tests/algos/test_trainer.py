@@ -110,14 +110,16 @@ def test_grpo_groups_share_their_initial_state():
 
 @pytest.mark.parametrize("algo,warmup", [("ppo", "none"), ("grpo", "none"), ("grpo", "sft")])
 def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, algo, warmup):
-    """With the warm-up, iterations 0–1 are SFT and the cut at 3 resumes across the hand-over;
-    there GRPO's KL to the reference (the warm-up's policy) is on, and checkpointed."""
+    """With the warm-up, iterations 0–1 are SFT (the expert driving half the envs alone) and the
+    cut at 3 resumes across the hand-over; there GRPO's KL to the reference (the warm-up's
+    policy) is on, and checkpointed."""
     kl_beta = 0.1 if warmup == "sft" else 0.0
     cfg = TrainConfig(algo=algo, total_steps=4 * 8 * 10,
                       ppo=ppo.PPOConfig(rollout_steps=10, epochs=1, minibatches=2),
                       grpo=grpo.GRPOConfig(group_size=4, epochs=1, minibatches=2,
                                            kl_beta=kl_beta),
-                      sft=sft.SFTConfig(iterations=2, epochs=1, minibatches=2),
+                      sft=sft.SFTConfig(iterations=2, epochs=1, minibatches=2,
+                                        expert_envs=0.5 if warmup == "sft" else 0.0),
                       **{**TINY, "warmup": warmup})
     whole = loop.run(cfg, tmp_path / "whole", {}, checkpoint_every=2, progress=False)
     assert len(whole) == 4
@@ -127,7 +129,10 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, a
     for key in ("success", "reward/reward", "reward/phi_afford", "approx_kl", "entropy"):
         assert key in whole[-1]
     assert [r["warmup"] for r in whole] == ([1.0, 1.0, 0.0, 0.0] if warmup == "sft" else [0.0] * 4)
-    if kl_beta:  # the policy leaves the reference within the first RL iteration
+    if warmup == "sft":
+        # The warm-up counts the 4 envs of the mixture, not the 4 the expert drives alone.
+        assert whole[0]["episodes"] == whole[1]["episodes"] == 4
+        # The policy leaves the reference within the first RL iteration.
         assert whole[2]["kl_ref"] > 0 and whole[3]["kl_ref"] > 0
     loop.run(cfg, tmp_path / "cut", {}, checkpoint_every=2, max_iterations=3, progress=False)
     resumed = loop.run(cfg, tmp_path / "cut", {}, resume=True, checkpoint_every=2,
