@@ -79,7 +79,8 @@ def expert_share(iteration: jax.Array, cfg: SFTConfig) -> jax.Array:
 def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, params: dict,
             state: State, key: jax.Array, length: int, beta: jax.Array, noise: float,
             gamma: float, guide: GuideFn | None = None,
-            student_mean: bool = False, expert_envs: int = 0) -> tuple[State, Demo]:
+            student_mean: bool | jax.Array = False,
+            expert_envs: int | jax.Array = 0) -> tuple[State, Demo]:
     """Roll out the β-mixture of expert and student (its sample, or its mean where
     `student_mean`) for `length` steps from a batched state [B], the first `expert_envs` envs
     driven by the expert alone (guided by the concept expert where `guide` is given, as in
@@ -97,7 +98,7 @@ def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, pa
         noisy = label + noise * jax.random.normal(k_noise, label.shape)
         expert_only = jnp.arange(label.shape[0]) < expert_envs
         use_expert = expert_only | (jax.random.uniform(k_mix, label.shape[:1]) < beta)
-        student = dist.mean if student_mean else dist.sample(k_student)
+        student = jnp.where(student_mean, dist.mean, dist.sample(k_student))
         action = jnp.where(use_expert[:, None], noisy, student)
         nxt = step(state, action)
         v_star, engaged = kcs_target(state.data, state.info)

@@ -1,8 +1,6 @@
 """SFT warm-up: the expert-share schedule, the loss on a hand-made batch, the β-mixture of
 expert and student, imitation that learns, and (--runslow) the default command's target."""
 
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -48,7 +46,7 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
     params = trainer._init_params(jax.random.PRNGKey(0))
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
 
-    @functools.partial(jax.jit, static_argnums=(2, 3))
+    @jax.jit  # one compile: β, the expert-only envs and the student's action are traced
     def run(beta, key, expert_envs=0, student_mean=False):
         return sft.collect(env, trainer.expert, trainer.apply, params, reset(keys), key,
                            env.config.episode_steps, beta, 0.0, 0.99,
