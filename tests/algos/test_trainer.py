@@ -196,12 +196,14 @@ def test_config_yaml_env_section_matches_env_config_defaults():
 
 
 def test_vla_policy_trains_on_camera_observations():
+    """The VLA on the front and the wrist camera: one PPO iteration moves both cameras' patch
+    embeddings."""
     from sage_jax.policy.state_policy import StatePolicyConfig
     from sage_jax.policy.vla import VLAConfig
 
     cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 5, warmup="none",
-                      env={"episode_steps": 10, "camera": True, "camera_width": 16,
-                           "camera_height": 16},
+                      env={"episode_steps": 10, "camera": True, "wrist_camera": True,
+                           "camera_width": 16, "camera_height": 16},
                       policy=StatePolicyConfig(kind="vla"),
                       vla=VLAConfig(dim=16, depth=2, heads=2, patch=8),
                       ppo=ppo.PPOConfig(rollout_steps=5, epochs=1, minibatches=2))
@@ -210,8 +212,7 @@ def test_vla_policy_trains_on_camera_observations():
     after, metrics = jax.jit(trainer.iteration)(runner)
     assert np.isfinite(float(metrics["loss"]))
     moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), runner.params, after.params)
-    assert max(jax.tree.leaves(moved)) > 0
-    assert "patches" in after.params  # image tokens were used
+    assert moved["patches"]["w"] > 0 and moved["wrist_patches"]["w"] > 0
 
 
 def test_config_yaml_policy_sections_match_their_defaults():
