@@ -103,6 +103,11 @@ class Camera:
     def cast(self, m: mjx.Model, d: mjx.Data) -> tuple[jax.Array, jax.Array]:
         """Ray distance [H*W] (-1 where nothing is hit) and geom id [H*W] (-1: none)."""
         origin, _, dirs = self.pose(d)
+        return self._cast(m, d, origin, dirs)
+
+    def _cast(self, m: mjx.Model, d: mjx.Data, origin: jax.Array, dirs: jax.Array
+              ) -> tuple[jax.Array, jax.Array]:
+        """`cast` from a pose already computed: origin [3], directions [H*W, 3]."""
         return jax.vmap(lambda v: mjx.ray(m, d, origin, v, bodyexclude=self.body))(dirs)
 
     def render(self, m: mjx.Model, d: mjx.Data, target: jax.Array | int = 0
@@ -111,10 +116,10 @@ class Camera:
         movable part `target` as part/handle, the other movable parts as carcass), points
         [H, W, 3] world point map (the camera origin where no hit)."""
         with jax.named_scope("camera"):
-            dist, geom = self.cast(m, d)
+            origin, forward, dirs = self.pose(d)
+            dist, geom = self._cast(m, d, origin, dirs)
             hit = geom >= 0
             dist = jnp.where(hit, dist, 0.0)
-            origin, forward, dirs = self.pose(d)
             depth = dist * (dirs @ forward)
             points = origin + dist[:, None] * dirs
             part = jnp.asarray(self.part_of)[geom + 1]

@@ -185,14 +185,11 @@ class ArticulationEnv:
         self._ctrl_home = np.zeros(mj.nu, np.float32)
         self._ctrl_home[-2:] = self._finger_open
         self._data0 = mjx.make_data(mj)
-        self.camera = (cam.Camera.from_model(mj, "front", self.config.camera_width,
-                                             self.config.camera_height,
-                                             self.blueprint.part_names)
-                       if self.config.camera else None)
-        self.wrist_camera = (cam.Camera.from_model(mj, "wrist", self.config.camera_width,
-                                                   self.config.camera_height,
-                                                   self.blueprint.part_names)
-                             if self.config.wrist_camera else None)
+        camera = lambda name: cam.Camera.from_model(mj, name, self.config.camera_width,
+                                                    self.config.camera_height,
+                                                    self.blueprint.part_names)
+        self.camera = camera("front") if self.config.camera else None
+        self.wrist_camera = camera("wrist") if self.config.wrist_camera else None
 
     # ---- reset -----------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
