@@ -9,14 +9,15 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from sage_jax.algos.ppo import Batch, policy_terms
+from sage_jax.algos.ppo import Batch, check_min_std, policy_terms
 from sage_jax.algos.rollout import PolicyApply
 
 
 @dataclasses.dataclass(frozen=True)
 class GRPOConfig:
     """GRPO hyper-parameters; one iteration rolls out one fixed-horizon episode per env.
-    `kl_beta` weighs the KL to the reference policy: the one RL starts from (the warm-up's)."""
+    `kl_beta` weighs the KL to the reference policy: the one RL starts from (the warm-up's);
+    `min_std` floors the policy's std in rollouts and losses (0: no floor)."""
 
     learning_rate: float = 3e-4
     anneal_lr: bool = True
@@ -28,6 +29,10 @@ class GRPOConfig:
     entropy_coef: float = 0.0
     max_grad_norm: float = 0.5
     eps: float = 1e-6
+    min_std: float = 0.0
+
+    def __post_init__(self):
+        check_min_std(self.min_std)
 
 
 def check_groups(num_envs: int, group_size: int) -> None:

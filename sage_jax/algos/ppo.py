@@ -16,7 +16,8 @@ from sage_jax.types import PyTreeNode
 
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyper-parameters (CleanRL/brax-style defaults)."""
+    """PPO hyper-parameters (CleanRL/brax-style defaults); `min_std` floors the policy's std
+    in rollouts and losses (0: no floor)."""
 
     learning_rate: float = 3e-4
     anneal_lr: bool = True
@@ -30,6 +31,16 @@ class PPOConfig:
     entropy_coef: float = 0.0
     max_grad_norm: float = 0.5
     normalize_advantages: bool = True
+    min_std: float = 0.0
+
+    def __post_init__(self):
+        check_min_std(self.min_std)
+
+
+def check_min_std(min_std: float) -> None:
+    """Raise unless the std floor is a non-negative number."""
+    if not min_std >= 0.0:
+        raise ValueError(f"min_std must be >= 0 (0: no floor), got {min_std}")
 
 
 class Batch(PyTreeNode):

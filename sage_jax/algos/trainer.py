@@ -151,6 +151,7 @@ class Trainer:
             self._init_params = lambda k: state_policy.init(k, obs_dim, self.env.action_size,
                                                             cfg.policy)
             self.apply = state_policy.apply
+        self.rl_apply = _with_min_std(self.apply, self.algo_cfg.min_std)
         self.align = cfg.sage.align
         self.concept_expert = (ConceptExpert(cfg.sage.expert, self.env.blueprint.name,
                                              cfg.sage.guidance, cfg.tracker)
@@ -227,7 +228,7 @@ class Trainer:
             # Every group restarts together on one fresh object: returns are comparable.
             env_state = self._reset(self._reset_keys(k_reset))
         with jax.named_scope("rollout"):
-            env_state, traj, last_value = rollout(self.env, self.apply, runner.params,
+            env_state, traj, last_value = rollout(self.env, self.rl_apply, runner.params,
                                                   env_state, k_roll, self.rollout_steps,
                                                   self.guide)
         with jax.named_scope("advantages"):
@@ -263,10 +264,10 @@ class Trainer:
 
     def _loss(self, params, batch, lambda_align: jax.Array, reference: dict | None = None):
         if self.cfg.algo == "ppo":
-            loss, metrics = ppo.ppo_loss(params, self.apply, batch, self.cfg.ppo,
+            loss, metrics = ppo.ppo_loss(params, self.rl_apply, batch, self.cfg.ppo,
                                          self.lambda_kcs)
         else:
-            loss, metrics = grpo.grpo_loss(params, self.apply, batch, self.cfg.grpo, reference,
+            loss, metrics = grpo.grpo_loss(params, self.rl_apply, batch, self.cfg.grpo, reference,
                                            self.lambda_kcs)
         if self.align:
             l_align = self._align_loss(params, batch.obs)
@@ -361,6 +362,18 @@ class Trainer:
         become the reference policy where the loss has one."""
         return runner.replace(opt_state=self.optimizer.init(runner.params),
                               reference=runner.params if self.uses_reference else None)
+
+
+def _with_min_std(apply, min_std: float):
+    """`apply` with its distribution's std floored at `min_std` (RL's exploration floor)."""
+    if min_std <= 0:
+        return apply
+
+    def floored(params: dict, obs: dict[str, jax.Array]):
+        dist, value = apply(params, obs)
+        return dist.with_min_std(min_std), value
+
+    return floored
 
 
 def _adam(schedule: optax.Schedule, max_grad_norm: float) -> optax.GradientTransformation:

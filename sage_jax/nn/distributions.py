@@ -30,6 +30,12 @@ class DiagNormal(PyTreeNode):
         """Differential entropy summed over the action axis; [...]."""
         return jnp.sum(self.log_std + 0.5 * (1.0 + _LOG_2PI), axis=-1)
 
+    def with_min_std(self, min_std: float) -> DiagNormal:
+        """The same Gaussian with its std floored at `min_std` (0: unchanged)."""
+        if min_std <= 0:
+            return self
+        return self.replace(log_std=jnp.maximum(self.log_std, jnp.log(min_std)))
+
     def mode(self) -> jax.Array:
         """The most likely action (the mean); [..., A]."""
         return self.mean

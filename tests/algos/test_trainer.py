@@ -95,8 +95,9 @@ TINY = dict(num_envs=8, env={"episode_steps": 10}, warmup="none")
 
 
 def test_grpo_groups_share_their_initial_state():
+    """Also: `min_std` above the initial std (exp(-0.5)) sets the RL policy's std."""
     trainer = Trainer(TrainConfig(algo="grpo", total_steps=160, grpo=grpo.GRPOConfig(
-        group_size=4, epochs=1, minibatches=2), **TINY))
+        group_size=4, epochs=1, minibatches=2, min_std=0.7), **TINY))
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     qpos = np.asarray(runner.env_state.data.qpos)
     width = np.asarray(runner.env_state.info.params["carcass"]["width"])
@@ -106,6 +107,9 @@ def test_grpo_groups_share_their_initial_state():
     runner, metrics = jax.jit(trainer.iteration)(runner)
     assert int(metrics["episodes"]) == 8  # one fixed-horizon episode per env
     assert np.isfinite(float(metrics["loss"]))
+    action_dim = trainer.env.action_size
+    assert float(metrics["entropy"]) == pytest.approx(
+        action_dim * (np.log(0.7) + 0.5 * (1 + np.log(2 * np.pi))), rel=1e-5)
 
 
 @pytest.mark.parametrize("algo,warmup", [("ppo", "none"), ("grpo", "none"), ("grpo", "sft")])
@@ -151,6 +155,8 @@ def test_config_errors_name_the_key():
         loop.train_config({"sage": {"kcs": "yes"}})
     with pytest.raises(loop.ConfigError, match=r"algo 'sac' unknown"):
         loop.train_config({"algo": {"name": "sac"}})
+    with pytest.raises(loop.ConfigError, match=r"'algo'.*min_std must be >= 0"):
+        loop.train_config({"algo": {"name": "grpo", "min_std": -0.1}})
     with pytest.raises(loop.ConfigError, match=r"'sft'.*expert_envs must be in \[0, 1\)"):
         loop.train_config({"sft": {"expert_envs": 1.0}})
     with pytest.raises(loop.ConfigError, match=r"'sft'.*student_action 'greedy' unknown"):

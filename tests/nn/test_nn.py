@@ -111,6 +111,14 @@ def test_diag_normal_against_closed_forms():
     assert float(dist.kl(other)) > 0
 
 
+def test_diag_normal_std_floor_raises_only_the_stds_below_it():
+    dist = D.DiagNormal(mean=jnp.array([0.5, -1.0]), log_std=jnp.log(jnp.array([0.02, 2.0])))
+    floored = dist.with_min_std(0.1)
+    np.testing.assert_allclose(jnp.exp(floored.log_std), [0.1, 2.0], rtol=1e-6)
+    np.testing.assert_array_equal(floored.mean, dist.mean)
+    assert dist.with_min_std(0.0) is dist
+
+
 def test_running_stats_match_numpy_over_batches():
     from sage_jax.nn import normalize
 

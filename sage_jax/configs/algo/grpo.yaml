@@ -9,3 +9,4 @@ kl_beta: 0.0
 entropy_coef: 0.0
 max_grad_norm: 0.5
 eps: 1.0e-6
+min_std: 0.0         # the RL policy's std floor (a warm-up fits it far below RL's steps)

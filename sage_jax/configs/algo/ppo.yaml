@@ -11,3 +11,4 @@ value_coef: 0.5
 entropy_coef: 0.0
 max_grad_norm: 0.5
 normalize_advantages: true
+min_std: 0.0         # the RL policy's std floor (a warm-up fits it far below RL's steps)
