@@ -27,7 +27,8 @@ def instance_errors(env, expert: ConceptExpert, keys: jax.Array) -> dict[str, np
     def one(key):
         state = env.reset(key)
         info = state.info
-        guide = expert.guide(env.blueprint, state.obs["object_points"], jnp.float32(0.0), info)
+        own, _ = expert.instance(state.obs["object_points"])
+        guide = expert.guide(env.blueprint, own, jnp.float32(0.0), info)
         true_g = env.blueprint.grasp_set(info.params, info.p_s, KinematicParams(q=info.q0))
         est_g = env.blueprint.grasp_set(guide.params, guide.p_s, KinematicParams(q=guide.q0))
         span = info.p_s.joint_range[1] - info.p_s.joint_range[0]

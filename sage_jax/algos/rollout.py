@@ -44,7 +44,8 @@ def rollout(env: ArticulationEnv, apply: PolicyApply, params: dict, state: State
     """Run `length` steps from a batched state [B]; returns the final state, the transitions
     [T, B, ...] and the value of the final observation [B]. With `guide`, every state is
     guided by the concept expert's estimate before it is stepped (at the top of the step, so
-    XLA shares F_VLA between the guide and the policy), and so is the returned state."""
+    XLA shares F_VLA between the guide and the policy); the returned state is the env's (its
+    value is the guided observation's)."""
     step = jax.vmap(env.step)
     kcs_target = jax.vmap(env.kcs_target)
 
@@ -65,6 +66,5 @@ def rollout(env: ArticulationEnv, apply: PolicyApply, params: dict, state: State
         return (nxt, key), tr
 
     (state, _), transitions = jax.lax.scan(body, (state, key), None, length=length)
-    state = guided(guide, params, state)
-    _, last_value = apply(params, state.obs)
+    _, last_value = apply(params, guided(guide, params, state).obs)
     return state, transitions, last_value

@@ -108,7 +108,6 @@ def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, pa
         return (nxt, key), demo
 
     (state, _), demo = jax.lax.scan(body, (state, key), None, length=length)
-    state = guided(guide, params, state)
     # Discounted return-to-go: GAE with V = 0 and λ = 1 (truncation bootstraps with V = 0).
     zeros = jnp.zeros_like(demo.reward)
     _, returns = gae(demo.reward, zeros, demo.done, demo.truncated, zeros[0], gamma, 1.0)

@@ -176,20 +176,23 @@ class Trainer:
         return params
 
     def _track(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
-        """The concept expert's P_k^t (a fraction of the estimated range) for one observation,
-        from Adapter(F_VLA); []."""
+        """The concept expert's P_k^t (a fraction of the estimated range) for one guided
+        observation, from Adapter(F_VLA) and the first frame's instance it carries; []."""
         f_vla, _ = self.vla.features(params, obs)
         adapted = alignment.adapter(params["adapter"], f_vla)
-        return self.concept_expert.track(params["tracker"], adapted, obs["object_points"])
+        return self.concept_expert.track(params["tracker"], adapted, obs["object_estimate"],
+                                         obs["object_tokens"])
 
     def _guide(self, params: dict, state: State) -> State:
-        """A batched state [B] with the concept expert's guide (concept_expert.py)."""
-        def one(obs, info):
-            return self.concept_expert.guide(self.env.blueprint, obs["object_points"],
-                                             self._track(params, obs), info)
-
-        guide = jax.vmap(one)(state.obs, state.info)
-        return state.replace(info=state.info.replace(guide=guide))
+        """A batched state [B] with the concept expert's guide (concept_expert.py). The frozen
+        structural head runs once per step: its instance of the first frame rides in the
+        observation (`object_estimate`, `object_tokens`), where the losses read it."""
+        own, tokens = jax.vmap(self.concept_expert.instance)(state.obs["object_points"])
+        obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
+        fraction = jax.vmap(lambda o: self._track(params, o))(obs)
+        guide = jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
+                         )(own, fraction, state.info)
+        return state.replace(obs=obs, info=state.info.replace(guide=guide))
 
     def _vla_apply(self, params: dict, obs: dict[str, jax.Array]):
         """The VLA on a batch of observations [N, ...]: (distribution [N, A], value [N])."""

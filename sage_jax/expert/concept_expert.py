@@ -57,22 +57,21 @@ class ConceptExpert:
         own, tokens = st.instantiate(self.structural, self.cfg, self.concept_id, points)
         return jax.lax.stop_gradient(own), jax.lax.stop_gradient(tokens)
 
-    def track(self, tracker_params: Params, adapted: jax.Array, points: jax.Array
-              ) -> jax.Array:
+    def track(self, tracker_params: Params, adapted: jax.Array, own: jax.Array,
+              tokens: jax.Array) -> jax.Array:
         """P_k^t as a fraction of the estimated joint range from one observation's
-        Adapter(F_VLA) [N, D] and first-frame part cloud [M, 3]; []."""
-        own, tokens = self.instance(points)
+        Adapter(F_VLA) [N, D] and its first frame's instance (`instance`: the estimate
+        [MAX_PARAMS + 1] and the object tokens [G, D]); []."""
         return tracker.apply(tracker_params, self.tracker_cfg, adapted, tokens, own)
 
-    def guide(self, blueprint, points: jax.Array, fraction: jax.Array, info: EpisodeInfo
+    def guide(self, blueprint, own: jax.Array, fraction: jax.Array, info: EpisodeInfo
               ) -> Guide:
-        """One env's guide: the expert's instance (free parameters, P_s; P_k^0 only for
-        `estimated`) unless `gt_all`, and the tracked P_k^t `fraction` (used by `estimated`;
-        carried by all, so its error is logged)."""
+        """One env's guide: the first frame's instance `own` (free parameters, P_s; P_k^0
+        only for `estimated`) unless `gt_all`, and the tracked P_k^t `fraction` (used by
+        `estimated`; carried by all, so its error is logged)."""
         if self.mode == "gt_all":
             p, p_s, q0 = info.params, info.p_s, info.q0
         else:
-            own, _ = self.instance(points)
             p = blueprint.unflatten(st.decode(jnp.int32(self.concept_id), own))
             if "target" in p:  # the instruction names the part
                 p = {**p, "target": info.params["target"]}

@@ -70,8 +70,13 @@ def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir)
     assert min(jax.tree.leaves(moved)) > 0
     # The structural head is frozen: it is not among the trained parameters.
     assert "structural" not in after.params
-    info = after.env_state.info
+    guided = jax.jit(trainer.guide)(after.params, after.env_state)
+    info = guided.info
     assert bool(jnp.all(info.guide.tracked))
+    # The guided observation carries the first frame's instance the losses read.
+    own, tokens = jax.vmap(trainer.concept_expert.instance)(guided.obs["object_points"])
+    np.testing.assert_allclose(guided.obs["object_estimate"], own, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(guided.obs["object_tokens"], tokens, rtol=1e-5, atol=1e-6)
     # An untrained head's P_s is not the simulator's.
     assert not np.allclose(info.guide.p_s.part_pos, info.p_s.part_pos, atol=1e-3)
 
@@ -87,8 +92,9 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     for mode, expected in {"estimated": (False, False, True), "gt_k": (False, True, False),
                            "gt_all": (True, True, False)}.items():
         expert = ConceptExpert(expert_dir, env.blueprint.name, mode, TrackerConfig())
-        guide = jax.vmap(lambda p, f, i, e=expert: e.guide(env.blueprint, p, f, i))(
-            points, fraction, info)
+        own, _ = jax.vmap(expert.instance)(points)
+        guide = jax.vmap(lambda o, f, i, e=expert: e.guide(env.blueprint, o, f, i))(
+            own, fraction, info)
         same_p_s = np.allclose(guide.p_s.part_pos, info.p_s.part_pos, atol=1e-6)
         same_q0 = np.allclose(guide.q0, info.q0, atol=1e-6)
         assert (same_p_s, same_q0, bool(jnp.all(guide.tracked))) == expected, mode
