@@ -369,9 +369,6 @@ class Trainer:
 
 def _with_min_std(apply, min_std: float):
     """`apply` with its distribution's std floored at `min_std` (RL's exploration floor)."""
-    if min_std <= 0:
-        return apply
-
     def floored(params: dict, obs: dict[str, jax.Array]):
         dist, value = apply(params, obs)
         return dist.with_min_std(min_std), value
