@@ -44,8 +44,8 @@ def rollout(env: ArticulationEnv, apply: PolicyApply, params: dict, state: State
     """Run `length` steps from a batched state [B]; returns the final state, the transitions
     [T, B, ...] and the value of the final observation [B]. With `guide`, every state is
     guided by the concept expert's estimate before it is stepped (at the top of the step, so
-    XLA shares F_VLA between the guide and the policy); the returned state is the env's (its
-    value is the guided observation's)."""
+    XLA shares F_VLA between the guide and the policy); the returned state is the env's own,
+    unguided, and the final value is taken on its guided observation."""
     step = jax.vmap(env.step)
     kcs_target = jax.vmap(env.kcs_target)
 
