@@ -11,6 +11,7 @@ import jax.numpy as jnp
 
 from sage_jax.algos.ppo import Batch, check_min_std, policy_terms
 from sage_jax.algos.rollout import PolicyApply
+from sage_jax.nn.distributions import DiagNormal
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,11 +62,24 @@ def grpo_loss(params: dict, apply: PolicyApply, batch: Batch, cfg: GRPOConfig,
               lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
     """L = −clipped surrogate + β·KL(π ‖ π_ref) − c_e·entropy + λ_k·L_kcs; [] and metrics."""
     dist, _ = apply(params, batch.obs)
+    return grpo_objective(dist, reference_dist(apply, ref_params, batch.obs, cfg), batch, cfg,
+                          lambda_kcs)
+
+
+def reference_dist(apply: PolicyApply, ref_params: dict | None, obs: dict[str, jax.Array],
+                   cfg: GRPOConfig) -> DiagNormal | None:
+    """The frozen reference policy's distribution on obs [N, A], where the loss has a KL."""
+    if ref_params is None or cfg.kl_beta <= 0:
+        return None
+    return apply(jax.lax.stop_gradient(ref_params), obs)[0]
+
+
+def grpo_objective(dist: DiagNormal, ref_dist: DiagNormal | None, batch: Batch,
+                   cfg: GRPOConfig, lambda_kcs: float = 0.0
+                   ) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """`grpo_loss` given the policy's distribution on the batch [N, A] (and the reference's)."""
     terms = policy_terms(dist, batch, batch.advantage, cfg.clip_eps)
-    kl_ref = jnp.zeros(())
-    if ref_params is not None and cfg.kl_beta > 0:
-        ref_dist, _ = apply(jax.lax.stop_gradient(ref_params), batch.obs)
-        kl_ref = jnp.mean(dist.kl(ref_dist))
+    kl_ref = jnp.zeros(()) if ref_dist is None else jnp.mean(dist.kl(ref_dist))
     loss = (terms["policy_loss"] + cfg.kl_beta * kl_ref - cfg.entropy_coef * terms["entropy"]
             + lambda_kcs * terms["loss_kcs"])
     return loss, {"loss": loss, "kl_ref": kl_ref, **terms}

@@ -77,6 +77,12 @@ def ppo_loss(params: dict, apply: PolicyApply, batch: Batch, cfg: PPOConfig,
              lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
     """L = −clipped surrogate + c_v·(value loss) − c_e·entropy + λ_k·L_kcs; [] and metrics."""
     dist, value = apply(params, batch.obs)
+    return ppo_objective(dist, value, batch, cfg, lambda_kcs)
+
+
+def ppo_objective(dist: DiagNormal, value: jax.Array, batch: Batch, cfg: PPOConfig,
+                  lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """`ppo_loss` given the policy's outputs on the batch (dist [N, A], value [N])."""
     adv = batch.advantage
     if cfg.normalize_advantages:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)

@@ -15,6 +15,7 @@ from sage_jax.algos.gae import gae
 from sage_jax.algos.ppo import masked_mean
 from sage_jax.algos.rollout import GuideFn, PolicyApply, guided
 from sage_jax.guidance.losses import kcs_loss
+from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import ArticulationEnv, State
 from sage_jax.types import PyTreeNode
 
@@ -120,6 +121,12 @@ def sft_loss(params: dict, apply: PolicyApply, demo: Demo, value_coef: float = 0
     metrics. The likelihood fits the log-std too: RL then starts exploring at the scale of
     the imitation error."""
     dist, value = apply(params, demo.obs)
+    return sft_objective(dist, value, demo, value_coef, lambda_kcs)
+
+
+def sft_objective(dist: DiagNormal, value: jax.Array, demo: Demo, value_coef: float = 0.0,
+                  lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """`sft_loss` given the policy's outputs on the batch (dist [N, A], value [N])."""
     bc = -jnp.mean(dist.log_prob(demo.label))
     value_loss = 0.5 * jnp.mean((value - demo.target) ** 2)
     kcs = masked_mean(kcs_loss(dist.mean[..., :3], demo.v_star), demo.kcs_mask)

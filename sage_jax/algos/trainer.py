@@ -175,10 +175,9 @@ class Trainer:
             params["tracker"] = self.concept_expert.init_tracker(k_tracker, self.teacher_dim)
         return params
 
-    def _track(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
+    def _track(self, params: dict, f_vla: jax.Array, obs: dict[str, jax.Array]) -> jax.Array:
         """The concept expert's P_k^t (a fraction of the estimated range) for one guided
-        observation, from Adapter(F_VLA) and the first frame's instance it carries; []."""
-        f_vla, _ = self.vla.features(params, obs)
+        observation, from Adapter(F_VLA [N, D]) and the first frame's instance it carries; []."""
         adapted = alignment.adapter(params["adapter"], f_vla)
         return self.concept_expert.track(params["tracker"], adapted, obs["object_estimate"],
                                          obs["object_tokens"])
@@ -189,15 +188,22 @@ class Trainer:
         observation (`object_estimate`, `object_tokens`), where the losses read it."""
         own, tokens = jax.vmap(self.concept_expert.instance)(state.obs["object_points"])
         obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
-        fraction = jax.vmap(lambda o: self._track(params, o))(obs)
+        f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
+        fraction = jax.vmap(lambda f, o: self._track(params, f, o))(f_vla, obs)
         guide = jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
                          )(own, fraction, state.info)
         return state.replace(obs=obs, info=state.info.replace(guide=guide))
 
+    def _forward(self, params: dict, obs: dict[str, jax.Array]):
+        """The policy on a batch of observations [N, ...], once: (distribution [N, A], value
+        [N], F_VLA [N, T, D] for the VLA, else None), for the losses that share it."""
+        if self.cfg.policy.kind != "vla":
+            return *state_policy.apply(params, obs), None
+        return jax.vmap(self.vla.apply, in_axes=(None, 0))(params, obs)
+
     def _vla_apply(self, params: dict, obs: dict[str, jax.Array]):
         """The VLA on a batch of observations [N, ...]: (distribution [N, A], value [N])."""
-        dist, value, _ = jax.vmap(self.vla.apply, in_axes=(None, 0))(params, obs)
-        return dist, value
+        return self._forward(params, obs)[:2]
 
     def init(self, key: jax.Array) -> RunnerState:
         """Fresh parameters, optimiser state and envs."""
@@ -266,35 +272,40 @@ class Trainer:
         return adv, jnp.zeros_like(adv)
 
     def _loss(self, params, batch, lambda_align: jax.Array, reference: dict | None = None):
+        """The RL loss (+ λ_a(t)·L_align, + the dynamic head's supervision) on a minibatch
+        [N], from one forward pass of the policy; [] and metrics."""
+        dist, value, f_vla = self._forward(params, batch.obs)
+        dist = dist.with_min_std(self.algo_cfg.min_std)
         if self.cfg.algo == "ppo":
-            loss, metrics = ppo.ppo_loss(params, self.rl_apply, batch, self.cfg.ppo,
-                                         self.lambda_kcs)
+            loss, metrics = ppo.ppo_objective(dist, value, batch, self.cfg.ppo, self.lambda_kcs)
         else:
-            loss, metrics = grpo.grpo_loss(params, self.rl_apply, batch, self.cfg.grpo, reference,
-                                           self.lambda_kcs)
+            ref_dist = grpo.reference_dist(self.rl_apply, reference, batch.obs, self.cfg.grpo)
+            loss, metrics = grpo.grpo_objective(dist, ref_dist, batch, self.cfg.grpo,
+                                                self.lambda_kcs)
         if self.align:
-            l_align = self._align_loss(params, batch.obs)
+            l_align = self._align_loss(params, f_vla, batch.obs)
             loss = loss + lambda_align * l_align
             metrics = {**metrics, "loss": loss, "loss_align": l_align,
                        "lambda_align": lambda_align}
-        return self._with_tracking(params, batch.obs, loss, metrics)
+        return self._with_tracking(params, f_vla, batch.obs, loss, metrics)
 
-    def _with_tracking(self, params: dict, obs: dict[str, jax.Array], loss: jax.Array,
-                       metrics: dict[str, jax.Array]) -> tuple[jax.Array, dict[str, jax.Array]]:
+    def _with_tracking(self, params: dict, f_vla: jax.Array | None, obs: dict[str, jax.Array],
+                       loss: jax.Array, metrics: dict[str, jax.Array]
+                       ) -> tuple[jax.Array, dict[str, jax.Array]]:
         """The loss plus the dynamic head's supervision by the simulator's P_k^t (training only)
-        with the concept expert; as it is without."""
+        with the concept expert, from F_VLA [N, T, D]; as it is without."""
         if not self.concept_expert:
             return loss, metrics
-        estimate = jax.vmap(lambda o: self._track(params, o))(obs)
+        estimate = jax.vmap(lambda f, o: self._track(params, f, o))(f_vla, obs)
         sq, abs_err = tracker.tracking_loss(estimate, obs["privileged"][:, PK_FRACTION])
         loss = loss + self.cfg.tracker.weight * sq
         return loss, {**metrics, "loss": loss, "loss_track": sq, "tracking_error_fit": abs_err}
 
-    def _align_loss(self, params: dict, obs: dict[str, jax.Array]) -> jax.Array:
-        """L_align between Adapter(F_VLA) of the patch tokens and the frozen teacher's features
-        of the same patches' point maps (the concept expert's encoder, else random features),
-        over a batch of observations [N, ...]; []."""
-        f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
+    def _align_loss(self, params: dict, f_vla: jax.Array, obs: dict[str, jax.Array]
+                    ) -> jax.Array:
+        """L_align between Adapter(F_VLA [N, T, D]) of the patch tokens and the frozen
+        teacher's features of the same patches' point maps (the concept expert's encoder, else
+        random features), over a batch of observations [N, ...]; []."""
         patches = f_vla[:, : self.vla.num_patches]
         adapted = jax.vmap(lambda f: alignment.adapter(params["adapter"], f))(patches)
         camera = self.env.camera
@@ -343,8 +354,9 @@ class Trainer:
         value_coef = self.cfg.ppo.value_coef if self.cfg.algo == "ppo" else 0.0
 
         def loss(p, b):
-            return self._with_tracking(p, b.obs,
-                                       *sft.sft_loss(p, self.apply, b, value_coef, self.lambda_kcs))
+            dist, value, f_vla = self._forward(p, b.obs)
+            return self._with_tracking(p, f_vla, b.obs, *sft.sft_objective(
+                dist, value, b, value_coef, self.lambda_kcs))
         flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), demo)
         with jax.named_scope("update"):
             params = state_policy.update_obs_norm(runner.params, demo.obs)

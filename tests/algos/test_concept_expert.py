@@ -145,3 +145,30 @@ def test_rollout_logs_carry_the_tracked_p_k_and_its_error(expert_dir, tmp_path):
                                np.abs(steps["p_k_estimated"] - steps["p_k"]) / span,
                                rtol=1e-4, atol=1e-6)
     assert float(np.max(steps["tracking_error"])) > 0
+
+
+def test_the_sage_loss_runs_the_vla_once_per_minibatch(expert_dir, monkeypatch):
+    """The RL objective, L_align and the dynamic head's supervision share one forward pass."""
+    from sage_jax.algos import ppo
+
+    trainer = _trainer(expert_dir, "estimated", align=True)
+    runner = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    obs = jax.eval_shape(trainer.guide, runner.params, runner.env_state).obs
+    n = trainer.cfg.num_envs
+    vector = jax.ShapeDtypeStruct((n,), jnp.float32)
+    batch = ppo.Batch(obs=obs, action=jax.ShapeDtypeStruct((n, trainer.env.action_size),
+                                                           jnp.float32),
+                      log_prob=vector, advantage=vector, target=vector, value=vector,
+                      v_star=jax.ShapeDtypeStruct((n, 3), jnp.float32),
+                      kcs_mask=jax.ShapeDtypeStruct((n,), jnp.bool_))
+    calls = []
+    features = trainer.vla.features
+
+    def counted(*args):
+        calls.append(1)
+        return features(*args)
+
+    monkeypatch.setattr(trainer.vla, "features", counted)
+    loss = jax.grad(lambda p, b: trainer._loss(p, b, jnp.float32(0.5))[0])
+    jax.make_jaxpr(loss)(runner.params, batch)
+    assert len(calls) == 1
