@@ -177,7 +177,7 @@ class Trainer:
 
     def _track(self, params: dict, f_vla: jax.Array, obs: dict[str, jax.Array]) -> jax.Array:
         """The concept expert's P_k^t (a fraction of the estimated range) for one guided
-        observation, from Adapter(F_VLA [N, D]) and the first frame's instance it carries; []."""
+        observation, from Adapter(F_VLA [T, D]) and the first frame's instance it carries; []."""
         adapted = alignment.adapter(params["adapter"], f_vla)
         return self.concept_expert.track(params["tracker"], adapted, obs["object_estimate"],
                                          obs["object_tokens"])
