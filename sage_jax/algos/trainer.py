@@ -185,11 +185,9 @@ class Trainer:
     def _guide(self, params: dict, state: State) -> State:
         """A batched state [B] with the concept expert's guide (concept_expert.py). The frozen
         structural head runs once per step: its instance of the first frame rides in the
-        observation (`object_estimate`, `object_tokens`), where the losses read it, in place
-        of the points it was read from (the trajectories need not keep them)."""
+        observation (`object_estimate`, `object_tokens`), where the losses read it."""
         own, tokens = jax.vmap(self.concept_expert.instance)(state.obs["object_points"])
-        obs = {k: v for k, v in state.obs.items() if k != "object_points"}
-        obs = {**obs, "object_estimate": own, "object_tokens": tokens}
+        obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
         f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
         fraction = jax.vmap(lambda f, o: self._track(params, f, o))(f_vla, obs)
         guide = jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
@@ -402,16 +400,17 @@ def minibatch_epochs(loss_fn, optimizer: optax.GradientTransformation, params: d
     size = n // minibatches
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-    def minibatch_step(carry, indices):
+    def minibatch_step(carry, mb):
         params, opt_state = carry
-        (_, metrics), grads = grad_fn(params, jax.tree.map(lambda x: x[indices], batch))
+        (_, metrics), grads = grad_fn(params, mb)
         updates, opt_state = optimizer.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), metrics
 
     def epoch(carry, k):
-        # Each step gathers its own minibatch: no shuffled copy of the whole batch.
-        indices = jax.random.permutation(k, n)[: size * minibatches].reshape(minibatches, size)
-        return jax.lax.scan(minibatch_step, carry, indices)
+        perm = jax.random.permutation(k, n)[: size * minibatches]
+        shuffled = jax.tree.map(lambda x: x[perm].reshape(minibatches, size, *x.shape[1:]),
+                                batch)
+        return jax.lax.scan(minibatch_step, carry, shuffled)
 
     (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state),
                                                 jax.random.split(key, epochs))

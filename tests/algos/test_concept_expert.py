@@ -73,9 +73,8 @@ def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir)
     guided = jax.jit(trainer.guide)(after.params, after.env_state)
     info = guided.info
     assert bool(jnp.all(info.guide.tracked))
-    # The guided observation carries the first frame's instance the losses read, not its points.
-    own, tokens = jax.vmap(trainer.concept_expert.instance)(after.env_state.obs["object_points"])
-    assert "object_points" not in guided.obs
+    # The guided observation carries the first frame's instance the losses read.
+    own, tokens = jax.vmap(trainer.concept_expert.instance)(guided.obs["object_points"])
     np.testing.assert_allclose(guided.obs["object_estimate"], own, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(guided.obs["object_tokens"], tokens, rtol=1e-5, atol=1e-6)
     # An untrained head's P_s is not the simulator's.
