@@ -400,17 +400,16 @@ def minibatch_epochs(loss_fn, optimizer: optax.GradientTransformation, params: d
     size = n // minibatches
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-    def minibatch_step(carry, mb):
+    def minibatch_step(carry, indices):
         params, opt_state = carry
-        (_, metrics), grads = grad_fn(params, mb)
+        (_, metrics), grads = grad_fn(params, jax.tree.map(lambda x: x[indices], batch))
         updates, opt_state = optimizer.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), metrics
 
     def epoch(carry, k):
-        perm = jax.random.permutation(k, n)[: size * minibatches]
-        shuffled = jax.tree.map(lambda x: x[perm].reshape(minibatches, size, *x.shape[1:]),
-                                batch)
-        return jax.lax.scan(minibatch_step, carry, shuffled)
+        # Each step gathers its own minibatch: no shuffled copy of the whole batch.
+        indices = jax.random.permutation(k, n)[: size * minibatches].reshape(minibatches, size)
+        return jax.lax.scan(minibatch_step, carry, indices)
 
     (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state),
                                                 jax.random.split(key, epochs))
