@@ -146,11 +146,9 @@ class Trainer:
         if cfg.policy.kind == "vla":
             self.vla = VLA(cfg.vla, self.env.task.instructions, sizes, self.env.action_size)
             self._init_params = self._vla_init
-            self.apply = self._vla_apply
         else:
             self._init_params = lambda k: state_policy.init(k, obs_dim, self.env.action_size,
                                                             cfg.policy)
-            self.apply = state_policy.apply
         self.rl_apply = _with_min_std(self.apply, self.algo_cfg.min_std)
         self.align = cfg.sage.align
         self.concept_expert = (ConceptExpert(cfg.sage.expert, self.env.blueprint.name,
@@ -201,8 +199,8 @@ class Trainer:
             return *state_policy.apply(params, obs), None
         return jax.vmap(self.vla.apply, in_axes=(None, 0))(params, obs)
 
-    def _vla_apply(self, params: dict, obs: dict[str, jax.Array]):
-        """The VLA on a batch of observations [N, ...]: (distribution [N, A], value [N])."""
+    def apply(self, params: dict, obs: dict[str, jax.Array]):
+        """The policy on a batch of observations [N, ...]: (distribution [N, A], value [N])."""
         return self._forward(params, obs)[:2]
 
     def init(self, key: jax.Array) -> RunnerState:
