@@ -38,7 +38,8 @@ def main(cfg: DictConfig) -> None:
                         keep_checkpoints=int(resolved["keep_checkpoints"]),
                         max_iterations=cfg.max_iterations, devices=cfg.devices,
                         rollout_log_every=int(resolved.get("rollout_log_every", 0)),
-                        rollout_log_envs=int(resolved.get("rollout_log_envs", 2)))
+                        rollout_log_envs=int(resolved.get("rollout_log_envs", 2)),
+                        warmup_from=None if cfg.resume else resolved.get("warmup_from"))
     except loop.ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
     except CheckpointError as e:

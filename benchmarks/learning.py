@@ -10,9 +10,12 @@ wall-clock seconds to 80 % / 90 % success, final success and steady training thr
 L_kcs). The paper's ablation (VLA on the camera, with a concept expert: add
 `--set policy.kind=vla env.camera=true sage.expert=<dir>`) is `sage` (estimated P_s and
 P_k^t, L_align), `no_align`, `gt_k` (the simulator's P_k^t) and `gt_all` (the simulator's P_s
-and P_k^t). Success is counted only where the student acts alone (RL rows, or warm-up rows
-with β = 0), never while the expert drives. Writes <out>/<task>-<algo>-<variant>-s<seed>/ (the
-run dir: metrics.jsonl, config.json) and <out>/summary.json; prints one JSON line per run.
+and P_k^t). `--shared-warmup` runs the warm-up once per (task, algo, seed), as the first
+variant's, into <out>/<task>-<algo>-warmup-s<seed>/, and starts every variant's RL from it
+(`warmup_from`): the arms then differ in RL alone. Success is counted only where the student
+acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives. Writes
+<out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
+<out>/summary.json; prints one JSON line per run.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import shutil
 import time
 
 import jax
@@ -28,6 +32,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from sage_jax.algos import loop
+from sage_jax.io import checkpoint
 from sage_jax.io.metrics import acted_alone, training_seconds
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "sage_jax" / "configs"
@@ -86,6 +91,19 @@ def summarise(rows: list[dict], launch_seconds: float) -> dict:
     }
 
 
+def shared_warmup(run_dir: pathlib.Path, overrides: list[str]) -> None:
+    """Run the warm-up of these overrides' config into `run_dir`, checkpointed at its end,
+    unless a run there already holds that checkpoint (a cut one is started again)."""
+    resolved = resolved_config(overrides)
+    cfg = loop.train_config(resolved)
+    if checkpoint.path_of(run_dir / "checkpoints", cfg.sft.iterations).is_file():
+        return
+    shutil.rmtree(run_dir, ignore_errors=True)
+    jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+    loop.run(cfg, run_dir, resolved, progress=False, checkpoint_every=cfg.sft.iterations,
+             max_iterations=cfg.sft.iterations, plot=False)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
@@ -95,6 +113,8 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--set", nargs="*", default=[], help="more train.py overrides")
     parser.add_argument("--out", default="benchmarks/results/learning")
+    parser.add_argument("--shared-warmup", action="store_true",
+                        help="one warm-up per (task, algo, seed), shared by the variants")
     args = parser.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -107,13 +127,22 @@ def main() -> None:
                     name = f"{task}-{algo}-{variant}-s{seed}"
                     overrides = [f"task={task}", f"algo={algo}", f"seed={seed}",
                                  *VARIANTS[variant], *args.set]
+                    warm_dir = None
+                    if args.shared_warmup:
+                        warm_dir = out / f"{task}-{algo}-warmup-s{seed}"
+                        shared_warmup(warm_dir, [f"task={task}", f"algo={algo}", f"seed={seed}",
+                                                 *VARIANTS[args.variants[0]], *args.set])
+                        overrides.append(f"warmup_from={warm_dir}")
                     resolved = resolved_config(overrides)
                     jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
                     start = time.perf_counter()
                     cfg = loop.train_config(resolved)
                     rows = loop.run(cfg, out / name, resolved, progress=False,
-                                    checkpoint_every=None, plot=False)
-                    launch = time.perf_counter() - start - training_seconds(rows)[-1]
+                                    checkpoint_every=None, plot=False, warmup_from=warm_dir)
+                    seconds = training_seconds(rows)
+                    shared = cfg.sft.iterations if warm_dir else 0  # rows copied, not run here
+                    own = seconds[-1] - (seconds[shared - 1] if shared else 0.0)
+                    launch = time.perf_counter() - start - own
                     row = {"run": name, "task": task, "algo": algo, "variant": variant,
                            "seed": seed, "overrides": overrides,
                            "device": jax.devices()[0].device_kind,

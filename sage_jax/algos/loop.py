@@ -92,6 +92,68 @@ def default_run_dir(cfg: TrainConfig, root: str = "runs") -> pathlib.Path:
     return path
 
 
+# What a run may set apart from the run whose warm-up it starts from (`warmup_from`): the keys
+# that act in RL alone, and the ablation's guidance and alignment arms (the warm-up, and its
+# L_kcs guide, are the source's). Of the algo section the warm-up reads its name, and PPO's
+# discount and value weight (the critic is fitted in the warm-up).
+_RL_KEYS = ("total_steps", "sage.params", "sage.align", "sage.lambda_align",
+            "sage.align_horizon")
+_RUN_KEYS = ("run_dir", "resume", "warmup_from", "checkpoint_every", "keep_checkpoints",
+             "rollout_log_every", "rollout_log_envs", "max_iterations", "devices", "cache_dir")
+_WARMUP_ALGO_KEYS = ("algo.name", "algo.gamma", "algo.value_coef")
+
+
+def _flat(cfg: Mapping, prefix: str = "") -> dict:
+    """{'a.b': value} of a nested config mapping."""
+    out = {}
+    for key, value in cfg.items():
+        if isinstance(value, Mapping):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def warmup_mismatch(source: Mapping, resolved: Mapping) -> list[str]:
+    """The keys that the warm-up reads and in which `resolved` differs from the config of the
+    run whose warm-up it would start from; [] when it may."""
+    a, b = _flat(source), _flat(resolved)
+
+    def free(key: str) -> bool:
+        return (key in _RL_KEYS or key.split(".")[0] in _RUN_KEYS
+                or (key.startswith("algo.") and key not in _WARMUP_ALGO_KEYS))
+    return sorted(k for k in set(a) | set(b) if not free(k) and a.get(k) != b.get(k))
+
+
+def warmup_of(source: str | os.PathLike, resolved: Mapping, sft_iterations: int, template
+              ) -> tuple[object, list[dict]]:
+    """The runner at the end of another run's warm-up (its checkpoint of iteration
+    `sft_iterations`, shaped like `template`) and its warm-up's metric rows."""
+    source = pathlib.Path(source)
+    name = f"warmup_from={source}"
+    if sft_iterations == 0:
+        raise ConfigError(f"{name}: this run has no warm-up to share (warmup=sft and "
+                          "sft.iterations > 0 are needed)")
+    saved = source / "config.json"
+    if not saved.is_file():
+        raise ConfigError(f"{name}: no config.json there (not a run directory)")
+    differ = warmup_mismatch(json.loads(saved.read_text()), resolved)
+    if differ:
+        raise ConfigError(f"{name}: its warm-up ran with other values of {differ}; only "
+                          f"{list(_RL_KEYS)} and the algo section's RL keys may differ")
+    try:
+        _, runner = checkpoint.load(checkpoint.at(source / "checkpoints", sft_iterations),
+                                    template)
+    except checkpoint.CheckpointError as e:
+        raise ConfigError(f"{name}: {e}") from None
+    rows = [r for r in MetricsLog(source / "metrics.jsonl").read()
+            if r["iteration"] < sft_iterations]
+    if len(rows) != sft_iterations:
+        raise ConfigError(f"{name}: its metrics.jsonl holds {len(rows)} of the "
+                          f"{sft_iterations} warm-up rows")
+    return runner, rows
+
+
 @dataclasses.dataclass(frozen=True)
 class ShardedSteps:
     """The trainer's jitted functions with the runner laid out on the mesh (env state split
@@ -119,9 +181,11 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
         checkpoint_every: int | None = 10, keep_checkpoints: int = 3,
         max_iterations: int | None = None, progress: bool = True,
         plot: bool = True, devices: str | int = "auto", rollout_log_every: int = 0,
-        rollout_log_envs: int = 2) -> list[dict]:
+        rollout_log_envs: int = 2, warmup_from: str | os.PathLike | None = None) -> list[dict]:
     """Train; returns the metric rows. `resume` continues from the run dir's last checkpoint
-    (the metrics then equal an uninterrupted run's, on any number of devices); checkpoints
+    (the metrics then equal an uninterrupted run's, on any number of devices); `warmup_from`
+    starts RL from another run's warm-up (`warmup_of`: its rows are copied, the warm-up is not
+    run again, and a checkpoint of it is saved here to resume from); checkpoints
     every `checkpoint_every` iterations, at the warm-up's end and at the end (None: never);
     `max_iterations` stops early; `plot` draws the learning-curve PNG at the end (matplotlib);
     `devices` ("auto": all, or N) are the data-parallel mesh; every `rollout_log_every`
@@ -148,8 +212,20 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
         runner = jax.device_put(runner, shardings)
         if main:
             log.truncate(start)
-    elif main:
-        (run_dir / "config.json").write_text(json.dumps(resolved, indent=1))
+    else:
+        warm_rows = []
+        if warmup_from:
+            runner, warm_rows = warmup_of(warmup_from, resolved, trainer.sft_iterations, runner)
+            runner = jax.device_put(runner, shardings)
+            start = trainer.sft_iterations
+        if main:
+            (run_dir / "config.json").write_text(json.dumps(resolved, indent=1))
+            for row in warm_rows:
+                _write(log, board, row)
+        if warmup_from and checkpoint_every:  # the warm-up's end, to resume from
+            state = distributed.gather_to_host(runner)
+            if main:
+                checkpoint.save(ckpt_dir, start, state, keep_checkpoints)
     total = trainer.total_iterations
     stop = total if max_iterations is None else min(total, max_iterations)
     bar = tqdm(range(start, stop), initial=start, total=total, disable=not (progress and main),
@@ -168,8 +244,7 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
                **{k: float(np.asarray(v)) for k, v in metrics.items()}}
         rows.append(row)
         if main:
-            log.write(row)
-            board.write(it, {k: v for k, v in row.items() if k != "iteration"})
+            _write(log, board, row)
         phase = f"sft β={row['sft_beta']:.2f}" if warm else cfg.algo
         bar.set_postfix(phase=phase, sps=f"{row['steps_per_s']:.0f}",
                         success=f"{row['success']:.2f}", reward=f"{row['reward/reward']:.3f}")
@@ -191,6 +266,12 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
 
         plots.learning_curve(rows, run_dir / "learning_curve.png", f"{cfg.task} / {cfg.algo}")
     return rows
+
+
+def _write(log: MetricsLog, board: ScalarWriter, row: dict) -> None:
+    """One iteration's metric row into metrics.jsonl and TensorBoard."""
+    log.write(row)
+    board.write(int(row["iteration"]), {k: v for k, v in row.items() if k != "iteration"})
 
 
 def recorder_of(trainer: Trainer):

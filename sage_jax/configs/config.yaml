@@ -68,6 +68,7 @@ tracker:           # sage_jax.expert.tracker.TrackerConfig (the dynamic head; wi
 
 run_dir: null      # default runs/<task>-<algo>-<time>
 resume: null       # a run directory to continue from its last checkpoint
+warmup_from: null  # a run directory whose warm-up RL starts from (not run again; RL keys may differ)
 checkpoint_every: 10
 keep_checkpoints: 3
 rollout_log_every: 50  # iterations between MCAP rollout logs (runs/<id>/rollouts/; 0: never)

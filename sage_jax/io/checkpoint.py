@@ -22,7 +22,7 @@ def save(directory: str | os.PathLike, step: int, tree, keep: int = 3) -> pathli
     directory = pathlib.Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
-    path = directory / f"ckpt_{step:08d}.npz"
+    path = path_of(directory, step)
     fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
     with os.fdopen(fd, "wb") as f:
         np.savez(f, step=np.int64(step), **{f"leaf_{i}": x for i, x in enumerate(leaves)})
@@ -30,6 +30,11 @@ def save(directory: str | os.PathLike, step: int, tree, keep: int = 3) -> pathli
     for old in list_checkpoints(directory)[:-keep]:
         old.unlink()
     return path
+
+
+def path_of(directory: str | os.PathLike, step: int) -> pathlib.Path:
+    """Where the checkpoint of iteration `step` lives in `directory`."""
+    return pathlib.Path(directory) / f"ckpt_{step:08d}.npz"
 
 
 def list_checkpoints(directory: str | os.PathLike) -> list[pathlib.Path]:
@@ -46,6 +51,16 @@ def latest(directory: str | os.PathLike) -> pathlib.Path:
     if not found:
         raise CheckpointError(f"no checkpoint in {directory}")
     return found[-1]
+
+
+def at(directory: str | os.PathLike, step: int) -> pathlib.Path:
+    """The checkpoint of iteration `step` in `directory`; CheckpointError when it is not kept."""
+    path = path_of(directory, step)
+    if not path.is_file():
+        kept = [int(_NAME.match(p.name).group(1)) for p in list_checkpoints(directory)]
+        raise CheckpointError(f"no checkpoint of iteration {step} in {directory} "
+                              f"(kept: {kept or 'none'})")
+    return path
 
 
 def load(path: str | os.PathLike, template) -> tuple[int, object]:

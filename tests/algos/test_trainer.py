@@ -1,6 +1,7 @@
 """PPO/GRPO losses on hand-made batches, GRPO groups, and tiny end-to-end runs that write
 metrics and checkpoints and resume to identical metrics."""
 
+import json
 import subprocess
 import sys
 
@@ -141,11 +142,48 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, a
     loop.run(cfg, tmp_path / "cut", {}, checkpoint_every=2, max_iterations=3, progress=False)
     resumed = loop.run(cfg, tmp_path / "cut", {}, resume=True, checkpoint_every=2,
                        progress=False)
-    assert [r["iteration"] for r in resumed] == [0, 1, 2, 3]
-    for a, b in zip(whole, resumed, strict=True):
-        for k in a:
-            if k != "steps_per_s" and a[k] is not None:
-                assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
+    runs = [resumed]
+    if warmup == "sft":
+        # RL from the whole run's warm-up: its rows copied, then the same RL iterations.
+        runs.append(loop.run(cfg, tmp_path / "shared", {}, checkpoint_every=2, progress=False,
+                             plot=False, warmup_from=tmp_path / "whole"))
+        assert runs[1][:2] == whole[:2]  # copied, timings too: the warm-up did not run again
+        assert checkpoint.list_checkpoints(tmp_path / "shared" / "checkpoints")[0].name == (
+            checkpoint.path_of(".", 2).name)
+    for rows in runs:
+        assert [r["iteration"] for r in rows] == [0, 1, 2, 3]
+        for a, b in zip(whole, rows, strict=True):
+            for k in a:
+                if k != "steps_per_s" and a[k] is not None:
+                    assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
+
+
+def test_a_shared_warmup_refuses_what_its_warmup_did_not_run(tmp_path):
+    """`warmup_from` takes a run whose warm-up read the same config: RL's keys and the
+    ablation's arms may differ, any other key is named; a missing checkpoint is named."""
+    source = {"task": "drawer", "num_envs": 8, "total_steps": 1000, "sft": {"epochs": 8},
+              "sage": {"params": "estimated", "align": True, "reward": "concept"},
+              "algo": {"name": "ppo", "learning_rate": 3e-4, "gamma": 0.99}}
+    arm = {**source, "total_steps": 5000, "run_dir": "elsewhere",
+           "sage": {**source["sage"], "params": "gt_all", "align": False},
+           "algo": {**source["algo"], "learning_rate": 3e-5}}
+    assert loop.warmup_mismatch(source, arm) == []
+    bad = {**arm, "num_envs": 16, "sft": {"epochs": 1},
+           "sage": {**arm["sage"], "reward": "sparse"},
+           "algo": {**arm["algo"], "name": "grpo", "gamma": 0.9}}
+    assert loop.warmup_mismatch(source, bad) == [
+        "algo.gamma", "algo.name", "num_envs", "sage.reward", "sft.epochs"]
+    run_dir = tmp_path / "source"
+    with pytest.raises(loop.ConfigError, match=r"warmup_from=.*source: no config.json"):
+        loop.warmup_of(run_dir, arm, 2, None)
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text(json.dumps(source))
+    with pytest.raises(loop.ConfigError, match=r"other values of \['num_envs'\]"):
+        loop.warmup_of(run_dir, {**arm, "num_envs": 16}, 2, None)
+    with pytest.raises(loop.ConfigError, match=r"no checkpoint of iteration 2 .*kept: none"):
+        loop.warmup_of(run_dir, arm, 2, None)
+    with pytest.raises(loop.ConfigError, match=r"no warm-up to share"):
+        loop.warmup_of(run_dir, arm, 0, None)
 
 
 def test_config_errors_name_the_key():
