@@ -57,12 +57,12 @@ class ConceptExpert:
         own, tokens = st.instantiate(self.structural, self.cfg, self.concept_id, points)
         return jax.lax.stop_gradient(own), jax.lax.stop_gradient(tokens)
 
-    def track(self, tracker_params: Params, adapted: jax.Array, own: jax.Array,
-              tokens: jax.Array) -> jax.Array:
-        """P_k^t as a fraction of the estimated joint range from one observation's
-        Adapter(F_VLA) [N, D] and its first frame's instance (`instance`: the estimate
-        [MAX_PARAMS + 1] and the object tokens [G, D]); []."""
-        return tracker.apply(tracker_params, self.tracker_cfg, adapted, tokens, own)
+    def track_logit(self, tracker_params: Params, adapted: jax.Array, own: jax.Array,
+                    tokens: jax.Array) -> jax.Array:
+        """The logit of P_k^t as a fraction of the estimated joint range, from one
+        observation's Adapter(F_VLA) [N, D] and its first frame's instance (`instance`: the
+        estimate [MAX_PARAMS + 1] and the object tokens [G, D]); []."""
+        return tracker.logit(tracker_params, self.tracker_cfg, adapted, tokens, own)
 
     def guide(self, blueprint, own: jax.Array, fraction: jax.Array, info: EpisodeInfo
               ) -> Guide:

@@ -44,20 +44,34 @@ def init(key: jax.Array, cfg: TrackerConfig, feature_dim: int, token_dim: int,
             "head": layers.mlp_init(keys[3], (cfg.dim, cfg.dim, 1))}
 
 
-def apply(params: Params, cfg: TrackerConfig, adapted: jax.Array, tokens: jax.Array,
+def logit(params: Params, cfg: TrackerConfig, adapted: jax.Array, tokens: jax.Array,
           estimate: jax.Array) -> jax.Array:
-    """P_k^t as a fraction of the joint range [] from Adapter(F_VLA) [N, Df] of one
+    """The logit of P_k^t's fraction of the joint range [] from Adapter(F_VLA) [N, Df] of one
     observation, the object tokens [G, Dt] and the initial estimate P_0 [E]."""
     context = jnp.concatenate([layers.linear(params["tokens"], tokens),
                                layers.linear(params["estimate"], estimate)[None]])
     x = layers.linear(params["query"], adapted)
     for block in params["blocks"]:
         x = attention.transformer_block(block, x, cfg.heads, context=context)
-    return jax.nn.sigmoid(layers.mlp(params["head"], jnp.mean(x, axis=0), jax.nn.gelu)[0])
+    return layers.mlp(params["head"], jnp.mean(x, axis=0), jax.nn.gelu)[0]
 
 
-def tracking_loss(estimate: jax.Array, truth: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Squared error (the supervision) and absolute error (the logged tracking error) of P_k^t
-    fractions, averaged over a batch; [N], [N] -> [], []."""
-    err = estimate - truth
-    return jnp.mean(err ** 2), jnp.mean(jnp.abs(err))
+def apply(params: Params, cfg: TrackerConfig, adapted: jax.Array, tokens: jax.Array,
+          estimate: jax.Array) -> jax.Array:
+    """P_k^t as a fraction of the joint range [] (the sigmoid of `logit`)."""
+    return jax.nn.sigmoid(logit(params, cfg, adapted, tokens, estimate))
+
+
+def tracking_loss(logits: jax.Array, truth: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The supervision and the absolute error (the logged tracking error) of P_k^t fractions
+    from the head's logits, averaged over a batch; [N], [N] -> [], [].
+
+    The supervision is the cross-entropy of the true fraction y (clipped to [0, 1]) against
+    σ(z), less y's own entropy: the KL of Bernoulli(y) from Bernoulli(σ(z)), 0 at a perfect fit.
+    Its gradient in z is σ(z) − y, which a saturated sigmoid does not shrink; a squared error
+    of σ(z) has σ'(z) as a factor and stops learning where σ(z) rounds to 0 or 1."""
+    y = jnp.clip(truth, 0.0, 1.0)
+    entropy = -(jax.scipy.special.xlogy(y, y) + jax.scipy.special.xlogy(1.0 - y, 1.0 - y))
+    cross = jax.nn.softplus(logits) - y * logits  # −y·log σ(z) − (1 − y)·log(1 − σ(z))
+    err = jax.nn.sigmoid(logits) - truth
+    return jnp.mean(cross - entropy), jnp.mean(jnp.abs(err))

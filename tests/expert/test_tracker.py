@@ -13,27 +13,25 @@ from sage_jax.expert.metrics import part_surface_distance
 CFG = tracker.TrackerConfig(dim=16, depth=2, heads=2)
 
 
-def test_dynamic_head_shapes_under_vmap_and_it_overfits():
+def _tiny_dataset():
+    """16 observations whose P_k^t fraction the head must read from the VLA tokens (scaled
+    into one direction): params, (adapted, tokens, estimate), truth [16]."""
     k_p, k_f, k_t, k_u = jax.random.split(jax.random.PRNGKey(0), 4)
     truth = jax.random.uniform(k_u, (16,))
-    # The P_k^t the head must read is in the VLA tokens (scaled into one direction).
     adapted = jax.random.normal(k_f, (16, 5, 8)) + truth[:, None, None] * jnp.ones(8)
-    tokens = jax.random.normal(k_t, (16, 6, 12))
-    estimate = jnp.zeros((16, 4))
-    params = tracker.init(k_p, CFG, 8, 12, 4)
-    apply = jax.vmap(lambda a, t, e, p=None: tracker.apply(params if p is None else p, CFG,
-                                                           a, t, e))
-    out = apply(adapted, tokens, estimate)
-    assert out.shape == (16,) and bool(jnp.all((out > 0) & (out < 1)))
+    inputs = (adapted, jax.random.normal(k_t, (16, 6, 12)), jnp.zeros((16, 4)))
+    return tracker.init(k_p, CFG, 8, 12, 4), inputs, truth
 
+
+def _fit(params, inputs, truth, steps: int):
+    """`steps` updates of the tracking loss with the trainer's optimiser (global-norm clip,
+    Adam with eps 1e-5); the fitted params and the first and last losses."""
     def loss(p):
-        pred = jax.vmap(lambda a, t, e: tracker.apply(p, CFG, a, t, e))(adapted, tokens,
-                                                                          estimate)
-        return tracker.tracking_loss(pred, truth)[0]
+        logits = jax.vmap(lambda a, t, e: tracker.logit(p, CFG, a, t, e))(*inputs)
+        return tracker.tracking_loss(logits, truth)[0]
 
-    optimizer = optax.adam(3e-3)
+    optimizer = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(3e-3, eps=1e-5))
     opt_state = optimizer.init(params)
-    first = float(loss(params))
 
     @jax.jit
     def step(p, s):
@@ -41,14 +39,44 @@ def test_dynamic_head_shapes_under_vmap_and_it_overfits():
         updates, s = optimizer.update(grads, s, p)
         return optax.apply_updates(p, updates), s, value
 
-    for _ in range(300):
+    first = float(loss(params))
+    for _ in range(steps):
         params, opt_state, value = step(params, opt_state)
-    assert float(value) < 0.05 * first and float(value) < 1e-3
+    return params, first, float(value)
+
+
+def _error(params, inputs, truth) -> float:
+    pred = jax.vmap(lambda a, t, e: tracker.apply(params, CFG, a, t, e))(*inputs)
+    return float(jnp.mean(jnp.abs(pred - truth)))
+
+
+def test_dynamic_head_shapes_under_vmap_and_it_overfits():
+    params, inputs, truth = _tiny_dataset()
+    out = jax.vmap(lambda a, t, e: tracker.apply(params, CFG, a, t, e))(*inputs)
+    assert out.shape == (16,) and bool(jnp.all((out > 0) & (out < 1)))
+    params, first, last = _fit(params, inputs, truth, 300)
+    assert last < 0.05 * first and last < 1e-3
+    assert _error(params, inputs, truth) < 0.02
+
+
+def test_a_saturated_head_still_learns():
+    """The head's output pinned at 1 (its logit at 20, where σ rounds to 1 in float32) for
+    truths spread over [0, 1]: a squared error of σ has no gradient there, the loss has."""
+    params, inputs, truth = _tiny_dataset()
+    params["head"]["layer1"]["b"] = jnp.full((1,), 20.0)
+    assert _error(params, inputs, truth) > 0.4
+    params, _, _ = _fit(params, inputs, truth, 300)
+    assert _error(params, inputs, truth) < 0.05
 
 
 def test_tracking_loss_hand_values():
-    sq, err = tracker.tracking_loss(jnp.array([0.5, 0.2]), jnp.array([0.3, 0.2]))
-    assert float(sq) == pytest.approx(0.02) and float(err) == pytest.approx(0.1)
+    truth = jnp.array([0.3, 0.2, 1.0])
+    logits = jnp.log(jnp.array([0.5, 0.2, 0.9]) / (1 - jnp.array([0.5, 0.2, 0.9])))
+    fit, err = tracker.tracking_loss(logits, truth)
+    # KL(Bern(y) ‖ Bern(p)) = y·log(y/p) + (1 − y)·log((1 − y)/(1 − p)); 0 where p = y.
+    kl = [0.3 * np.log(0.3 / 0.5) + 0.7 * np.log(0.7 / 0.5), 0.0, np.log(1 / 0.9)]
+    assert float(fit) == pytest.approx(np.mean(kl), rel=1e-5)
+    assert float(err) == pytest.approx((0.2 + 0.0 + 0.1) / 3, rel=1e-5)
 
 
 def _one(env_fns, name, key=3, **overrides):
