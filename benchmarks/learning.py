@@ -91,6 +91,12 @@ def summarise(rows: list[dict], launch_seconds: float) -> dict:
     }
 
 
+def run_overrides(task: str, algo: str, variant: str, seed: int, extra: list[str]
+                  ) -> list[str]:
+    """train.py's overrides for one (task, algo, variant, seed) run, then `extra`."""
+    return [f"task={task}", f"algo={algo}", f"seed={seed}", *VARIANTS[variant], *extra]
+
+
 def shared_warmup(run_dir: pathlib.Path, overrides: list[str]) -> None:
     """Run the warm-up of these overrides' config into `run_dir`, checkpointed at its end,
     unless a run there already holds that checkpoint (a cut one is started again)."""
@@ -125,13 +131,12 @@ def main() -> None:
             for variant in args.variants:
                 for seed in args.seeds:
                     name = f"{task}-{algo}-{variant}-s{seed}"
-                    overrides = [f"task={task}", f"algo={algo}", f"seed={seed}",
-                                 *VARIANTS[variant], *args.set]
+                    overrides = run_overrides(task, algo, variant, seed, args.set)
                     warm_dir = None
                     if args.shared_warmup:
                         warm_dir = out / f"{task}-{algo}-warmup-s{seed}"
-                        shared_warmup(warm_dir, [f"task={task}", f"algo={algo}", f"seed={seed}",
-                                                 *VARIANTS[args.variants[0]], *args.set])
+                        shared_warmup(warm_dir, run_overrides(task, algo, args.variants[0],
+                                                              seed, args.set))
                         overrides.append(f"warmup_from={warm_dir}")
                     resolved = resolved_config(overrides)
                     jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])

@@ -173,14 +173,16 @@ class Trainer:
             params["tracker"] = self.concept_expert.init_tracker(k_tracker, self.teacher_dim)
         return params
 
-    def _track_logit(self, params: dict, f_vla: jax.Array, obs: dict[str, jax.Array]
-                     ) -> jax.Array:
-        """The logit of the concept expert's P_k^t (a fraction of the estimated range) for one
-        guided observation, from Adapter(F_VLA [T, D]) and the first frame's instance it
-        carries; []."""
-        adapted = alignment.adapter(params["adapter"], f_vla)
-        return self.concept_expert.track_logit(params["tracker"], adapted,
-                                               obs["object_estimate"], obs["object_tokens"])
+    def _track_logits(self, params: dict, f_vla: jax.Array, obs: dict[str, jax.Array]
+                      ) -> jax.Array:
+        """The logits of the concept expert's P_k^t (a fraction of the estimated range) for a
+        batch of guided observations [N, ...], from Adapter(F_VLA [N, T, D]) and the first
+        frame's instance each carries; [N]."""
+        def one(f: jax.Array, o: dict[str, jax.Array]) -> jax.Array:
+            adapted = alignment.adapter(params["adapter"], f)
+            return self.concept_expert.track_logit(params["tracker"], adapted,
+                                                   o["object_estimate"], o["object_tokens"])
+        return jax.vmap(one)(f_vla, obs)
 
     def _guide(self, params: dict, state: State) -> State:
         """A batched state [B] with the concept expert's guide (concept_expert.py). The frozen
@@ -189,8 +191,7 @@ class Trainer:
         own, tokens = jax.vmap(self.concept_expert.instance)(state.obs["object_points"])
         obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
         f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
-        fraction = jax.nn.sigmoid(jax.vmap(lambda f, o: self._track_logit(params, f, o))(
-            f_vla, obs))
+        fraction = jax.nn.sigmoid(self._track_logits(params, f_vla, obs))
         guide = jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
                          )(own, fraction, state.info)
         return state.replace(obs=obs, info=state.info.replace(guide=guide))
@@ -297,8 +298,8 @@ class Trainer:
         with the concept expert, from F_VLA [N, T, D]; as it is without."""
         if not self.concept_expert:
             return loss, metrics
-        logits = jax.vmap(lambda f, o: self._track_logit(params, f, o))(f_vla, obs)
-        fit, abs_err = tracker.tracking_loss(logits, obs["privileged"][:, PK_FRACTION])
+        fit, abs_err = tracker.tracking_loss(self._track_logits(params, f_vla, obs),
+                                             obs["privileged"][:, PK_FRACTION])
         loss = loss + self.cfg.tracker.weight * fit
         return loss, {**metrics, "loss": loss, "loss_track": fit, "tracking_error_fit": abs_err}
 
