@@ -15,12 +15,15 @@ variant's, into <out>/<task>-<algo>-warmup-s<seed>/, and starts every variant's 
 (`warmup_from`): the arms then differ in RL alone. Success is counted only where the student
 acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives. Writes
 <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
-<out>/summary.json; prints one JSON line per run.
+<out>/summary.json; prints one JSON line per run. A run already in summary.json with the same
+overrides is skipped, and an unfinished one is started again: a cut sweep, run again, goes on
+where it stopped.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import pathlib
 import shutil
@@ -97,6 +100,11 @@ def run_overrides(task: str, algo: str, variant: str, seed: int, extra: list[str
     return [f"task={task}", f"algo={algo}", f"seed={seed}", *VARIANTS[variant], *extra]
 
 
+def finished(summary: list[dict], name: str, overrides: list[str]) -> bool:
+    """Whether `summary` holds run `name`, run with these overrides."""
+    return any(s["run"] == name and s["overrides"] == overrides for s in summary)
+
+
 def shared_warmup(run_dir: pathlib.Path, overrides: list[str]) -> None:
     """Run the warm-up of these overrides' config into `run_dir`, checkpointed at its end,
     unless a run there already holds that checkpoint (a cut one is started again)."""
@@ -108,6 +116,24 @@ def shared_warmup(run_dir: pathlib.Path, overrides: list[str]) -> None:
     jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
     loop.run(cfg, run_dir, resolved, progress=False, checkpoint_every=cfg.sft.iterations,
              max_iterations=cfg.sft.iterations, plot=False)
+
+
+def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
+                  warm_dir: pathlib.Path | None) -> dict:
+    """Train one run into out/name from its overrides (RL from `warm_dir`'s warm-up if given);
+    its device and summary (launch seconds exclude the copied warm-up's)."""
+    shutil.rmtree(out / name, ignore_errors=True)  # a cut run's rows would be appended to
+    resolved = resolved_config(overrides)
+    jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+    start = time.perf_counter()
+    cfg = loop.train_config(resolved)
+    rows = loop.run(cfg, out / name, resolved, progress=False, checkpoint_every=None,
+                    plot=False, warmup_from=warm_dir)
+    seconds = training_seconds(rows)
+    shared = cfg.sft.iterations if warm_dir else 0  # rows copied, not run here
+    own = seconds[-1] - (seconds[shared - 1] if shared else 0.0)
+    launch = time.perf_counter() - start - own
+    return {"device": jax.devices()[0].device_kind, **summarise(rows, launch)}
 
 
 def main() -> None:
@@ -126,35 +152,22 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     summary_path = out / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
-    for task in args.tasks:
-        for algo in args.algos:
-            for variant in args.variants:
-                for seed in args.seeds:
-                    name = f"{task}-{algo}-{variant}-s{seed}"
-                    overrides = run_overrides(task, algo, variant, seed, args.set)
-                    warm_dir = None
-                    if args.shared_warmup:
-                        warm_dir = out / f"{task}-{algo}-warmup-s{seed}"
-                        shared_warmup(warm_dir, run_overrides(task, algo, args.variants[0],
-                                                              seed, args.set))
-                        overrides.append(f"warmup_from={warm_dir}")
-                    resolved = resolved_config(overrides)
-                    jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
-                    start = time.perf_counter()
-                    cfg = loop.train_config(resolved)
-                    rows = loop.run(cfg, out / name, resolved, progress=False,
-                                    checkpoint_every=None, plot=False, warmup_from=warm_dir)
-                    seconds = training_seconds(rows)
-                    shared = cfg.sft.iterations if warm_dir else 0  # rows copied, not run here
-                    own = seconds[-1] - (seconds[shared - 1] if shared else 0.0)
-                    launch = time.perf_counter() - start - own
-                    row = {"run": name, "task": task, "algo": algo, "variant": variant,
-                           "seed": seed, "overrides": overrides,
-                           "device": jax.devices()[0].device_kind,
-                           **summarise(rows, launch)}
-                    summary = [s for s in summary if s["run"] != name] + [row]
-                    summary_path.write_text(json.dumps(summary, indent=1))
-                    print(json.dumps(row), flush=True)
+    for task, algo, variant, seed in itertools.product(args.tasks, args.algos, args.variants,
+                                                       args.seeds):
+        name = f"{task}-{algo}-{variant}-s{seed}"
+        overrides = run_overrides(task, algo, variant, seed, args.set)
+        warm_dir = out / f"{task}-{algo}-warmup-s{seed}" if args.shared_warmup else None
+        if warm_dir:
+            overrides.append(f"warmup_from={warm_dir}")
+        if finished(summary, name, overrides):
+            continue
+        if warm_dir:
+            shared_warmup(warm_dir, run_overrides(task, algo, args.variants[0], seed, args.set))
+        row = {"run": name, "task": task, "algo": algo, "variant": variant, "seed": seed,
+               "overrides": overrides, **benchmark_run(out, name, overrides, warm_dir)}
+        summary = [s for s in summary if s["run"] != name] + [row]
+        summary_path.write_text(json.dumps(summary, indent=1))
+        print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":
