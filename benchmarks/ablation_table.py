@@ -1,0 +1,81 @@
+"""The paper's ablation table from learning-benchmark sweeps: final success per (algo, arm),
+mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone).
+
+    python -m benchmarks.ablation_table benchmarks/results/ablation/grpo \
+        benchmarks/results/ablation/ppo
+
+Each argument is a `benchmarks.learning --out` folder (its summary.json and run dirs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+import numpy as np
+
+from benchmarks.learning import student_rows
+
+ARMS = ("sage", "no_align", "gt_k", "gt_all")
+# SAGE's ablation on drawer (paper, Table "ablation"): success rate of each arm.
+PAPER = {"ppo": {"sage": 0.91, "no_align": 0.86, "gt_k": 0.94, "gt_all": 0.93},
+         "grpo": {"sage": 0.79, "no_align": 0.75, "gt_k": 0.82, "gt_all": 0.84}}
+
+
+def runs_of(folders: list[pathlib.Path]) -> list[dict]:
+    """The summary rows of these sweeps, each with `handover`: its first student row's success."""
+    runs = []
+    for folder in folders:
+        for row in json.loads((folder / "summary.json").read_text()):
+            metrics = folder / row["run"] / "metrics.jsonl"
+            rows = [json.loads(line) for line in metrics.read_text().splitlines() if line]
+            first = student_rows(rows)[:1]
+            runs.append({**row, "handover": first[0]["success"] if first else None})
+    return runs
+
+
+def table(runs: list[dict]) -> list[dict]:
+    """One line per (algo, arm) present: seeds, final success and hand-over mean ± std."""
+    lines = []
+    for algo in PAPER:
+        for arm in ARMS:
+            mine = sorted((r for r in runs if r["algo"] == algo and r["variant"] == arm),
+                          key=lambda r: r["seed"])
+            if not mine:
+                continue
+            final = np.array([r["final_success"] for r in mine])
+            handover = np.array([r["handover"] for r in mine])
+            lines.append({"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine],
+                          "final": final.tolist(), "final_mean": float(final.mean()),
+                          "final_std": float(final.std()),
+                          "handover_mean": float(handover.mean()),
+                          "paper": PAPER[algo][arm]})
+    return lines
+
+
+def markdown(lines: list[dict]) -> str:
+    """The table as Markdown."""
+    out = ["| algo | arm | seeds | hand-over, student alone | final success, per seed | "
+           "final, mean ± std | paper |", "| --- | --- | --- | ---: | --- | ---: | ---: |"]
+    for x in lines:
+        per_seed = " / ".join(f"{v:.2f}" for v in x["final"])
+        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | "
+                   f"{100 * x['handover_mean']:.1f} % | {per_seed} | "
+                   f"{x['final_mean']:.2f} ± {x['final_std']:.2f} | {x['paper']:.2f} |")
+    return "\n".join(out)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="+", type=pathlib.Path)
+    parser.add_argument("--json", help="also write the lines here")
+    args = parser.parse_args()
+    lines = table(runs_of(args.folders))
+    print(markdown(lines))
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(lines, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,38 @@
+"""The ablation table: each (algo, arm)'s seeds averaged, its hand-over the first student row."""
+
+import json
+
+import pytest
+
+from benchmarks import ablation_table
+
+
+def _sweep(folder, algo, arm, finals):
+    """A learning-benchmark folder: one run per seed, a warm-up row (β = 0.5) then RL rows."""
+    summary = []
+    for seed, final in enumerate(finals):
+        run = f"drawer-{algo}-{arm}-s{seed}"
+        (folder / run).mkdir(parents=True)
+        rows = [{"iteration": 0, "warmup": 1.0, "sft_beta": 0.5, "success": 0.99},
+                {"iteration": 1, "warmup": 0.0, "success": 0.1 * (seed + 1)},
+                {"iteration": 2, "warmup": 0.0, "success": final}]
+        (folder / run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        summary.append({"run": run, "algo": algo, "variant": arm, "seed": seed,
+                        "final_success": final})
+    (folder / "summary.json").write_text(json.dumps(summary))
+
+
+def test_the_table_averages_each_arms_seeds(tmp_path):
+    _sweep(tmp_path / "grpo", "grpo", "sage", [0.6, 0.8, 1.0])
+    _sweep(tmp_path / "ppo", "ppo", "gt_all", [0.5])
+    lines = ablation_table.table(ablation_table.runs_of([tmp_path / "grpo", tmp_path / "ppo"]))
+    by_arm = {(x["algo"], x["arm"]): x for x in lines}
+    assert set(by_arm) == {("grpo", "sage"), ("ppo", "gt_all")}
+    grpo = by_arm["grpo", "sage"]
+    assert grpo["seeds"] == [0, 1, 2]
+    assert grpo["final_mean"] == pytest.approx(0.8)
+    assert grpo["final_std"] == pytest.approx(0.1633, abs=1e-4)
+    assert grpo["handover_mean"] == pytest.approx(0.2)  # the first RL rows: 0.1, 0.2, 0.3
+    assert grpo["paper"] == 0.79
+    assert "| grpo | sage | 3 | 20.0 % | 0.60 / 0.80 / 1.00 | 0.80 ± 0.16 | 0.79 |" in \
+        ablation_table.markdown(lines)
