@@ -59,6 +59,7 @@ vla:               # sage_jax.policy.vla.VLAConfig
   feature_layer: 1
   instruction_length: 8
   condition_on_v_star: false
+  detach_value: true # the critic reads the pooled tokens without shaping them (PPO)
   init_log_std: -0.5
 tracker:           # sage_jax.expert.tracker.TrackerConfig (the dynamic head; with sage.expert)
   dim: 64

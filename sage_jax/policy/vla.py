@@ -23,7 +23,9 @@ NUM_LABELS = len(LABEL_NAMES)
 
 @dataclasses.dataclass(frozen=True)
 class VLAConfig:
-    """Sizes of the stand-in (small CPU defaults); `feature_layer` picks F_VLA (1-based)."""
+    """Sizes of the stand-in (small CPU defaults); `feature_layer` picks F_VLA (1-based);
+    `detach_value`: the value head reads the pooled tokens through a stop-gradient, so the
+    critic's loss does not shape the features the action head reads."""
 
     dim: int = 64
     depth: int = 2
@@ -32,6 +34,7 @@ class VLAConfig:
     feature_layer: int = 1
     instruction_length: int = 8
     condition_on_v_star: bool = False
+    detach_value: bool = True
     init_log_std: float = -0.5
 
     def __post_init__(self):
@@ -144,5 +147,6 @@ class VLA:
         if self.config.condition_on_v_star:
             head_in = jnp.concatenate([pooled, jnp.zeros(3) if v_star is None else v_star])
         mean = layers.mlp(params["action"], head_in, jax.nn.gelu)
-        value = layers.mlp(params["value"], pooled, jax.nn.gelu)[0]
+        value_in = jax.lax.stop_gradient(pooled) if self.config.detach_value else pooled
+        value = layers.mlp(params["value"], value_in, jax.nn.gelu)[0]
         return DiagNormal(mean=mean, log_std=params["log_std"]), value, f_vla

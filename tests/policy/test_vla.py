@@ -102,3 +102,15 @@ def test_bad_config_is_named():
         VLAConfig(depth=2, feature_layer=3)
     with pytest.raises(ValueError, match="not divisible into 5x5 patches"):
         VLA(VLAConfig(patch=5), ("open",), SHAPES_VISION)
+
+
+def test_a_detached_critic_leaves_the_shared_features_to_the_actor():
+    """With detach_value the value loss reaches the value head alone; without, the trunk."""
+    obs = jax.tree.map(lambda x: x[0], _obs(SHAPES_VISION, 1))
+    for detach in (True, False):
+        vla = VLA(VLAConfig(dim=32, patch=4, detach_value=detach), ("open",), SHAPES_VISION)
+        params = vla.init(jax.random.PRNGKey(4))
+        grads = jax.grad(lambda p, v=vla: v.apply(p, obs)[1] ** 2)(params)
+        trunk = sum(float(jnp.abs(g).sum()) for g in jax.tree.leaves(grads["blocks"]))
+        assert float(jnp.abs(grads["value"]["layer0"]["w"]).sum()) > 0
+        assert (trunk == 0.0) == detach
