@@ -1,5 +1,6 @@
 """The entry points: argument handling, and eval.py on a tiny trained run."""
 
+import numpy as np
 import pytest
 
 import eval as evaluate
@@ -40,8 +41,10 @@ def test_eval_of_a_trained_run_and_clear_errors(tmp_path):
     assert summary["episodes"] == 4 and 0.0 <= summary["success"] <= 1.0
     with pytest.raises(SystemExit, match="not a run directory"):
         evaluate.main([f"run={tmp_path / 'nowhere'}"])
-    other = dict(cfg, num_envs=4, algo=dict(cfg["algo"], group_size=2))
-    loop.run(loop.train_config(other), tmp_path / "other", other, progress=False, plot=False)
-    ckpt = sorted((tmp_path / "other" / "checkpoints").iterdir())[-1]
+    # A checkpoint of another configuration: its env batch of 4, not 8, in every env leaf.
+    with np.load(sorted((tmp_path / "run" / "checkpoints").iterdir())[-1]) as f:
+        arrays = {k: f[k][:4] if f[k].ndim and f[k].shape[0] == 8 else f[k] for k in f.files}
+    ckpt = tmp_path / "other.npz"
+    np.savez(ckpt, **arrays)
     with pytest.raises(SystemExit, match="does not match this run's configuration"):
         evaluate.main([f"run={tmp_path / 'run'}", f"checkpoint={ckpt}"])
