@@ -1,8 +1,8 @@
 """The paper's ablation table from learning-benchmark sweeps: final success per (algo, arm),
 mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone).
 
-    python -m benchmarks.ablation_table benchmarks/results/ablation/grpo \
-        benchmarks/results/ablation/ppo
+    python -m benchmarks.ablation_table benchmarks/results/ablation_shared/grpo \
+        benchmarks/results/ablation_shared/ppo
 
 Each argument is a `benchmarks.learning --out` folder (its summary.json and run dirs).
 """
@@ -36,7 +36,8 @@ def runs_of(folders: list[pathlib.Path]) -> list[dict]:
 
 
 def table(runs: list[dict]) -> list[dict]:
-    """One line per (algo, arm) present: seeds, final success and hand-over mean ± std."""
+    """One line per (algo, arm) present: its seeds, final success per seed and its mean ± std,
+    the hand-over's mean (None where a run has no student row)."""
     lines = []
     for algo in PAPER:
         for arm in ARMS:
@@ -45,11 +46,12 @@ def table(runs: list[dict]) -> list[dict]:
             if not mine:
                 continue
             final = np.array([r["final_success"] for r in mine])
-            handover = np.array([r["handover"] for r in mine])
+            handover = [r["handover"] for r in mine]
             lines.append({"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine],
                           "final": final.tolist(), "final_mean": float(final.mean()),
                           "final_std": float(final.std()),
-                          "handover_mean": float(handover.mean()),
+                          "handover_mean": None if None in handover
+                          else float(np.mean(handover)),
                           "paper": PAPER[algo][arm]})
     return lines
 
@@ -60,8 +62,8 @@ def markdown(lines: list[dict]) -> str:
            "final, mean ± std | paper |", "| --- | --- | --- | ---: | --- | ---: | ---: |"]
     for x in lines:
         per_seed = " / ".join(f"{v:.2f}" for v in x["final"])
-        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | "
-                   f"{100 * x['handover_mean']:.1f} % | {per_seed} | "
+        handover = "—" if x["handover_mean"] is None else f"{100 * x['handover_mean']:.1f} %"
+        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {handover} | {per_seed} | "
                    f"{x['final_mean']:.2f} ± {x['final_std']:.2f} | {x['paper']:.2f} |")
     return "\n".join(out)
 
