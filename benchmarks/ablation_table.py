@@ -16,6 +16,7 @@ import pathlib
 import numpy as np
 
 from benchmarks.learning import student_rows
+from sage_jax.io.metrics import MetricsLog
 
 ARMS = ("sage", "no_align", "gt_k", "gt_all")
 # SAGE's ablation on drawer (paper, Table "ablation"): success rate of each arm.
@@ -29,8 +30,10 @@ def runs_of(folders: list[pathlib.Path]) -> list[dict]:
     for folder in folders:
         for row in json.loads((folder / "summary.json").read_text()):
             metrics = folder / row["run"] / "metrics.jsonl"
-            rows = [json.loads(line) for line in metrics.read_text().splitlines() if line]
-            first = student_rows(rows)[:1]
+            if not metrics.is_file():
+                raise SystemExit(f"{folder}/summary.json names run {row['run']}, which has no "
+                                 "metrics.jsonl")
+            first = student_rows(MetricsLog(metrics).read())[:1]
             runs.append({**row, "handover": first[0]["success"] if first else None})
     return runs
 

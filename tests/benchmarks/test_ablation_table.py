@@ -36,3 +36,10 @@ def test_the_table_averages_each_arms_seeds(tmp_path):
     assert grpo["paper"] == 0.79
     assert "| grpo | sage | 3 | 20.0 % | 0.60 / 0.80 / 1.00 | 0.80 ± 0.16 | 0.79 |" in \
         ablation_table.markdown(lines)
+
+
+def test_a_run_without_its_metrics_is_named(tmp_path):
+    _sweep(tmp_path / "grpo", "grpo", "sage", [0.6])
+    (tmp_path / "grpo" / "drawer-grpo-sage-s0" / "metrics.jsonl").unlink()
+    with pytest.raises(SystemExit, match="names run drawer-grpo-sage-s0, which has no"):
+        ablation_table.runs_of([tmp_path / "grpo"])
