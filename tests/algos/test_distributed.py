@@ -13,7 +13,10 @@ import pytest
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
+    # Compile-bound (tiny batches, ten functions): the CPU backend's LLVM optimisation off
+    # cuts its compile time by a sixth; 1 and 4 devices are compiled alike.
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4 "
+                                      "--xla_backend_optimization_level=0"}
     root = pathlib.Path(__file__).parents[2]
     cache = os.environ.get("SAGE_JAX_CACHE", str(root / ".jax_cache"))
     script = pathlib.Path(__file__).with_name("distributed_check.py")
