@@ -56,7 +56,10 @@ def test_checkpoints_keep_the_last_k(tmp_path):
 
 
 def test_metrics_log_truncates_for_resume(tmp_path):
-    log = MetricsLog(tmp_path / "m.jsonl")
+    """Also: reading a log leaves the disk alone; the first row makes its folder."""
+    assert MetricsLog(tmp_path / "absent" / "m.jsonl").read() == []
+    assert not (tmp_path / "absent").exists()
+    log = MetricsLog(tmp_path / "run" / "m.jsonl")
     for i in range(4):
         log.write({"iteration": i, "x": float("nan") if i == 1 else i})
     log.truncate(2)

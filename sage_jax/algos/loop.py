@@ -219,6 +219,7 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
             runner = jax.device_put(runner, shardings)
             start = trainer.sft_iterations
         if main:
+            run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / "config.json").write_text(json.dumps(resolved, indent=1))
             for row in warm_rows:
                 _write(log, board, row)

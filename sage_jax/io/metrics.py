@@ -18,9 +18,9 @@ class MetricsLog:
 
     def __init__(self, path: str | os.PathLike):
         self.path = pathlib.Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
 
     def write(self, row: dict) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.path, "a") as f:
             f.write(json.dumps({k: _clean(v) if not isinstance(v, str) else v
                                 for k, v in row.items()}) + "\n")
