@@ -15,6 +15,7 @@ import pathlib
 
 import numpy as np
 
+from benchmarks import report
 from benchmarks.learning import student_rows
 from sage_jax.io.metrics import MetricsLog
 
@@ -78,8 +79,7 @@ def main() -> None:
     args = parser.parse_args()
     lines = table(runs_of(args.folders))
     print(markdown(lines))
-    if args.json:
-        pathlib.Path(args.json).write_text(json.dumps(lines, indent=1))
+    report.save(lines, args.json)
 
 
 if __name__ == "__main__":

@@ -9,12 +9,12 @@ same substeps, in the same run; with and without the camera.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
 from mujoco import mjx
 
+from benchmarks import report
 from sage_jax.sim import tasks
 
 
@@ -109,11 +109,8 @@ def main() -> None:
             row = {"device": device, "camera": camera, "batch": batch, **overrides,
                    "substeps": env.config.substeps, "env_steps_per_s": round(full),
                    "physics_steps_per_s": round(bare), "ratio": round(full / bare, 3)}
-            rows.append(row)
-            print(json.dumps(row), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+            report.emit(rows, row)
+    report.save(rows, args.json)
 
 
 if __name__ == "__main__":

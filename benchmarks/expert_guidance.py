@@ -10,12 +10,12 @@ origin (mm, revolute joints), the joint range and P_k^0 (% of the true range).
 from __future__ import annotations
 
 import argparse
-import json
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from benchmarks import report
 from sage_jax.concepts.blueprints import KinematicParams
 from sage_jax.expert.concept_expert import ConceptExpert
 from sage_jax.expert.tracker import TrackerConfig
@@ -66,11 +66,8 @@ def main() -> None:
                **{k: float(np.mean(v[seen])) for k, v in errors.items()},
                **{f"{k}_median": float(np.median(v[seen])) for k, v in errors.items()},
                "device": jax.devices()[0].device_kind}
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+        report.emit(rows, row)
+    report.save(rows, args.json)
 
 
 if __name__ == "__main__":

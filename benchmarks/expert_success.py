@@ -8,12 +8,12 @@ object with several parts also per target part. `--urdf` adds imported folders.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
 import numpy as np
 
+from benchmarks import report
 from sage_jax.algos import demos
 from sage_jax.sim import tasks
 
@@ -42,11 +42,8 @@ def main() -> None:
             target = np.asarray(jax.jit(jax.vmap(env.reset))(keys).info.target)
             row["by_instruction"] = {text: float(solved[target == i].mean())
                                      for i, text in enumerate(env.task.instructions)}
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+        report.emit(rows, row)
+    report.save(rows, args.json)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import json
 
 import jax
 
+from benchmarks import report
 from benchmarks.learning import resolved_config
 from sage_jax.algos import loop
 from sage_jax.algos.trainer import Trainer
@@ -47,9 +48,7 @@ def main() -> None:
     if trainer.sft_iterations:
         row["sft"] = compiled_cost(trainer.sft_iteration, runner)
     print(json.dumps(row), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(row, f, indent=1)
+    report.save(row, args.json)
 
 
 if __name__ == "__main__":

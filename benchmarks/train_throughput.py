@@ -13,11 +13,11 @@ the SFT warm-up's iteration instead (expert-labelled episodes + `sft.epochs` of 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
 
+from benchmarks import report
 from benchmarks.env_throughput import env_rate
 from benchmarks.learning import resolved_config
 from sage_jax.algos import distributed, loop
@@ -70,11 +70,8 @@ def main() -> None:
                "train_steps_per_s": round(train), "env_steps_per_s": round(env),
                "ratio": round(train / env, 3),
                "device": jax.devices()[0].device_kind}
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+        report.emit(rows, row)
+    report.save(rows, args.json)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from benchmarks import report
 from benchmarks.learning import resolved_config
 from sage_jax.algos import demos, loop, sft
 from sage_jax.algos.trainer import Trainer
@@ -149,9 +150,7 @@ def main() -> None:
                "seconds": time.perf_counter() - start, "device": jax.devices()[0].device_kind}
         results.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "curve"}), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
+    report.save(results, args.json)
 
 
 if __name__ == "__main__":
