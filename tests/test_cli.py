@@ -43,7 +43,7 @@ def test_eval_of_a_trained_run_and_clear_errors(tmp_path):
         evaluate.main([f"run={tmp_path / 'nowhere'}"])
     # A checkpoint of another configuration: its env batch of 4, not 8, in every env leaf.
     with np.load(sorted((tmp_path / "run" / "checkpoints").iterdir())[-1]) as f:
-        arrays = {k: f[k][:4] if f[k].ndim and f[k].shape[0] == 8 else f[k] for k in f.files}
+        arrays = {k: v[:4] if v.ndim and v.shape[0] == 8 else v for k, v in f.items()}
     ckpt = tmp_path / "other.npz"
     np.savez(ckpt, **arrays)
     with pytest.raises(SystemExit, match="does not match this run's configuration"):
