@@ -17,16 +17,22 @@ acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives
 <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
 <out>/summary.json; prints one JSON line per run. A run already in summary.json with the same
 overrides is skipped, and an unfinished one is started again: a cut sweep, run again, goes on
-where it stopped.
+where it stopped. `--jobs N` runs the (task, algo, seed) groups as N processes side by side
+(one accelerator shared), seed by seed, so that a later seed's compiles come from the cache.
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
+import fcntl
 import itertools
 import json
+import os
 import pathlib
 import shutil
+import subprocess
+import sys
 import time
 
 import jax
@@ -136,6 +142,43 @@ def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
     return {"device": jax.devices()[0].device_kind, **summarise(rows, launch)}
 
 
+def record(summary_path: pathlib.Path, row: dict) -> None:
+    """Put `row` into the summary file in place of any earlier row of its run, holding a lock
+    on its folder: the processes of one sweep (`--jobs`) share the file."""
+    folder = os.open(summary_path.parent, os.O_RDONLY)
+    try:
+        fcntl.flock(folder, fcntl.LOCK_EX)
+        summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
+        summary = [s for s in summary if s["run"] != row["run"]] + [row]
+        partial = summary_path.with_suffix(".partial")
+        partial.write_text(json.dumps(summary, indent=1))
+        partial.replace(summary_path)
+    finally:
+        os.close(folder)  # and with it the lock
+
+
+def groups(tasks: list[str], algos: list[str], seeds: list[int]) -> list[tuple[str, str, int]]:
+    """The (task, algo, seed) groups, seed-major: the first seed's compiles serve the later."""
+    return [(task, algo, seed) for seed, task, algo in itertools.product(seeds, tasks, algos)]
+
+
+def group_command(args: argparse.Namespace, task: str, algo: str, seed: int) -> list[str]:
+    """This benchmark's command line for one (task, algo, seed) group, in one process."""
+    return [sys.executable, "-m", "benchmarks.learning", "--tasks", task, "--algos", algo,
+            "--seeds", str(seed), "--variants", *args.variants, "--out", args.out,
+            *(["--shared-warmup"] if args.shared_warmup else []), "--set", *args.set]
+
+
+def run_side_by_side(commands: dict[str, list[str]], jobs: int) -> None:
+    """Run the named commands, `jobs` at a time; exit naming those that failed."""
+    with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
+        codes = dict(zip(commands, pool.map(lambda c: subprocess.run(c).returncode,
+                                            commands.values()), strict=True))
+    failed = [name for name, code in codes.items() if code]
+    if failed:
+        raise SystemExit(f"benchmarks.learning: these groups failed: {', '.join(failed)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
@@ -147,9 +190,18 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results/learning")
     parser.add_argument("--shared-warmup", action="store_true",
                         help="one warm-up per (task, algo, seed), shared by the variants")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="(task, algo, seed) groups run side by side, as processes")
     args = parser.parse_args()
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.jobs > 1:
+        run_side_by_side({f"{task}-{algo}-s{seed}": group_command(args, task, algo, seed)
+                          for task, algo, seed in groups(args.tasks, args.algos, args.seeds)},
+                         args.jobs)
+        return
     summary_path = out / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
     for task, algo, variant, seed in itertools.product(args.tasks, args.algos, args.variants,
@@ -165,8 +217,7 @@ def main() -> None:
             shared_warmup(warm_dir, run_overrides(task, algo, args.variants[0], seed, args.set))
         row = {"run": name, "task": task, "algo": algo, "variant": variant, "seed": seed,
                "overrides": overrides, **benchmark_run(out, name, overrides, warm_dir)}
-        summary = [s for s in summary if s["run"] != name] + [row]
-        summary_path.write_text(json.dumps(summary, indent=1))
+        record(summary_path, row)
         print(json.dumps(row), flush=True)
 
 

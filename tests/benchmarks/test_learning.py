@@ -1,7 +1,14 @@
-"""The learning benchmark's sweep bookkeeping: finished runs are skipped, cut ones redone."""
+"""The learning benchmark's sweep bookkeeping: finished runs are skipped, cut ones redone,
+groups run side by side share one summary."""
 
+import argparse
 import json
+import multiprocessing
+import pathlib
+import subprocess
 import sys
+
+import pytest
 
 from benchmarks import learning
 
@@ -55,3 +62,51 @@ def test_a_cut_run_is_started_from_an_empty_dir(tmp_path, monkeypatch):
     monkeypatch.setattr(learning.loop, "run", fake_loop_run)
     learning.benchmark_run(tmp_path, run_dir.name, ["task=drawer", "algo=grpo"], None)
     assert seen["left"] == []
+
+
+def test_jobs_run_each_group_in_its_own_process_seed_by_seed(tmp_path, monkeypatch):
+    commands = []
+
+    def fake_subprocess_run(command):
+        commands.append(command)
+        return subprocess.CompletedProcess(command, 1 if "grpo" in command else 0)
+
+    monkeypatch.setattr(learning.subprocess, "run", fake_subprocess_run)
+    monkeypatch.setattr(sys, "argv", [
+        "learning", "--algos", "ppo", "grpo", "--variants", "sage", "gt_k", "--seeds", "1", "2",
+        "--shared-warmup", "--jobs", "2", "--out", str(tmp_path), "--set", "num_envs=8"])
+    with pytest.raises(SystemExit, match="drawer-grpo-s1, drawer-grpo-s2"):
+        learning.main()
+    assert sorted(map(tuple, commands)) == sorted(tuple(learning.group_command(
+        argparse.Namespace(variants=["sage", "gt_k"], out=str(tmp_path), shared_warmup=True,
+                           set=["num_envs=8"]), "drawer", algo, seed))
+        for algo, seed in [("ppo", 1), ("grpo", 1), ("ppo", 2), ("grpo", 2)])
+    assert learning.groups(["drawer"], ["ppo", "grpo"], [1, 2]) == [
+        ("drawer", "ppo", 1), ("drawer", "grpo", 1), ("drawer", "ppo", 2), ("drawer", "grpo", 2)]
+    one = learning.group_command(argparse.Namespace(
+        variants=["sage"], out="o", shared_warmup=False, set=["a=1", "b=2"]), "door", "ppo", 3)
+    assert one[1:] == ["-m", "benchmarks.learning", "--tasks", "door", "--algos", "ppo",
+                       "--seeds", "3", "--variants", "sage", "--out", "o", "--set", "a=1", "b=2"]
+
+
+def _record_rows(summary_path: str, worker: int, start) -> None:
+    start.wait()
+    for i in range(100):
+        learning.record(pathlib.Path(summary_path), {"run": f"w{worker}-{i}"})
+
+
+def test_processes_recording_into_one_summary_keep_every_row(tmp_path):
+    summary = tmp_path / "summary.json"
+    learning.record(summary, {"run": "w0-0", "stale": True})
+    spawn = multiprocessing.get_context("spawn")
+    start = spawn.Barrier(4)
+    workers = [spawn.Process(target=_record_rows, args=(str(summary), w, start))
+               for w in range(4)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    rows = json.loads(summary.read_text())
+    assert sorted(r["run"] for r in rows) == sorted(f"w{w}-{i}" for w in range(4)
+                                                    for i in range(100))
+    assert not any(r.get("stale") for r in rows)
