@@ -17,8 +17,10 @@ acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives
 <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
 <out>/summary.json; prints one JSON line per run. A run already in summary.json with the same
 overrides is skipped, and an unfinished one is started again: a cut sweep, run again, goes on
-where it stopped. `--jobs N` runs the (task, algo, seed) groups as N processes side by side
-(one accelerator shared), seed by seed, so that a later seed's compiles come from the cache.
+where it stopped. An override `ALGO:key=value` in `--set` applies to that algo's runs only
+(`ppo:algo.rollout_steps=100`). `--jobs N` runs the (task, algo, seed) groups as N processes
+side by side (one accelerator shared), seed by seed, so that a later seed's compiles come from
+the cache.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from sage_jax.io import checkpoint
 from sage_jax.io.metrics import acted_alone, training_seconds
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "sage_jax" / "configs"
+ALGOS = sorted(p.stem for p in (CONFIGS / "algo").glob("*.yaml"))
 _CONCEPT = ["sage.reward=concept", "sage.kcs=true"]
 VARIANTS = {"concept": _CONCEPT,
             "sparse": ["sage.reward=sparse", "sage.kcs=false"],
@@ -100,10 +103,31 @@ def summarise(rows: list[dict], launch_seconds: float) -> dict:
     }
 
 
+def for_algo(extra: list[str], algo: str) -> list[str]:
+    """The overrides of `extra` that apply to `algo`'s runs: all but those prefixed with
+    another algo's name (`ppo:algo.rollout_steps=100`), whose prefix is dropped."""
+    kept = []
+    for item in extra:
+        prefix, override = algo_prefix(item)
+        if prefix is None or prefix == algo:
+            kept.append(override)
+    return kept
+
+
+def algo_prefix(item: str) -> tuple[str | None, str]:
+    """(the algo an override is prefixed with, or None; the override without it)."""
+    prefix, colon, override = item.partition(":")
+    if not colon or "=" in prefix:  # no prefix (a value may hold a colon)
+        return None, item
+    return prefix, override
+
+
 def run_overrides(task: str, algo: str, variant: str, seed: int, extra: list[str]
                   ) -> list[str]:
-    """train.py's overrides for one (task, algo, variant, seed) run, then `extra`."""
-    return [f"task={task}", f"algo={algo}", f"seed={seed}", *VARIANTS[variant], *extra]
+    """train.py's overrides for one (task, algo, variant, seed) run, then those of `extra`
+    for its algo (`for_algo`)."""
+    return [f"task={task}", f"algo={algo}", f"seed={seed}", *VARIANTS[variant],
+            *for_algo(extra, algo)]
 
 
 def finished(summary: list[dict], name: str, overrides: list[str]) -> bool:
@@ -186,7 +210,8 @@ def main() -> None:
     parser.add_argument("--variants", "--rewards", nargs="+", default=["concept", "sparse"],
                         choices=sorted(VARIANTS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
-    parser.add_argument("--set", nargs="*", default=[], help="more train.py overrides")
+    parser.add_argument("--set", nargs="*", default=[],
+                        help="more train.py overrides; ALGO:key=value for one algo's runs")
     parser.add_argument("--out", default="benchmarks/results/learning")
     parser.add_argument("--shared-warmup", action="store_true",
                         help="one warm-up per (task, algo, seed), shared by the variants")
@@ -195,6 +220,11 @@ def main() -> None:
     args = parser.parse_args()
     if args.jobs < 1:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
+    for item in args.set:
+        prefix = algo_prefix(item)[0]
+        if prefix is not None and prefix not in ALGOS:
+            parser.error(f"--set {item}: '{prefix}' is no algo; allowed prefixes: "
+                         f"{', '.join(ALGOS)}")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.jobs > 1:

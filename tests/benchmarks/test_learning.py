@@ -110,3 +110,20 @@ def test_processes_recording_into_one_summary_keep_every_row(tmp_path):
     assert sorted(r["run"] for r in rows) == sorted(f"w{w}-{i}" for w in range(4)
                                                     for i in range(100))
     assert not any(r.get("stale") for r in rows)
+
+
+def test_an_algo_prefixed_override_applies_to_that_algos_runs_only():
+    extra = ["num_envs=8", "ppo:algo.rollout_steps=100", "grpo:algo.group_size=4",
+             "sage.expert=a:b"]
+    assert learning.run_overrides("drawer", "ppo", "concept", 0, extra)[-3:] == [
+        "num_envs=8", "algo.rollout_steps=100", "sage.expert=a:b"]
+    assert learning.run_overrides("drawer", "grpo", "concept", 0, extra)[-3:] == [
+        "num_envs=8", "algo.group_size=4", "sage.expert=a:b"]
+
+
+def test_an_unknown_algo_prefix_is_refused_by_name(monkeypatch, capsys, tmp_path):
+    monkeypatch.setattr(sys, "argv", ["learning", "--out", str(tmp_path),
+                                      "--set", "ppoo:algo.rollout_steps=100"])
+    with pytest.raises(SystemExit):
+        learning.main()
+    assert "'ppoo' is no algo; allowed prefixes: grpo, ppo" in capsys.readouterr().err
