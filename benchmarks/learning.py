@@ -104,8 +104,8 @@ def summarise(rows: list[dict], launch_seconds: float) -> dict:
 
 
 def for_algo(extra: list[str], algo: str) -> list[str]:
-    """The overrides of `extra` that apply to `algo`'s runs: all but those prefixed with
-    another algo's name (`ppo:algo.rollout_steps=100`), whose prefix is dropped."""
+    """The overrides of `extra` for `algo`'s runs: the unprefixed ones, and those prefixed with
+    its name (`ppo:algo.rollout_steps=100`) without the prefix."""
     kept = []
     for item in extra:
         prefix, override = algo_prefix(item)
