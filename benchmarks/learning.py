@@ -43,11 +43,11 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from sage_jax.algos import loop
+from sage_jax.algos.trainer import ALGOS
 from sage_jax.io import checkpoint
 from sage_jax.io.metrics import acted_alone, training_seconds
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "sage_jax" / "configs"
-ALGOS = sorted(p.stem for p in (CONFIGS / "algo").glob("*.yaml"))
 _CONCEPT = ["sage.reward=concept", "sage.kcs=true"]
 VARIANTS = {"concept": _CONCEPT,
             "sparse": ["sage.reward=sparse", "sage.kcs=false"],
@@ -166,14 +166,18 @@ def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
     return {"device": jax.devices()[0].device_kind, **summarise(rows, launch)}
 
 
+def read_summary(summary_path: pathlib.Path) -> list[dict]:
+    """The rows of a sweep's summary file ([] before its first run)."""
+    return json.loads(summary_path.read_text()) if summary_path.exists() else []
+
+
 def record(summary_path: pathlib.Path, row: dict) -> None:
     """Put `row` into the summary file in place of any earlier row of its run, holding a lock
     on its folder: the processes of one sweep (`--jobs`) share the file."""
     folder = os.open(summary_path.parent, os.O_RDONLY)
     try:
         fcntl.flock(folder, fcntl.LOCK_EX)
-        summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
-        summary = [s for s in summary if s["run"] != row["run"]] + [row]
+        summary = [s for s in read_summary(summary_path) if s["run"] != row["run"]] + [row]
         partial = summary_path.with_suffix(".partial")
         partial.write_text(json.dumps(summary, indent=1))
         partial.replace(summary_path)
@@ -206,7 +210,7 @@ def run_side_by_side(commands: dict[str, list[str]], jobs: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
-    parser.add_argument("--algos", nargs="+", default=["grpo"])
+    parser.add_argument("--algos", nargs="+", default=["grpo"], choices=ALGOS)
     parser.add_argument("--variants", "--rewards", nargs="+", default=["concept", "sparse"],
                         choices=sorted(VARIANTS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
@@ -224,7 +228,7 @@ def main() -> None:
         prefix = algo_prefix(item)[0]
         if prefix is not None and prefix not in ALGOS:
             parser.error(f"--set {item}: '{prefix}' is no algo; allowed prefixes: "
-                         f"{', '.join(ALGOS)}")
+                         f"{', '.join(sorted(ALGOS))}")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.jobs > 1:
@@ -233,7 +237,7 @@ def main() -> None:
                          args.jobs)
         return
     summary_path = out / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
+    summary = read_summary(summary_path)
     for task, algo, variant, seed in itertools.product(args.tasks, args.algos, args.variants,
                                                        args.seeds):
         name = f"{task}-{algo}-{variant}-s{seed}"
