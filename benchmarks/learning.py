@@ -12,7 +12,9 @@ L_kcs). The paper's ablation (VLA on the camera, with a concept expert: add
 P_k^t, L_align), `no_align`, `gt_k` (the simulator's P_k^t) and `gt_all` (the simulator's P_s
 and P_k^t). `--shared-warmup` runs the warm-up once per (task, algo, seed), as the first
 variant's, into <out>/<task>-<algo>-warmup-s<seed>/, and starts every variant's RL from it
-(`warmup_from`): the arms then differ in RL alone. Success is counted only where the student
+(`warmup_from`): the arms then differ in RL alone. Each arm's row records its warm-up
+checkpoint's digest; an arm is refused a warm-up other than its finished siblings' (a lost one
+is not run again under them: a GPU warm-up run twice differs). Success is counted only where the student
 acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives. Writes
 <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
 <out>/summary.json; prints one JSON line per run. A run already in summary.json with the same
@@ -28,6 +30,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import fcntl
+import hashlib
 import itertools
 import json
 import os
@@ -135,17 +138,53 @@ def finished(summary: list[dict], name: str, overrides: list[str]) -> bool:
     return any(s["run"] == name and s["overrides"] == overrides for s in summary)
 
 
-def shared_warmup(run_dir: pathlib.Path, overrides: list[str]) -> None:
+def shared_warmup(run_dir: pathlib.Path, overrides: list[str], started: list[str]
+                  ) -> pathlib.Path:
     """Run the warm-up of these overrides' config into `run_dir`, checkpointed at its end,
-    unless a run there already holds that checkpoint (a cut one is started again)."""
+    unless a run there already holds that checkpoint (a cut one is started again); the path of
+    that checkpoint. Refused where the arms `started` began from an earlier warm-up there whose
+    checkpoint is gone: a GPU warm-up run again is not the same one, and they would no longer
+    differ in RL alone."""
     resolved = resolved_config(overrides)
     cfg = loop.train_config(resolved)
-    if checkpoint.path_of(run_dir / "checkpoints", cfg.sft.iterations).is_file():
-        return
+    final = checkpoint.path_of(run_dir / "checkpoints", cfg.sft.iterations)
+    if final.is_file():
+        return final
+    if started:
+        raise SystemExit(
+            f"benchmarks.learning: {', '.join(started)} started from the warm-up in {run_dir}, "
+            f"whose checkpoint {final} is gone; a new warm-up would not be the same one. "
+            f"Put that checkpoint back, or take those rows out of its summary.json to run "
+            f"them again from a new warm-up.")
     shutil.rmtree(run_dir, ignore_errors=True)
     jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
     loop.run(cfg, run_dir, resolved, progress=False, checkpoint_every=cfg.sft.iterations,
              max_iterations=cfg.sft.iterations, plot=False)
+    return final
+
+
+def started_from(summary: list[dict], warm_dir: pathlib.Path) -> list[dict]:
+    """The rows of `summary` whose RL started from the warm-up in `warm_dir`."""
+    return [s for s in summary if f"warmup_from={warm_dir}" in s["overrides"]]
+
+
+def file_digest(path: pathlib.Path) -> str:
+    """The first 16 hex digits of the file's SHA-256: which warm-up an arm started from."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def same_warmup(summary: list[dict], name: str, warm_dir: pathlib.Path, overrides: list[str]
+                ) -> str:
+    """Run (or find) the shared warm-up in `warm_dir` for run `name` and return its checkpoint's
+    digest; exit where other arms of `summary` started from another one (theirs differs)."""
+    started = [s for s in started_from(summary, warm_dir) if s["run"] != name]
+    digest = file_digest(shared_warmup(warm_dir, overrides, [s["run"] for s in started]))
+    other = [s["run"] for s in started if s.get("warmup_digest", digest) != digest]
+    if other:
+        raise SystemExit(f"benchmarks.learning: {', '.join(other)} started from another warm-up "
+                         f"than the one now in {warm_dir} ({digest}); take their rows out of "
+                         f"its summary.json to run them again from this one.")
+    return digest
 
 
 def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
@@ -247,10 +286,12 @@ def main() -> None:
             overrides.append(f"warmup_from={warm_dir}")
         if finished(summary, name, overrides):
             continue
-        if warm_dir:
-            shared_warmup(warm_dir, run_overrides(task, algo, args.variants[0], seed, args.set))
         row = {"run": name, "task": task, "algo": algo, "variant": variant, "seed": seed,
-               "overrides": overrides, **benchmark_run(out, name, overrides, warm_dir)}
+               "overrides": overrides}
+        if warm_dir:
+            first_arm = run_overrides(task, algo, args.variants[0], seed, args.set)
+            row["warmup_digest"] = same_warmup(summary, name, warm_dir, first_arm)
+        row |= benchmark_run(out, name, overrides, warm_dir)
         record(summary_path, row)
         print(json.dumps(row), flush=True)
 

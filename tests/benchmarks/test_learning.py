@@ -13,18 +13,26 @@ import pytest
 from benchmarks import learning
 
 
-def _sweep(monkeypatch, out, trained: list) -> None:
-    """Run learning.main over two seeds of one variant with a shared warm-up, recording the
-    runs it trains (the training itself replaced by a stand-in that writes a metrics row)."""
+def _sweep(monkeypatch, out, trained: list, variants=("sage",)) -> None:
+    """Run learning.main over two seeds with a shared warm-up, recording the runs it trains
+    (the training replaced by stand-ins: a warm-up writes a checkpoint file where there is
+    none, a run a metrics row)."""
     def fake_run(out_dir, name, overrides, warm_dir):
         (out_dir / name).mkdir(parents=True, exist_ok=True)
         (out_dir / name / "metrics.jsonl").write_text("{}\n")
         trained.append(name)
         return {"final_success": 1.0}
 
+    def fake_warmup(run_dir, overrides, started):
+        final = run_dir / "checkpoints" / "final.npz"
+        if not final.is_file():
+            final.parent.mkdir(parents=True)
+            final.write_bytes(run_dir.name.encode())
+        return final
+
     monkeypatch.setattr(learning, "benchmark_run", fake_run)
-    monkeypatch.setattr(learning, "shared_warmup", lambda run_dir, overrides: None)
-    monkeypatch.setattr(sys, "argv", ["learning", "--variants", "sage", "--seeds", "0", "1",
+    monkeypatch.setattr(learning, "shared_warmup", fake_warmup)
+    monkeypatch.setattr(sys, "argv", ["learning", "--variants", *variants, "--seeds", "0", "1",
                                       "--shared-warmup", "--out", str(out)])
     learning.main()
 
@@ -46,6 +54,38 @@ def test_a_sweep_run_again_trains_only_what_it_had_not_finished(tmp_path, monkey
     assert trained == ["drawer-grpo-sage-s1"]
     assert [s["run"] for s in json.loads((out / "summary.json").read_text())] == \
         ["drawer-grpo-sage-s0", "drawer-grpo-sage-s1"]
+
+
+def test_each_arm_records_the_digest_of_the_warm_up_it_started_from(tmp_path, monkeypatch):
+    _sweep(monkeypatch, tmp_path, [])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert [s["warmup_digest"] for s in summary] == [
+        learning.file_digest(tmp_path / f"drawer-grpo-warmup-s{seed}/checkpoints/final.npz")
+        for seed in (0, 1)]
+    assert summary[0]["warmup_digest"] != summary[1]["warmup_digest"]
+
+
+def test_an_arm_is_refused_a_warm_up_its_finished_siblings_did_not_start_from(tmp_path,
+                                                                             monkeypatch):
+    """A new arm beside finished ones must start from their warm-up, or they would differ in
+    more than RL."""
+    _sweep(monkeypatch, tmp_path, [])
+    (tmp_path / "drawer-grpo-warmup-s0/checkpoints/final.npz").write_bytes(b"another warm-up")
+    trained = []
+    with pytest.raises(SystemExit, match=r"drawer-grpo-sage-s0 started from another warm-up"):
+        _sweep(monkeypatch, tmp_path, trained, variants=("sage", "no_align"))
+    assert trained == []
+
+
+def test_a_lost_warm_up_is_not_run_again_under_arms_that_started_from_it(tmp_path,
+                                                                        monkeypatch):
+    """A GPU warm-up run again is another one: the arms that started from the lost one are
+    named, and nothing is trained."""
+    monkeypatch.setattr(learning.loop, "run", lambda *a, **k: pytest.fail("trained"))
+    with pytest.raises(SystemExit, match=r"drawer-grpo-sage-s1 started from the warm-up in "
+                                         r".*warm, whose checkpoint .* is gone"):
+        learning.shared_warmup(tmp_path / "warm", ["task=drawer", "algo=grpo"],
+                               ["drawer-grpo-sage-s1"])
 
 
 def test_a_cut_run_is_started_from_an_empty_dir(tmp_path, monkeypatch):
