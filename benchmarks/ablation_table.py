@@ -4,7 +4,8 @@ mean ± std over seeds, beside the paper's, with the hand-over (the student's fi
     python -m benchmarks.ablation_table benchmarks/results/ablation_shared/grpo \
         benchmarks/results/ablation_shared/ppo
 
-Each argument is a `benchmarks.learning --out` folder (its summary.json and run dirs).
+Each argument is a `benchmarks.learning --out` folder (its summary.json and run dirs). A run
+given twice, or arms of one (algo, seed) whose rows name different warm-ups, are refused.
 """
 
 from __future__ import annotations
@@ -35,8 +36,29 @@ def runs_of(folders: list[pathlib.Path]) -> list[dict]:
                 raise SystemExit(f"{folder}/summary.json names run {row['run']}, which has no "
                                  "metrics.jsonl")
             first = student_rows(MetricsLog(metrics).read())[:1]
-            runs.append({**row, "handover": first[0]["success"] if first else None})
+            runs.append({**row, "folder": str(folder),
+                         "handover": first[0]["success"] if first else None})
     return runs
+
+
+def check_comparable(runs: list[dict]) -> None:
+    """Exit naming the runs where an (algo, arm, seed) is given twice, or where the arms of one
+    (algo, seed) started from different warm-ups (their `warmup_digest`s differ)."""
+    seen, digests = {}, {}
+    for r in runs:
+        key = (r["algo"], r["variant"], r["seed"])
+        if key in seen:
+            raise SystemExit(f"{r['run']} is given twice ({seen[key]} and {r['folder']}); "
+                             "each (algo, arm, seed) may appear once")
+        seen[key] = r["folder"]
+        if r.get("warmup_digest"):
+            digests.setdefault((r["algo"], r["seed"]), {}).setdefault(
+                r["warmup_digest"], []).append(r["run"])
+    for (algo, seed), by_digest in digests.items():
+        if len(by_digest) > 1:
+            apart = "; ".join(f"{', '.join(names)} from {d}" for d, names in by_digest.items())
+            raise SystemExit(f"{algo} seed {seed}: the arms started from different warm-ups "
+                             f"({apart}); they differ in more than RL")
 
 
 def table(runs: list[dict]) -> list[dict]:
@@ -77,7 +99,9 @@ def main() -> None:
     parser.add_argument("folders", nargs="+", type=pathlib.Path)
     parser.add_argument("--json", help="also write the lines here")
     args = parser.parse_args()
-    lines = table(runs_of(args.folders))
+    runs = runs_of(args.folders)
+    check_comparable(runs)
+    lines = table(runs)
     print(markdown(lines))
     report.save(lines, args.json)
 

@@ -14,9 +14,9 @@ and P_k^t). `--shared-warmup` runs the warm-up once per (task, algo, seed), as t
 variant's, into <out>/<task>-<algo>-warmup-s<seed>/, and starts every variant's RL from it
 (`warmup_from`): the arms then differ in RL alone. Each arm's row records its warm-up
 checkpoint's digest; an arm is refused a warm-up other than its finished siblings' (a lost one
-is not run again under them: a GPU warm-up run twice differs). Success is counted only where the student
-acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives. Writes
-<out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
+is not run again under them: a GPU warm-up run twice differs). Success is counted only where
+the student acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives.
+Writes <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
 <out>/summary.json; prints one JSON line per run. A run already in summary.json with the same
 overrides is skipped, and an unfinished one is started again: a cut sweep, run again, goes on
 where it stopped. An override `ALGO:key=value` in `--set` applies to that algo's runs only

@@ -7,7 +7,7 @@ import pytest
 from benchmarks import ablation_table
 
 
-def _sweep(folder, algo, arm, finals):
+def _sweep(folder, algo, arm, finals, digest=None):
     """A learning-benchmark folder: one run per seed, a warm-up row (β = 0.5) then RL rows."""
     summary = []
     for seed, final in enumerate(finals):
@@ -18,7 +18,7 @@ def _sweep(folder, algo, arm, finals):
                 {"iteration": 2, "warmup": 0.0, "success": final}]
         (folder / run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         summary.append({"run": run, "algo": algo, "variant": arm, "seed": seed,
-                        "final_success": final})
+                        "final_success": final, "warmup_digest": digest})
     (folder / "summary.json").write_text(json.dumps(summary))
 
 
@@ -43,3 +43,22 @@ def test_a_run_without_its_metrics_is_named(tmp_path):
     (tmp_path / "grpo" / "drawer-grpo-sage-s0" / "metrics.jsonl").unlink()
     with pytest.raises(SystemExit, match="names run drawer-grpo-sage-s0, which has no"):
         ablation_table.runs_of([tmp_path / "grpo"])
+
+
+def test_arms_of_one_seed_from_different_warm_ups_are_refused(tmp_path):
+    _sweep(tmp_path / "a", "grpo", "sage", [0.6], digest="aaaa")
+    _sweep(tmp_path / "b", "grpo", "gt_all", [0.7], digest="bbbb")
+    runs = ablation_table.runs_of([tmp_path / "a", tmp_path / "b"])
+    with pytest.raises(SystemExit, match=r"grpo seed 0: the arms started from different "
+                                         r"warm-ups \(drawer-grpo-sage-s0 from aaaa; "
+                                         r"drawer-grpo-gt_all-s0 from bbbb\)"):
+        ablation_table.check_comparable(runs)
+    _sweep(tmp_path / "c", "grpo", "no_align", [0.7], digest="aaaa")
+    ablation_table.check_comparable(ablation_table.runs_of([tmp_path / "a", tmp_path / "c"]))
+
+
+def test_a_run_given_twice_is_refused(tmp_path):
+    _sweep(tmp_path / "a", "grpo", "sage", [0.6])
+    _sweep(tmp_path / "b", "grpo", "sage", [0.6])
+    with pytest.raises(SystemExit, match=r"drawer-grpo-sage-s0 is given twice"):
+        ablation_table.check_comparable(ablation_table.runs_of([tmp_path / "a", tmp_path / "b"]))
