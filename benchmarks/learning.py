@@ -14,15 +14,15 @@ and P_k^t). `--shared-warmup` runs the warm-up once per (task, algo, seed), as t
 variant's, into <out>/<task>-<algo>-warmup-s<seed>/, and starts every variant's RL from it
 (`warmup_from`): the arms then differ in RL alone. Each arm's row records its warm-up
 checkpoint's digest; an arm is refused a warm-up other than its finished siblings' (a lost one
-is not run again under them: a GPU warm-up run twice differs). Success is counted only where
-the student acts alone (RL rows, or warm-up rows with β = 0), never while the expert drives.
-Writes <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir: metrics.jsonl, config.json) and
-<out>/summary.json; prints one JSON line per run. A run already in summary.json with the same
-overrides is skipped, and an unfinished one is started again: a cut sweep, run again, goes on
-where it stopped. An override `ALGO:key=value` in `--set` applies to that algo's runs only
-(`ppo:algo.rollout_steps=100`). `--jobs N` runs the (task, algo, seed) groups as N processes
-side by side (one accelerator shared), seed by seed, so that a later seed's compiles come from
-the cache.
+is run again under them only with `deterministic=true`: a GPU warm-up run twice differs).
+Success is counted only where the student acts alone (RL rows, or warm-up rows with β = 0),
+never while the expert drives. Writes <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir:
+metrics.jsonl, config.json) and <out>/summary.json; prints one JSON line per run. A run already
+in summary.json with the same overrides is skipped, and an unfinished one is started again: a
+cut sweep, run again, goes on where it stopped. An override `ALGO:key=value` in `--set` applies
+to that algo's runs only (`ppo:algo.rollout_steps=100`). `--jobs N` runs the (task, algo, seed)
+groups as N processes side by side (one accelerator shared), seed by seed, so that a later
+seed's compiles come from the cache.
 """
 
 from __future__ import annotations
@@ -143,19 +143,19 @@ def shared_warmup(run_dir: pathlib.Path, overrides: list[str], started: list[str
     """Run the warm-up of these overrides' config into `run_dir`, checkpointed at its end,
     unless a run there already holds that checkpoint (a cut one is started again); the path of
     that checkpoint. Refused where the arms `started` began from an earlier warm-up there whose
-    checkpoint is gone: a GPU warm-up run again is not the same one, and they would no longer
-    differ in RL alone."""
+    checkpoint is gone, unless the run is `deterministic`: a GPU warm-up run again is otherwise
+    not the same one, and they would no longer differ in RL alone."""
     resolved = resolved_config(overrides)
     cfg = loop.train_config(resolved)
     final = checkpoint.path_of(run_dir / "checkpoints", cfg.sft.iterations)
     if final.is_file():
         return final
-    if started:
+    if started and not resolved.get("deterministic", False):
         raise SystemExit(
             f"benchmarks.learning: {', '.join(started)} started from the warm-up in {run_dir}, "
             f"whose checkpoint {final} is gone; a new warm-up would not be the same one. "
             f"Put that checkpoint back, or take those rows out of its summary.json to run "
-            f"them again from a new warm-up.")
+            f"them again from a new warm-up (with deterministic=true it is run again as it was).")
     shutil.rmtree(run_dir, ignore_errors=True)
     jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
     loop.run(cfg, run_dir, resolved, progress=False, checkpoint_every=cfg.sft.iterations,

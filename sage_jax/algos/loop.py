@@ -17,7 +17,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from sage_jax.algos import distributed, grpo, ppo, sft
+from sage_jax.algos import determinism, distributed, grpo, ppo, sft
 from sage_jax.algos import record as rec
 from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
 from sage_jax.expert.tracker import TrackerConfig
@@ -99,7 +99,8 @@ def default_run_dir(cfg: TrainConfig, root: str = "runs") -> pathlib.Path:
 _RL_KEYS = ("total_steps", "sage.params", "sage.align", "sage.lambda_align",
             "sage.align_horizon")
 _RUN_KEYS = ("run_dir", "resume", "warmup_from", "checkpoint_every", "keep_checkpoints",
-             "rollout_log_every", "rollout_log_envs", "max_iterations", "devices", "cache_dir")
+             "rollout_log_every", "rollout_log_envs", "max_iterations", "devices", "cache_dir",
+             "deterministic")
 _WARMUP_ALGO_KEYS = ("algo.name", "algo.gamma", "algo.value_coef")
 
 
@@ -193,6 +194,7 @@ def run(cfg: TrainConfig, run_dir: pathlib.Path, resolved: dict, resume: bool = 
     mean action into `rollouts/iteration_<n>.mcap` (the last one also as a GIF when MUJOCO_GL
     names an offscreen backend). Only process 0 writes files."""
     try:
+        determinism.use_deterministic_ops(bool(resolved.get("deterministic", False)))
         mesh = distributed.make_mesh(devices)
         trainer = Trainer(cfg, mesh)
     except ValueError as e:  # devices, or a batch that does not split over them

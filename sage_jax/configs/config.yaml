@@ -77,6 +77,7 @@ rollout_log_envs: 2    # envs per rollout log
 max_iterations: null
 devices: auto      # data-parallel over all devices (of every host), or N
 cache_dir: .jax_cache
+deterministic: false  # XLA's deterministic GPU ops: bit-reproducible runs, slower (RESULTS.md)
 
 hydra:
   run:

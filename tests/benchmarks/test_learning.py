@@ -88,6 +88,18 @@ def test_a_lost_warm_up_is_not_run_again_under_arms_that_started_from_it(tmp_pat
                                ["drawer-grpo-sage-s1"])
 
 
+def test_a_lost_deterministic_warm_up_is_run_again_under_its_arms(tmp_path, monkeypatch):
+    """With deterministic=true the warm-up run again is the same one (its digest is then
+    checked against the arms')."""
+    ran = []
+    monkeypatch.setattr(learning.loop, "run", lambda *a, **k: ran.append(a[1]))
+    final = learning.shared_warmup(tmp_path / "warm", ["task=drawer", "algo=grpo",
+                                                       "deterministic=true"],
+                                   ["drawer-grpo-sage-s1"])
+    assert ran == [tmp_path / "warm"]
+    assert final.parent == tmp_path / "warm" / "checkpoints"
+
+
 def test_a_cut_run_is_started_from_an_empty_dir(tmp_path, monkeypatch):
     """benchmark_run clears the run dir before training (metrics rows are appended)."""
     run_dir = tmp_path / "drawer-grpo-sage-s0"
