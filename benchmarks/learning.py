@@ -18,11 +18,11 @@ is run again under them only with `deterministic=true`: a GPU warm-up run twice 
 Success is counted only where the student acts alone (RL rows, or warm-up rows with β = 0),
 never while the expert drives. Writes <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir:
 metrics.jsonl, config.json) and <out>/summary.json; prints one JSON line per run. A run already
-in summary.json with the same overrides is skipped, and an unfinished one is started again: a
-cut sweep, run again, goes on where it stopped. An override `ALGO:key=value` in `--set` applies
-to that algo's runs only (`ppo:algo.rollout_steps=100`). `--jobs N` runs the (task, algo, seed)
-groups as N processes side by side (one accelerator shared), seed by seed, so that a later
-seed's compiles come from the cache.
+in summary.json with the same config (its overrides in any order) is skipped, and an unfinished
+one is started again: a cut sweep, run again, goes on where it stopped. An override
+`ALGO:key=value` in `--set` applies to that algo's runs only (`ppo:algo.rollout_steps=100`).
+`--jobs N` runs the (task, algo, seed) groups as N processes side by side (one accelerator
+shared), seed by seed, so that a later seed's compiles come from the cache.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import fcntl
+import functools
 import hashlib
 import itertools
 import json
@@ -43,7 +44,9 @@ import time
 import jax
 import numpy as np
 from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
 from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from sage_jax.algos import loop
 from sage_jax.algos.trainer import ALGOS
@@ -134,8 +137,27 @@ def run_overrides(task: str, algo: str, variant: str, seed: int, extra: list[str
 
 
 def finished(summary: list[dict], name: str, overrides: list[str]) -> bool:
-    """Whether `summary` holds run `name`, run with these overrides."""
-    return any(s["run"] == name and s["overrides"] == overrides for s in summary)
+    """Whether `summary` holds run `name`, run with the config of these overrides (the same
+    list, or one that resolves to the same config: the same overrides in another order)."""
+    return any(s["run"] == name and (s["overrides"] == overrides
+                                     or same_config(tuple(s["overrides"]), tuple(overrides)))
+               for s in summary)
+
+
+@functools.cache
+def _config_text(overrides: tuple[str, ...]) -> str | None:
+    """The resolved config of these overrides as sorted JSON; None where they do not compose
+    (a row of a key since removed)."""
+    try:
+        return json.dumps(resolved_config(list(overrides)), sort_keys=True)
+    except (HydraException, OmegaConfBaseException):
+        return None
+
+
+def same_config(a: tuple[str, ...], b: tuple[str, ...]) -> bool:
+    """Whether two override lists resolve to the same train.py config."""
+    text = _config_text(a)
+    return text is not None and text == _config_text(b)
 
 
 def shared_warmup(run_dir: pathlib.Path, overrides: list[str], started: list[str]

@@ -100,6 +100,15 @@ def test_a_lost_deterministic_warm_up_is_run_again_under_its_arms(tmp_path, monk
     assert final.parent == tmp_path / "warm" / "checkpoints"
 
 
+def test_a_run_recorded_with_its_overrides_in_another_order_is_finished():
+    row = {"run": "r", "overrides": ["task=drawer", "seed=1", "num_envs=16"]}
+    assert learning.finished([row], "r", ["task=drawer", "num_envs=16", "seed=1"])
+    assert not learning.finished([row], "r", ["task=drawer", "num_envs=32", "seed=1"])
+    assert not learning.finished([row], "other", ["task=drawer", "seed=1", "num_envs=16"])
+    gone = {"run": "r", "overrides": ["task=drawer", "no_such_key=1"]}
+    assert not learning.finished([gone], "r", ["task=drawer"])
+
+
 def test_a_cut_run_is_started_from_an_empty_dir(tmp_path, monkeypatch):
     """benchmark_run clears the run dir before training (metrics rows are appended)."""
     run_dir = tmp_path / "drawer-grpo-sage-s0"
