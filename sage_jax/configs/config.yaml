@@ -1,8 +1,9 @@
 # python train.py task=drawer algo=grpo [key=value ...]
 defaults:
   - algo: grpo
-  - override hydra/job_logging: stdout   # log to the terminal, no train.log in the cwd
   - _self_
+  - recipe: null   # or a named set of overrides (configs/recipe/): recipe=vla_ablation
+  - override hydra/job_logging: stdout   # log to the terminal, no train.log in the cwd
 
 task: drawer
 warmup: sft        # or none: DAgger-style SFT on the scripted expert first (section sft)

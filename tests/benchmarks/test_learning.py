@@ -109,6 +109,20 @@ def test_a_run_recorded_with_its_overrides_in_another_order_is_finished():
     assert not learning.finished([gone], "r", ["task=drawer"])
 
 
+def test_the_ablation_recipe_is_the_config_the_recorded_ablation_ran():
+    """`recipe=vla_ablation` resolves to the configs of the committed seed-2 rows (written out
+    key by key), so a sweep given the recipe skips them."""
+    folder = pathlib.Path(learning.__file__).parent / "results/ablation_seeds/s2"
+    summary = json.loads((folder / "summary.json").read_text())
+    assert len(summary) == 8
+    for row in summary:
+        overrides = learning.run_overrides("drawer", row["algo"], row["variant"], row["seed"],
+                                           ["recipe=vla_ablation", "ppo:algo.rollout_steps=100"])
+        overrides.append(row["overrides"][-1])  # warmup_from=<the sweep's warm-up>
+        assert overrides != row["overrides"]
+        assert learning.finished(summary, row["run"], overrides)
+
+
 def test_a_cut_run_is_started_from_an_empty_dir(tmp_path, monkeypatch):
     """benchmark_run clears the run dir before training (metrics rows are appended)."""
     run_dir = tmp_path / "drawer-grpo-sage-s0"
