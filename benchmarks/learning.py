@@ -18,8 +18,9 @@ is run again under them only with `deterministic=true`: a GPU warm-up run twice 
 Success is counted only where the student acts alone (RL rows, or warm-up rows with β = 0),
 never while the expert drives. Writes <out>/<task>-<algo>-<variant>-s<seed>/ (the run dir:
 metrics.jsonl, config.json) and <out>/summary.json; prints one JSON line per run. A run already
-in summary.json with the same config (its overrides in any order) is skipped, and an unfinished
-one is started again: a cut sweep, run again, goes on where it stopped. An override
+in summary.json with the same config (its overrides in any order) is skipped, and a cut one
+goes on from its last checkpoint (`--checkpoint-every`; started again where its config or
+warm-up differs): a cut sweep, run again, goes on where it stopped. An override
 `ALGO:key=value` in `--set` applies to that algo's runs only (`ppo:algo.rollout_steps=100`).
 `--jobs N` runs the (task, algo, seed) groups as N processes side by side (one accelerator
 shared), seed by seed, so that a later seed's compiles come from the cache.
@@ -209,22 +210,45 @@ def same_warmup(summary: list[dict], name: str, warm_dir: pathlib.Path, override
     return digest
 
 
+def resumable(run_dir: pathlib.Path, resolved: dict, warmup_digest: str | None) -> bool:
+    """Whether a cut run in `run_dir` can go on from its last checkpoint: it has one, it ran
+    this same resolved config, and it started from the warm-up of this digest (if shared)."""
+    config, started = run_dir / "config.json", run_dir / "warmup_digest"
+    return (bool(checkpoint.list_checkpoints(run_dir / "checkpoints")) and config.is_file()
+            and json.loads(config.read_text()) == json.loads(json.dumps(resolved))
+            and (warmup_digest is None
+                 or started.is_file() and started.read_text() == warmup_digest))
+
+
 def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
-                  warm_dir: pathlib.Path | None) -> dict:
-    """Train one run into out/name from its overrides (RL from `warm_dir`'s warm-up if given);
-    its device and summary (launch seconds exclude the copied warm-up's)."""
-    shutil.rmtree(out / name, ignore_errors=True)  # a cut run's rows would be appended to
+                  warm_dir: pathlib.Path | None, warmup_digest: str | None = None,
+                  checkpoint_every: int | None = None) -> dict:
+    """Train one run into out/name from its overrides (RL from `warm_dir`'s warm-up, of
+    `warmup_digest`, if given), checkpointed every `checkpoint_every` iterations (None: never);
+    a cut run of the same config and warm-up goes on from its last checkpoint, any other is
+    started again. Its device and summary (launch seconds: this process's, and wall-clock from
+    there counts only the iterations run in it)."""
+    run_dir = out / name
     resolved = resolved_config(overrides)
+    resume = resumable(run_dir, resolved, warmup_digest)
+    if not resume:
+        shutil.rmtree(run_dir, ignore_errors=True)  # a cut run's rows would be appended to
+        if warmup_digest:
+            run_dir.mkdir(parents=True)
+            (run_dir / "warmup_digest").write_text(warmup_digest)
     jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
     start = time.perf_counter()
     cfg = loop.train_config(resolved)
-    rows = loop.run(cfg, out / name, resolved, progress=False, checkpoint_every=None,
-                    plot=False, warmup_from=warm_dir)
+    done = (checkpoint.step_of(checkpoint.latest(run_dir / "checkpoints")) if resume
+            else cfg.sft.iterations if warm_dir else 0)  # iterations this process does not run
+    rows = loop.run(cfg, run_dir, resolved, resume=resume, progress=False,
+                    checkpoint_every=checkpoint_every, keep_checkpoints=1, plot=False,
+                    warmup_from=None if resume else warm_dir)
     seconds = training_seconds(rows)
-    shared = cfg.sft.iterations if warm_dir else 0  # rows copied, not run here
-    own = seconds[-1] - (seconds[shared - 1] if shared else 0.0)
+    own = seconds[-1] - (seconds[done - 1] if done else 0.0)
     launch = time.perf_counter() - start - own
-    return {"device": jax.devices()[0].device_kind, **summarise(rows, launch)}
+    return {"device": jax.devices()[0].device_kind, **summarise(rows, launch),
+            **({"resumed_at": done} if resume else {})}
 
 
 def read_summary(summary_path: pathlib.Path) -> list[dict]:
@@ -255,6 +279,7 @@ def group_command(args: argparse.Namespace, task: str, algo: str, seed: int) -> 
     """This benchmark's command line for one (task, algo, seed) group, in one process."""
     return [sys.executable, "-m", "benchmarks.learning", "--tasks", task, "--algos", algo,
             "--seeds", str(seed), "--variants", *args.variants, "--out", args.out,
+            "--checkpoint-every", str(args.checkpoint_every),
             *(["--shared-warmup"] if args.shared_warmup else []), "--set", *args.set]
 
 
@@ -280,11 +305,15 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results/learning")
     parser.add_argument("--shared-warmup", action="store_true",
                         help="one warm-up per (task, algo, seed), shared by the variants")
+    parser.add_argument("--checkpoint-every", type=int, default=5,
+                        help="iterations between a run's checkpoints; a cut run goes on from "
+                             "its last")
     parser.add_argument("--jobs", type=int, default=1,
                         help="(task, algo, seed) groups run side by side, as processes")
     args = parser.parse_args()
-    if args.jobs < 1:
-        parser.error(f"--jobs must be at least 1, got {args.jobs}")
+    for flag, value in (("--jobs", args.jobs), ("--checkpoint-every", args.checkpoint_every)):
+        if value < 1:
+            parser.error(f"{flag} must be at least 1, got {value}")
     for item in args.set:
         prefix = algo_prefix(item)[0]
         if prefix is not None and prefix not in ALGOS:
@@ -313,7 +342,8 @@ def main() -> None:
         if warm_dir:
             first_arm = run_overrides(task, algo, args.variants[0], seed, args.set)
             row["warmup_digest"] = same_warmup(summary, name, warm_dir, first_arm)
-        row |= benchmark_run(out, name, overrides, warm_dir)
+        row |= benchmark_run(out, name, overrides, warm_dir, row.get("warmup_digest"),
+                             args.checkpoint_every)
         record(summary_path, row)
         print(json.dumps(row), flush=True)
 

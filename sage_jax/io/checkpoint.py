@@ -37,6 +37,14 @@ def path_of(directory: str | os.PathLike, step: int) -> pathlib.Path:
     return pathlib.Path(directory) / f"ckpt_{step:08d}.npz"
 
 
+def step_of(path: str | os.PathLike) -> int:
+    """The iteration of a checkpoint file, from its name."""
+    found = _NAME.match(pathlib.Path(path).name)
+    if found is None:
+        raise CheckpointError(f"{path}: not a checkpoint file (ckpt_<8 digits>.npz)")
+    return int(found.group(1))
+
+
 def list_checkpoints(directory: str | os.PathLike) -> list[pathlib.Path]:
     """Checkpoint files in `directory`, oldest first."""
     directory = pathlib.Path(directory)
@@ -57,7 +65,7 @@ def at(directory: str | os.PathLike, step: int) -> pathlib.Path:
     """The checkpoint of iteration `step` in `directory`; CheckpointError when it is not kept."""
     path = path_of(directory, step)
     if not path.is_file():
-        kept = [int(_NAME.match(p.name).group(1)) for p in list_checkpoints(directory)]
+        kept = [step_of(p) for p in list_checkpoints(directory)]
         raise CheckpointError(f"no checkpoint of iteration {step} in {directory} "
                               f"(kept: {kept or 'none'})")
     return path

@@ -17,7 +17,7 @@ def _sweep(monkeypatch, out, trained: list, variants=("sage",)) -> None:
     """Run learning.main over two seeds with a shared warm-up, recording the runs it trains
     (the training replaced by stand-ins: a warm-up writes a checkpoint file where there is
     none, a run a metrics row)."""
-    def fake_run(out_dir, name, overrides, warm_dir):
+    def fake_run(out_dir, name, overrides, warm_dir, *checkpointing):
         (out_dir / name).mkdir(parents=True, exist_ok=True)
         (out_dir / name / "metrics.jsonl").write_text("{}\n")
         trained.append(name)
@@ -123,20 +123,65 @@ def test_the_ablation_recipe_is_the_config_the_recorded_ablation_ran():
         assert learning.finished(summary, row["run"], overrides)
 
 
-def test_a_cut_run_is_started_from_an_empty_dir(tmp_path, monkeypatch):
+def _cut_run(run_dir: pathlib.Path, overrides: list[str], digest: str, iteration: int) -> None:
+    """A run dir as a benchmark run of `overrides` leaves it when cut after `iteration`."""
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "checkpoints" / f"ckpt_{iteration:08d}.npz").write_bytes(b"state")
+    (run_dir / "config.json").write_text(json.dumps(learning.resolved_config(overrides)))
+    (run_dir / "warmup_digest").write_text(digest)
+    (run_dir / "metrics.jsonl").write_text('{"iteration": 0}\n')
+
+
+def _fake_loop_run(seen: dict):
+    """loop.run's stand-in: records what the run dir held and how it was called; six rows
+    past the warm-up."""
+    def fake(cfg, path, resolved, **kwargs):
+        seen["left"] = sorted(p.name for p in path.iterdir()) if path.exists() else []
+        seen.update(kwargs)
+        return [{"iteration": i, "steps_per_s": 1.0, "env_steps": i + 1, "success": 0.5}
+                for i in range(cfg.sft.iterations + 6)]
+    return fake
+
+
+def test_a_cut_run_without_a_checkpoint_is_started_from_an_empty_dir(tmp_path, monkeypatch):
     """benchmark_run clears the run dir before training (metrics rows are appended)."""
     run_dir = tmp_path / "drawer-grpo-sage-s0"
     run_dir.mkdir()
     (run_dir / "metrics.jsonl").write_text('{"iteration": 0}\n')
     seen = {}
+    monkeypatch.setattr(learning.loop, "run", _fake_loop_run(seen))
+    row = learning.benchmark_run(tmp_path, run_dir.name, ["task=drawer", "algo=grpo"], None)
+    assert seen["left"] == [] and not seen["resume"]
+    assert "resumed_at" not in row
 
-    def fake_loop_run(cfg, path, resolved, **kwargs):
-        seen["left"] = sorted(p.name for p in path.iterdir()) if path.exists() else []
-        return [{"iteration": 0, "steps_per_s": 1.0, "env_steps": 1, "success": 0.5}]
 
-    monkeypatch.setattr(learning.loop, "run", fake_loop_run)
-    learning.benchmark_run(tmp_path, run_dir.name, ["task=drawer", "algo=grpo"], None)
-    assert seen["left"] == []
+def test_a_cut_run_goes_on_from_its_last_checkpoint(tmp_path, monkeypatch):
+    overrides = ["task=drawer", "algo=grpo", f"warmup_from={tmp_path / 'warm'}"]
+    run_dir = tmp_path / "drawer-grpo-sage-s0"
+    _cut_run(run_dir, overrides, "abc", iteration=3)
+    seen = {}
+    monkeypatch.setattr(learning.loop, "run", _fake_loop_run(seen))
+    row = learning.benchmark_run(tmp_path, run_dir.name, overrides, tmp_path / "warm", "abc",
+                                 checkpoint_every=2)
+    assert seen["resume"] and seen["warmup_from"] is None and seen["checkpoint_every"] == 2
+    assert "metrics.jsonl" in seen["left"]
+    assert row["resumed_at"] == 3
+    assert row["seconds_to_80"] is None and row["first_iteration_s"] > 0
+
+
+@pytest.mark.parametrize("change", ["config", "warm-up"])
+def test_a_cut_run_of_another_config_or_warm_up_is_started_again(tmp_path, monkeypatch, change):
+    overrides = ["task=drawer", "algo=grpo", f"warmup_from={tmp_path / 'warm'}"]
+    run_dir = tmp_path / "drawer-grpo-sage-s0"
+    _cut_run(run_dir, [*overrides, "seed=7"] if change == "config" else overrides, "abc", 3)
+    seen = {}
+    monkeypatch.setattr(learning.loop, "run", _fake_loop_run(seen))
+    row = learning.benchmark_run(tmp_path, run_dir.name, overrides, tmp_path / "warm",
+                                 "abc" if change == "config" else "def")
+    assert not seen["resume"] and seen["warmup_from"] == tmp_path / "warm"
+    assert seen["left"] == ["warmup_digest"]
+    assert (run_dir / "warmup_digest").read_text() == ("abc" if change == "config" else "def")
+    assert "resumed_at" not in row
 
 
 def test_jobs_run_each_group_in_its_own_process_seed_by_seed(tmp_path, monkeypatch):
@@ -154,14 +199,16 @@ def test_jobs_run_each_group_in_its_own_process_seed_by_seed(tmp_path, monkeypat
         learning.main()
     assert sorted(map(tuple, commands)) == sorted(tuple(learning.group_command(
         argparse.Namespace(variants=["sage", "gt_k"], out=str(tmp_path), shared_warmup=True,
-                           set=["num_envs=8"]), "drawer", algo, seed))
+                           checkpoint_every=5, set=["num_envs=8"]), "drawer", algo, seed))
         for algo, seed in [("ppo", 1), ("grpo", 1), ("ppo", 2), ("grpo", 2)])
     assert learning.groups(["drawer"], ["ppo", "grpo"], [1, 2]) == [
         ("drawer", "ppo", 1), ("drawer", "grpo", 1), ("drawer", "ppo", 2), ("drawer", "grpo", 2)]
     one = learning.group_command(argparse.Namespace(
-        variants=["sage"], out="o", shared_warmup=False, set=["a=1", "b=2"]), "door", "ppo", 3)
+        variants=["sage"], out="o", shared_warmup=False, checkpoint_every=2, set=["a=1", "b=2"]),
+        "door", "ppo", 3)
     assert one[1:] == ["-m", "benchmarks.learning", "--tasks", "door", "--algos", "ppo",
-                       "--seeds", "3", "--variants", "sage", "--out", "o", "--set", "a=1", "b=2"]
+                       "--seeds", "3", "--variants", "sage", "--out", "o", "--checkpoint-every",
+                       "2", "--set", "a=1", "b=2"]
 
 
 def _record_rows(summary_path: str, worker: int, start) -> None:
