@@ -1,5 +1,7 @@
 """The paper's ablation table from learning-benchmark sweeps: final success per (algo, arm),
-mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone).
+mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone),
+the learning curve's mean (every student row's success: where the finals saturate, the arms
+still differ in how fast they got there) and the env steps to 90 % success.
 
     python -m benchmarks.ablation_table benchmarks/results/ablation_shared/grpo \
         benchmarks/results/ablation_shared/ppo
@@ -27,7 +29,8 @@ PAPER = {"ppo": {"sage": 0.91, "no_align": 0.86, "gt_k": 0.94, "gt_all": 0.93},
 
 
 def runs_of(folders: list[pathlib.Path]) -> list[dict]:
-    """The summary rows of these sweeps, each with `handover`: its first student row's success."""
+    """The summary rows of these sweeps, each with `handover` (its first student row's success)
+    and `curve_mean` (the mean of its student rows' success)."""
     runs = []
     for folder in folders:
         for row in json.loads((folder / "summary.json").read_text()):
@@ -35,9 +38,9 @@ def runs_of(folders: list[pathlib.Path]) -> list[dict]:
             if not metrics.is_file():
                 raise SystemExit(f"{folder}/summary.json names run {row['run']}, which has no "
                                  "metrics.jsonl")
-            first = student_rows(MetricsLog(metrics).read())[:1]
-            runs.append({**row, "folder": str(folder),
-                         "handover": first[0]["success"] if first else None})
+            alone = [r["success"] for r in student_rows(MetricsLog(metrics).read())]
+            runs.append({**row, "folder": str(folder), "handover": alone[0] if alone else None,
+                         "curve_mean": float(np.mean(alone)) if alone else None})
     return runs
 
 
@@ -62,8 +65,9 @@ def check_comparable(runs: list[dict]) -> None:
 
 
 def table(runs: list[dict]) -> list[dict]:
-    """One line per (algo, arm) present: its seeds, final success per seed and its mean ± std,
-    the hand-over's mean (None where a run has no student row)."""
+    """One line per (algo, arm) present: its seeds, final success per seed and its mean ± std;
+    the means of the hand-over and of the curve (None where a run has no student row) and of
+    the steps to 90 % (None where a seed never got there)."""
     lines = []
     for algo in PAPER:
         for arm in ARMS:
@@ -72,25 +76,33 @@ def table(runs: list[dict]) -> list[dict]:
             if not mine:
                 continue
             final = np.array([r["final_success"] for r in mine])
-            handover = [r["handover"] for r in mine]
             lines.append({"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine],
                           "final": final.tolist(), "final_mean": float(final.mean()),
                           "final_std": float(final.std()),
-                          "handover_mean": None if None in handover
-                          else float(np.mean(handover)),
+                          **{f"{key}_mean": mean_of([r.get(key) for r in mine])
+                             for key in ("handover", "curve_mean", "steps_to_90")},
                           "paper": PAPER[algo][arm]})
     return lines
 
 
+def mean_of(values: list) -> float | None:
+    """The mean of `values`, None where one of them is None."""
+    return None if not values or None in values else float(np.mean(values))
+
+
 def markdown(lines: list[dict]) -> str:
-    """The table as Markdown."""
+    """The table as Markdown (final success to 3 decimals: converged arms differ in the third)."""
     out = ["| algo | arm | seeds | hand-over, student alone | final success, per seed | "
-           "final, mean ± std | paper |", "| --- | --- | --- | ---: | --- | ---: | ---: |"]
+           "final, mean ± std | curve mean | steps to 90 % | paper |",
+           "| --- | --- | --- | ---: | --- | ---: | ---: | ---: | ---: |"]
     for x in lines:
-        per_seed = " / ".join(f"{v:.2f}" for v in x["final"])
+        per_seed = " / ".join(f"{v:.3f}" for v in x["final"])
         handover = "—" if x["handover_mean"] is None else f"{100 * x['handover_mean']:.1f} %"
+        curve = "—" if x["curve_mean_mean"] is None else f"{x['curve_mean_mean']:.3f}"
+        to_90 = "—" if x["steps_to_90_mean"] is None else f"{x['steps_to_90_mean'] / 1e6:.2f} M"
         out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {handover} | {per_seed} | "
-                   f"{x['final_mean']:.2f} ± {x['final_std']:.2f} | {x['paper']:.2f} |")
+                   f"{x['final_mean']:.3f} ± {x['final_std']:.3f} | {curve} | {to_90} | "
+                   f"{x['paper']:.2f} |")
     return "\n".join(out)
 
 

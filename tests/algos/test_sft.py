@@ -47,13 +47,17 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
 
     @jax.jit  # one compile: β, the expert-only envs and the student's action are traced
-    def run(beta, key, expert_envs=0, student_mean=False):
+    def collect(beta, key, expert_envs, student_mean):
         return sft.collect(env, trainer.expert, trainer.apply, params, reset(keys), key,
                            env.config.episode_steps, beta, 0.0, 0.99,
                            student_mean=student_mean, expert_envs=expert_envs)[1]
 
+    def run(beta, key, expert_envs=0, student_mean=False):
+        """Every argument passed as an array: jit traces defaults left out apart."""
+        return collect(jnp.float32(beta), key, jnp.int32(expert_envs), jnp.bool_(student_mean))
+
     k1, k2 = jax.random.split(jax.random.PRNGKey(1))
-    with_expert = run(jnp.float32(1.0), k1)
+    with_expert = run(1.0, k1)
     _, expert_metrics = demos.run_expert(env, keys)
     np.testing.assert_allclose(with_expert.metrics["reward"], expert_metrics["reward"],
                                atol=1e-5)
@@ -63,7 +67,7 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
     assert float(with_expert.target[-2, 0]) == pytest.approx(r[-2] + 0.99 * r[-1], rel=1e-5)
     # β = 0: the untrained student acts (it does not open the drawer) except in the first two
     # envs, which the expert drives alone; labels stay the expert's.
-    with_student = run(jnp.float32(0.0), k1, 2)
+    with_student = run(0.0, k1, 2)
     np.testing.assert_allclose(with_student.metrics["reward"][:, :2],
                                expert_metrics["reward"][:, :2], atol=1e-5)
     np.testing.assert_array_equal(with_student.metrics["episode_success"][-1], [1, 1, 0, 0])
@@ -71,10 +75,10 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
     np.testing.assert_allclose(with_student.label[0], label, atol=1e-6)
     # The student's sample depends on the key, its mean does not.
     proprio = lambda demo: np.asarray(demo.obs["proprio"][:, 2:])
-    assert not np.allclose(proprio(with_student), proprio(run(jnp.float32(0.0), k2, 2)),
+    assert not np.allclose(proprio(with_student), proprio(run(0.0, k2, 2)),
                            atol=1e-4)
-    np.testing.assert_allclose(proprio(run(jnp.float32(0.0), k1, 2, True)),
-                               proprio(run(jnp.float32(0.0), k2, 2, True)), atol=1e-6)
+    np.testing.assert_allclose(proprio(run(0.0, k1, 2, True)),
+                               proprio(run(0.0, k2, 2, True)), atol=1e-6)
 
 
 def test_imitation_learns_to_open_drawers():

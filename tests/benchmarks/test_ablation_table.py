@@ -18,7 +18,8 @@ def _sweep(folder, algo, arm, finals, digest=None):
                 {"iteration": 2, "warmup": 0.0, "success": final}]
         (folder / run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         summary.append({"run": run, "algo": algo, "variant": arm, "seed": seed,
-                        "final_success": final, "warmup_digest": digest})
+                        "final_success": final, "warmup_digest": digest,
+                        "steps_to_90": 1e6 * (seed + 1) if final >= 0.9 else None})
     (folder / "summary.json").write_text(json.dumps(summary))
 
 
@@ -33,9 +34,16 @@ def test_the_table_averages_each_arms_seeds(tmp_path):
     assert grpo["final_mean"] == pytest.approx(0.8)
     assert grpo["final_std"] == pytest.approx(0.1633, abs=1e-4)
     assert grpo["handover_mean"] == pytest.approx(0.2)  # the first RL rows: 0.1, 0.2, 0.3
+    assert grpo["curve_mean_mean"] == pytest.approx(0.5)  # (0.1 + 0.6 + 0.2 + 0.8 + ...) / 6
+    assert grpo["steps_to_90_mean"] is None  # two seeds never reach 90 %
     assert grpo["paper"] == 0.79
-    assert "| grpo | sage | 3 | 20.0 % | 0.60 / 0.80 / 1.00 | 0.80 ± 0.16 | 0.79 |" in \
-        ablation_table.markdown(lines)
+    table = ablation_table.markdown(lines)
+    assert ("| grpo | sage | 3 | 20.0 % | 0.600 / 0.800 / 1.000 | 0.800 ± 0.163 | 0.500 | — "
+            "| 0.79 |") in table
+    _sweep(tmp_path / "fast", "grpo", "gt_k", [0.9, 0.95])
+    fast = ablation_table.table(ablation_table.runs_of([tmp_path / "fast"]))[0]
+    assert fast["steps_to_90_mean"] == pytest.approx(1.5e6)
+    assert "| 1.50 M | 0.82 |" in ablation_table.markdown([fast])
 
 
 def test_a_run_without_its_metrics_is_named(tmp_path):
