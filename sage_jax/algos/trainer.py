@@ -24,6 +24,8 @@ from sage_jax.sim.env import PK_FRACTION, State
 from sage_jax.types import PyTreeNode
 
 ALGOS = ("ppo", "grpo")
+# The observation key under which an RL batch carries L_align's teacher features [N, P, D_t].
+TEACHER = "align_teacher"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -244,7 +246,11 @@ class Trainer:
                                                   self.guide)
         with jax.named_scope("advantages"):
             advantage, target = self._advantages(traj, last_value)
-        batch = ppo.Batch(obs=traj.obs, action=traj.action, log_prob=traj.log_prob,
+        obs = traj.obs
+        if self.align:  # frozen, so once per sample rather than once per epoch
+            with jax.named_scope("teacher"):
+                obs = {**obs, TEACHER: jax.lax.map(self._teacher_features, obs["depth"])}
+        batch = ppo.Batch(obs=obs, action=traj.action, log_prob=traj.log_prob,
                           advantage=advantage, target=target, value=traj.value,
                           v_star=traj.v_star, kcs_mask=traj.kcs_mask)
         batch = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
@@ -303,20 +309,23 @@ class Trainer:
         loss = loss + self.cfg.tracker.weight * fit
         return loss, {**metrics, "loss": loss, "loss_track": fit, "tracking_error_fit": abs_err}
 
+    def _teacher_features(self, depth: jax.Array) -> jax.Array:
+        """The frozen teacher's features of each observation's patch point maps (the concept
+        expert's encoder, else random features), from the depth; [N, H, W] -> [N, P, D_t]."""
+        camera = self.env.camera
+        maps = jax.vmap(lambda d: alignment.patch_point_maps(camera, d,
+                                                             self.cfg.vla.patch))(depth)
+        if self.concept_expert:
+            return jax.vmap(lambda m: self.concept_expert.teacher_features(camera, m))(maps)
+        return alignment.teacher_features(self.teacher, maps)
+
     def _align_loss(self, params: dict, f_vla: jax.Array, obs: dict[str, jax.Array]
                     ) -> jax.Array:
         """L_align between Adapter(F_VLA [N, T, D]) of the patch tokens and the frozen
-        teacher's features of the same patches' point maps (the concept expert's encoder, else
-        random features), over a batch of observations [N, ...]; []."""
+        teacher's features of the same patches (`obs[TEACHER]`, [N, P, D_t]); []."""
         patches = f_vla[:, : self.vla.num_patches]
         adapted = jax.vmap(lambda f: alignment.adapter(params["adapter"], f))(patches)
-        camera = self.env.camera
-        maps = jax.vmap(lambda d: alignment.patch_point_maps(camera, d,
-                                                             self.cfg.vla.patch))(obs["depth"])
-        if self.concept_expert:
-            teacher = jax.vmap(lambda m: self.concept_expert.teacher_features(camera, m))(maps)
-        else:
-            teacher = alignment.teacher_features(self.teacher, maps)
+        teacher = obs[TEACHER]
         return align_loss(adapted.reshape(-1, adapted.shape[-1]),
                           teacher.reshape(-1, teacher.shape[-1]))
 

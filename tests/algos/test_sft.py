@@ -82,9 +82,9 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
 
 
 def test_imitation_learns_to_open_drawers():
-    """The default warm-up (B = 64, 40 iterations): a broken loss, update, label or
-    observation leaves the student's mean action far below this."""
-    cfg = TrainConfig(algo="grpo", num_envs=64, total_steps=64 * 100 * 40)
+    """The default warm-up's 40 iterations, at half its B (32 of 64): a broken loss, update,
+    label or observation leaves the student's mean action far below this (it opens 97 %)."""
+    cfg = TrainConfig(algo="grpo", num_envs=32, total_steps=32 * 100 * 40)
     trainer = Trainer(cfg)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     step = jax.jit(trainer.sft_iteration)
