@@ -150,10 +150,13 @@ def test_rollout_logs_carry_the_tracked_p_k_and_its_error(expert_dir, tmp_path):
 def test_the_sage_loss_runs_the_vla_once_per_minibatch(expert_dir, monkeypatch):
     """The RL objective, L_align and the dynamic head's supervision share one forward pass."""
     from sage_jax.algos import ppo
+    from sage_jax.algos.trainer import TEACHER
 
     trainer = _trainer(expert_dir, "estimated", align=True)
     runner = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     obs = jax.eval_shape(trainer.guide, runner.params, runner.env_state).obs
+    # As the RL iteration hands the loss its batch: with the teacher's features.
+    obs = {**obs, TEACHER: jax.eval_shape(trainer._teacher_features, obs["depth"])}
     n = trainer.cfg.num_envs
     vector = jax.ShapeDtypeStruct((n,), jnp.float32)
     batch = ppo.Batch(obs=obs, action=jax.ShapeDtypeStruct((n, trainer.env.action_size),
