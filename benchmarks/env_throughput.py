@@ -2,8 +2,8 @@
 beside bare `mjx.step` physics replaying the same actuator targets on the same model with the
 same substeps, in the same run; with and without the camera.
 
-    python benchmarks/env_throughput.py --batch 64 256 1024           # CPU
-    python benchmarks/env_throughput.py --batch 4096 16384 32768      # GPU
+    python -m benchmarks.env_throughput --batch 64 256 1024           # CPU
+    python -m benchmarks.env_throughput --batch 4096 16384 32768      # GPU
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Scripted-expert success rate per task on B random instances (one episode each); for an
 object with several parts also per target part. `--urdf` adds imported folders.
 
-    python benchmarks/expert_success.py --batch 256 --tasks drawer drawer_close door
-    python benchmarks/expert_success.py --batch 256 --tasks --urdf /tmp/partnet/drawer
+    python -m benchmarks.expert_success --batch 256 --tasks drawer drawer_close door
+    python -m benchmarks.expert_success --batch 256 --tasks --urdf /tmp/partnet/drawer
 """
 
 from __future__ import annotations

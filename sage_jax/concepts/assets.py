@@ -288,11 +288,12 @@ class JointAsset(Asset):
     mj_type: str = "slide"
 
 
-# The prismatic joint assets (drawer slides, a lid lifted off) and the revolute ones (door,
-# lid and handle hinges, a lever pivot).
+# The prismatic joint assets (drawer slides, a lid lifted off, a window sash raised) and the
+# revolute ones (door, lid and handle hinges, a lever pivot).
 SLIDE_TRACK = JointAsset(name="slide_track", param_ranges={"range": (0.20, 0.30)},
                          mj_type="slide")
 LIFT = JointAsset(name="lift", param_ranges={"range": (0.10, 0.16)}, mj_type="slide")
+SASH = JointAsset(name="sash", param_ranges={"range": (0.08, 0.13)}, mj_type="slide")
 HINGE = JointAsset(name="hinge", param_ranges={"range": (1.4, 1.9)}, mj_type="hinge")
 LID_HINGE = JointAsset(name="lid_hinge", param_ranges={"range": (1.6, 2.0)}, mj_type="hinge")
 HANDLE_HINGE = JointAsset(name="handle_hinge", param_ranges={"range": (1.35, 1.6)},

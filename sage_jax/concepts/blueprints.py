@@ -547,6 +547,60 @@ class Faucet(Blueprint):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class SlidingWindow(Blueprint):
+    """A window frame (four members around an opening) with a fixed pane in the opening's
+    upper half and a sash over its lower half, in front of the frame, raised straight up (+z)
+    by a bar handle on its bottom rail. Origin: the bottom of the frame's front face."""
+
+    name: str = "sliding_window"
+    template: str = "sliding_window"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.BarHandle)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.32, 0.46), "height": (0.36, 0.48), "depth": (0.04, 0.06),
+                    "wall": (0.02, 0.03)},
+        "sash": {"thickness": (0.015, 0.025), "handle_margin": (0.03, 0.045)},
+        "joint": assets.SASH.param_ranges,
+        "handle": {"length": (0.08, 0.14), "radius": (0.008, 0.011),
+                   "standoff": (0.035, 0.05)},
+        "pose": POSE_RANGES,
+    })
+
+    def _opening(self, p: Params) -> tuple[jax.Array, jax.Array]:
+        """Half width and half height of the frame's opening."""
+        c = p["carcass"]
+        return 0.5 * c["width"] - c["wall"], 0.5 * c["height"] - c["wall"]
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        hw, hh, hd, ht = 0.5 * c["width"], 0.5 * c["height"], 0.5 * c["depth"], 0.5 * c["wall"]
+        open_w, open_h = self._opening(p)
+        z = 0.0 * hw
+        return {
+            "carcass_top": _box([hd, z, c["height"] - ht], [hd, hw, ht]),
+            "carcass_bottom": _box([hd, z, ht], [hd, hw, ht]),
+            "carcass_left": _box([hd, -hw + ht, hh], [hd, ht, hh]),
+            "carcass_right": _box([hd, hw - ht, hh], [hd, ht, hh]),
+            "carcass_pane": _box([hd, z, c["wall"] + 1.5 * open_h],
+                                 [z + 0.003, open_w, 0.5 * open_h]),
+        }
+
+    def part_specs(self, p):
+        c, sash = p["carcass"], p["sash"]
+        open_w, open_h = self._opening(p)
+        t, z = sash["thickness"], 0.0 * open_w
+        extents = jnp.stack([0.5 * t, open_w, 0.5 * open_h])
+        return (PartSpec(
+            # The sash's back face on the frame's front plane, over the opening's lower half.
+            body=BodyPose(pos=jnp.stack([z, z, c["wall"] + 0.5 * open_h]),
+                          quat=jnp.asarray(_IDENTITY)),
+            joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
+            extents=extents,
+            geoms={"part_sash": geom_pose(jnp.stack([-0.5 * t, z, z]), extents)},
+            mount=BodyPose(pos=jnp.stack([-t, z, -0.5 * open_h + sash["handle_margin"]]),
+                           quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class KitchenPot(Blueprint):
     """An open pot with a lid on top, lifted straight up (+z) by a loop knob. Origin: the bottom
     of the pot's front face. The lid itself is not touchable (the lower finger passes under the

@@ -29,15 +29,15 @@ class ConceptExpert:
         if mode not in GUIDANCE:
             raise ValueError(f"guidance '{mode}' unknown; allowed: {GUIDANCE}")
         self.structural, self.cfg, _ = st.load(directory)
-        if concept not in st.CONCEPT_IDS:
+        if concept not in self.cfg.concepts:
             raise ValueError(f"the concept expert in {directory} does not know the concept "
-                             f"'{concept}'; it knows {list(st.CONCEPT_IDS)}")
+                             f"'{concept}'; it knows {list(self.cfg.concepts)}")
         if concept not in st.TRAINED_CONCEPTS and mode != "gt_all":
             raise ValueError(
                 f"the concept '{concept}' is held out of the concept expert's pre-training "
                 f"(trained: {list(st.TRAINED_CONCEPTS)}), so its estimate is untrained; train "
                 "a training category's task, or guide with sage.params=gt_all")
-        self.concept_id = st.CONCEPT_IDS.index(concept)
+        self.concept_id = self.cfg.concepts.index(concept)
         self.mode = mode
         self.tracker_cfg = tracker_cfg
 
@@ -72,7 +72,7 @@ class ConceptExpert:
         if self.mode == "gt_all":
             p, p_s, q0 = info.params, info.p_s, info.q0
         else:
-            p = blueprint.unflatten(st.decode(jnp.int32(self.concept_id), own))
+            p = blueprint.unflatten(st.decode(self.cfg, jnp.int32(self.concept_id), own))
             if "target" in p:  # the instruction names the part
                 p = {**p, "target": info.params["target"]}
             p_s = blueprint.structural_params(p)

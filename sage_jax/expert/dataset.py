@@ -16,7 +16,8 @@ from sage_jax.concepts import classes, library
 from sage_jax.sim import tasks
 from sage_jax.sim.env import ArticulationEnv
 
-# The concept classes the identification head tells apart, in a fixed order.
+# The library's concepts in a fixed order: the dataset's concept labels index it, and so does
+# a newly trained head (StructuralConfig.concepts).
 CONCEPT_IDS = tuple(sorted(library.CONCEPTS))
 # Free-parameter vectors are zero-padded to the longest concept's.
 MAX_PARAMS = max(sum(len(g) for g in b.param_ranges.values()) for b in library.CONCEPTS.values())

@@ -42,6 +42,9 @@ class PretrainConfig:
 def train(cfg: PretrainConfig, model: st.StructuralConfig, data: dict[str, np.ndarray],
           log_every: int = 100) -> dict:
     """Adam on random minibatches of `data`; returns the trained params."""
+    if model.concepts != dataset.CONCEPT_IDS:
+        raise ValueError(f"the dataset labels concepts as {list(dataset.CONCEPT_IDS)}; the head "
+                         f"to train has {list(model.concepts)}")
     key = jax.random.PRNGKey(cfg.seed)
     params = st.init(key, model)
     optimizer = optax.adam(optax.cosine_decay_schedule(cfg.learning_rate, cfg.steps))
@@ -63,13 +66,14 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array]) -> 
     surface distance (m) of its own blueprint rebuilt from its estimate; class identification
     accuracy and the mean distance of the generic part rebuilt from the true class's estimate,
     and from the true generic P_s (the floor of the class's box shape)."""
-    concept_id, concept_class = int(batch["concept"][0]), batch["concept_class"]
-    blueprint = library.get(dataset.CONCEPT_IDS[concept_id])
+    concept = dataset.CONCEPT_IDS[int(batch["concept"][0])]
+    concept_id, concept_class = model.concept_index(concept), batch["concept_class"]
+    blueprint = library.get(concept)
     points, joint_range = batch["points"], batch["joint_range"]
     out = jax.vmap(lambda x: st.apply(params, model, x))(points)
     own = out.estimates[:, concept_id]
     q = joint_range[:, 0] + own[:, -1] * (joint_range[:, 1] - joint_range[:, 0])
-    estimated = jax.vmap(lambda e: st.decode(jnp.int32(concept_id), e))(own)
+    estimated = jax.vmap(lambda e: st.decode(model, jnp.int32(concept_id), e))(own)
     distance = jax.vmap(lambda v, qq, x: jnp.mean(metrics.part_surface_distance(
         blueprint, blueprint.unflatten(v), qq, x)))(estimated, q, points)
     revolute = concept_class != classes.SLIDE
@@ -100,9 +104,13 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array]) -> 
 
 def evaluate(params, model: st.StructuralConfig, data: dict[str, np.ndarray]) -> dict:
     """Per category (visible rows): identification accuracy (%) and mean surface distance
-    (mm), of the concept and of the concept class (`_scores`)."""
+    (mm), of the concept and of the concept class (`_scores`). A category whose concept the
+    head does not know (one added to the library after it was trained) is left out."""
     out = {}
     for category in sorted(set(data["category"].tolist())):
+        if library.CATEGORIES[category].concept not in model.concepts:
+            print(f"{category}: left out, its concept is not in the head's vocabulary")
+            continue
         rows = (data["category"] == category) & (data["visible"] > 0)
         batch = {k: jnp.asarray(v[rows]) for k, v in data.items() if k != "category"}
         out[category] = {"split": library.CATEGORIES[category].split,

@@ -14,6 +14,7 @@ as a class it shares with the training categories."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import pathlib
 
@@ -31,7 +32,6 @@ from sage_jax.nn import point_encoder as pe
 from sage_jax.nn.layers import Params
 from sage_jax.types import PyTreeNode
 
-NUM_CONCEPTS = len(CONCEPT_IDS)
 # What pre-training fits (the training categories' concepts); the others' estimates are
 # untrained, and a held-out category is instantiated only as its concept class.
 TRAINED_CONCEPTS = tuple(sorted({library.CATEGORIES[c].concept
@@ -50,36 +50,44 @@ RANGE_UNIT = np.array([GEOMETRY_SCALE if c == "slide" else 1.0 for c in classes.
                       np.float32)
 
 
-def _ranges() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per concept: lower and upper bounds [C, MAX_PARAMS] of its free parameters (padding:
-    [0, 1]) and which entries are real [C, MAX_PARAMS]."""
-    lo, hi = np.zeros((NUM_CONCEPTS, MAX_PARAMS)), np.ones((NUM_CONCEPTS, MAX_PARAMS))
-    valid = np.zeros((NUM_CONCEPTS, MAX_PARAMS), bool)
-    for c, name in enumerate(CONCEPT_IDS):
+@functools.cache
+def param_bounds(concepts: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per concept of a head's vocabulary: lower and upper bounds [C, MAX_PARAMS] of its free
+    parameters (padding: [0, 1]) and which entries are real [C, MAX_PARAMS]."""
+    lo, hi = np.zeros((len(concepts), MAX_PARAMS)), np.ones((len(concepts), MAX_PARAMS))
+    valid = np.zeros((len(concepts), MAX_PARAMS), bool)
+    for c, name in enumerate(concepts):
         bounds = [r for group in library.get(name).param_ranges.values() for r in group.values()]
         for i, (a, b) in enumerate(bounds):
             lo[c, i], hi[c, i], valid[c, i] = a, b, True
     return lo.astype(np.float32), hi.astype(np.float32), valid
 
 
-PARAM_LO, PARAM_HI, PARAM_VALID = _ranges()
-
-
 @dataclasses.dataclass(frozen=True)
 class StructuralConfig:
-    """The encoder's sizes (PointEncoderConfig; the paper's is one config away) and the heads'
-    hidden width."""
+    """The encoder's sizes (PointEncoderConfig; the paper's is one config away), the heads'
+    hidden width and the concepts they identify and estimate (a concept label is an index
+    into `concepts`; a head trained on an earlier library keeps that library's)."""
 
     encoder: pe.PointEncoderConfig = dataclasses.field(default_factory=pe.PointEncoderConfig)
     hidden: int = 128
+    concepts: tuple[str, ...] = CONCEPT_IDS
+
+    def concept_index(self, concept: str) -> int:
+        """`concept`'s index into this head's vocabulary; a ValueError names the known ones."""
+        if concept not in self.concepts:
+            raise ValueError(f"the structural head does not know the concept '{concept}'; it "
+                             f"knows {list(self.concepts)}")
+        return self.concepts.index(concept)
 
 
 def init(key: jax.Array, cfg: StructuralConfig) -> Params:
     k_enc, k_id, k_par, k_cls, k_gen = jax.random.split(key, 5)
     d, h = cfg.encoder.dim + 9, cfg.hidden  # pooled tokens, the cloud's centroid and box
+    num = len(cfg.concepts)
     return {"encoder": pe.init(k_enc, cfg.encoder),
-            "identify": layers.mlp_init(k_id, (d, h, NUM_CONCEPTS)),
-            "estimate": layers.mlp_init(k_par, (d, h, h, NUM_CONCEPTS * OUTPUTS)),
+            "identify": layers.mlp_init(k_id, (d, h, num)),
+            "estimate": layers.mlp_init(k_par, (d, h, h, num * OUTPUTS)),
             "classify": layers.mlp_init(k_cls, (d, h, NUM_CLASSES)),
             "estimate_generic": layers.mlp_init(k_gen, (d, h, h, NUM_CLASSES * GENERIC_OUTPUTS))}
 
@@ -104,7 +112,8 @@ def apply(params: Params, cfg: StructuralConfig, points: jax.Array) -> HeadOutpu
     tokens, _ = pe.apply(params["encoder"], cfg.encoder, points - centroid)
     box = jnp.concatenate([centroid, jnp.min(points, axis=0), jnp.max(points, axis=0)])
     pooled = jnp.concatenate([jnp.mean(tokens, axis=0), GEOMETRY_SCALE * box])
-    raw = layers.mlp(params["estimate"], pooled, jax.nn.relu).reshape(NUM_CONCEPTS, OUTPUTS)
+    raw = layers.mlp(params["estimate"], pooled, jax.nn.relu).reshape(len(cfg.concepts),
+                                                                       OUTPUTS)
     generic = layers.mlp(params["estimate_generic"], pooled, jax.nn.relu)
     return HeadOutput(concept_logits=layers.mlp(params["identify"], pooled, jax.nn.relu),
                       estimates=jax.nn.sigmoid(raw),
@@ -158,16 +167,20 @@ def generic_targets(batch: dict[str, jax.Array]) -> jax.Array:
                                     q0_fractions(batch))
 
 
-def targets(batch: dict[str, jax.Array]) -> jax.Array:
-    """A batch's labels as fractions of their ranges [B, MAX_PARAMS + 1]."""
-    lo, hi = jnp.asarray(PARAM_LO)[batch["concept"]], jnp.asarray(PARAM_HI)[batch["concept"]]
+def targets(cfg: StructuralConfig, batch: dict[str, jax.Array]) -> jax.Array:
+    """A batch's labels (concepts: indices into `cfg.concepts`) as fractions of their ranges
+    [B, MAX_PARAMS + 1]."""
+    lo, hi, _ = param_bounds(cfg.concepts)
+    lo, hi = jnp.asarray(lo)[batch["concept"]], jnp.asarray(hi)[batch["concept"]]
     u = jnp.clip((batch["params"] - lo) / jnp.maximum(hi - lo, 1e-9), 0.0, 1.0)
     return jnp.concatenate([u, q0_fractions(batch)[:, None]], axis=1)
 
 
-def decode(concept: jax.Array, estimate: jax.Array) -> jax.Array:
-    """The free parameters [MAX_PARAMS] of `concept` from its estimate [MAX_PARAMS + 1]."""
-    lo, hi = jnp.asarray(PARAM_LO)[concept], jnp.asarray(PARAM_HI)[concept]
+def decode(cfg: StructuralConfig, concept: jax.Array, estimate: jax.Array) -> jax.Array:
+    """The free parameters [MAX_PARAMS] of `concept` (an index into `cfg.concepts`) from its
+    estimate [MAX_PARAMS + 1]."""
+    lo, hi, _ = param_bounds(cfg.concepts)
+    lo, hi = jnp.asarray(lo)[concept], jnp.asarray(hi)[concept]
     return lo + estimate[:MAX_PARAMS] * (hi - lo)
 
 
@@ -191,9 +204,10 @@ def loss(params: Params, cfg: StructuralConfig, batch: dict[str, jax.Array]
     n = jnp.maximum(jnp.sum(keep), 1.0)
     mean = lambda x: jnp.sum(keep * x) / n  # noqa: E731
     own = row_of(out.estimates, concept)  # [B, OUTPUTS]
-    mask = jnp.concatenate([jnp.asarray(PARAM_VALID)[concept],
+    mask = jnp.concatenate([jnp.asarray(param_bounds(cfg.concepts)[2])[concept],
                             jnp.ones((concept.shape[0], 1), bool)], axis=1)
-    sq = jnp.sum(jnp.where(mask, (own - targets(batch)) ** 2, 0.0), axis=1) / jnp.sum(mask, 1)
+    sq = jnp.sum(jnp.where(mask, (own - targets(cfg, batch)) ** 2, 0.0), axis=1) / jnp.sum(
+        mask, 1)
     generic_sq = jnp.mean((row_of(out.generic, concept_class) - generic_targets(batch)) ** 2, 1)
     terms = {
         "identification_loss": mean(optax.softmax_cross_entropy_with_integer_labels(
@@ -232,7 +246,7 @@ def save(directory: str | pathlib.Path, step: int, params: Params, cfg: Structur
     clouds it was trained on (`expert.json`)."""
     path = checkpoint.save(directory, step, params, keep=1)
     meta = {"encoder": dataclasses.asdict(cfg.encoder), "hidden": cfg.hidden,
-            "dataset": dataclasses.asdict(data), "concepts": list(CONCEPT_IDS)}
+            "dataset": dataclasses.asdict(data), "concepts": list(cfg.concepts)}
     (pathlib.Path(directory) / CONFIG_FILE).write_text(json.dumps(meta, indent=1))
     return path
 
@@ -247,12 +261,13 @@ def load(directory: str | pathlib.Path) -> tuple[Params, StructuralConfig, Datas
             f"{directory} is not a concept-expert checkpoint (no {CONFIG_FILE}); write one with "
             "python -m sage_jax.expert.pretrain --out <dir>")
     meta = json.loads(meta_path.read_text())
-    if tuple(meta["concepts"]) != CONCEPT_IDS:
+    unknown = sorted(set(meta["concepts"]) - set(CONCEPT_IDS))
+    if unknown:
         raise checkpoint.CheckpointError(
-            f"{meta_path} was trained on concepts {meta['concepts']}, this library has "
-            f"{list(CONCEPT_IDS)}")
+            f"{meta_path} was trained on concepts {unknown} that this library does not have "
+            f"(it has {list(CONCEPT_IDS)})")
     cfg = StructuralConfig(encoder=pe.PointEncoderConfig(**meta["encoder"]),
-                           hidden=meta["hidden"])
+                           hidden=meta["hidden"], concepts=tuple(meta["concepts"]))
     template = init(jax.random.PRNGKey(0), cfg)
     _, params = checkpoint.load(checkpoint.latest(directory), template)
     return params, cfg, DatasetConfig(**meta["dataset"])

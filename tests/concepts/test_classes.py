@@ -15,7 +15,7 @@ from sage_jax.expert import structural as st
 SMALL = dataset.DatasetConfig(num_points=64, resolution=16, noise_std=0.0)
 EXPECTED = {"drawer": "slide", "door": "vertical_hinge", "microwave": "vertical_hinge",
             "laptop": "horizontal_hinge", "faucet": "vertical_hinge",
-            "kitchen_pot": "slide", "bucket": "horizontal_hinge"}
+            "window": "slide", "kitchen_pot": "slide", "bucket": "horizontal_hinge"}
 
 
 @pytest.mark.parametrize("category", sorted(EXPECTED))
@@ -33,6 +33,24 @@ def test_each_categorys_part_has_its_class_and_a_yawed_frame(category):
 def test_held_out_classes_are_trained_classes():
     trained = {EXPECTED[c] for c in library.categories("train") if c in EXPECTED}
     assert {EXPECTED[c] for c in library.categories("test")} <= trained
+
+
+def _joint_axis(category: str) -> tuple[float, ...]:
+    """The target part's joint axis in the object frame (an unturned instance), rounded."""
+    blueprint = library.get(library.CATEGORIES[category].concept)
+    p = blueprint.sample(jax.random.PRNGKey(0), blueprint.narrow({"pose": {"yaw": 0.0}}))
+    return tuple(np.round(np.asarray(blueprint.structural_params(p).axis_dir), 3).tolist())
+
+
+def test_each_held_out_part_moves_as_a_training_part_of_its_class():
+    """A held-out part's class is learnt from training parts that move the same way: the pot's
+    lid slides up as the window's sash does (a drawer slides toward the robot)."""
+    for held_out in library.categories("test"):
+        alike = [c for c in library.categories("train") if c in EXPECTED
+                 and EXPECTED[c] == EXPECTED[held_out]
+                 and np.allclose(np.abs(_joint_axis(c)), np.abs(_joint_axis(held_out)))]
+        assert alike, held_out
+    assert _joint_axis("kitchen_pot") == _joint_axis("window") == (0.0, 0.0, 1.0)
 
 
 def test_part_boxes_bound_the_body_and_the_handle():

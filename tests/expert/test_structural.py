@@ -1,6 +1,7 @@
 """The structural head and concept identification: shapes, label encoding, and overfitting a
 tiny dataset."""
 
+import dataclasses
 import functools
 
 import jax
@@ -29,15 +30,16 @@ def test_outputs_under_vmap_and_label_round_trip():
     params = st.init(jax.random.PRNGKey(0), CFG)
     out = jax.vmap(lambda x: st.apply(params, CFG, x))(batch["points"])
     est = out.estimates
-    assert out.concept_logits.shape == (8, st.NUM_CONCEPTS)
-    assert est.shape == (8, st.NUM_CONCEPTS, st.OUTPUTS)
+    num_concepts = len(dataset.CONCEPT_IDS)
+    assert out.concept_logits.shape == (8, num_concepts)
+    assert est.shape == (8, num_concepts, st.OUTPUTS)
     assert out.class_logits.shape == (8, st.NUM_CLASSES)
     assert out.generic.shape == (8, st.NUM_CLASSES, st.GENERIC_OUTPUTS)
     assert out.tokens.shape == (8, 8, 32) and bool(jnp.all((est >= 0) & (est <= 1)))
-    u = st.targets(batch)
+    u = st.targets(CFG, batch)
     assert bool(jnp.all((u >= 0) & (u <= 1)))
-    decoded = jax.vmap(st.decode)(batch["concept"], u)
-    valid = st.PARAM_VALID[np.asarray(batch["concept"])]
+    decoded = jax.vmap(lambda c, e: st.decode(CFG, c, e))(batch["concept"], u)
+    valid = st.param_bounds(CFG.concepts)[2][np.asarray(batch["concept"])]
     np.testing.assert_allclose(np.asarray(decoded)[valid], np.asarray(batch["params"])[valid],
                                rtol=1e-5, atol=1e-6)
     # The generic labels survive encode -> decode (the centroid is the cloud's).
@@ -96,6 +98,40 @@ def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
         assert abs(sum(row["classes_predicted"].values()) - 1.0) < 1e-6
     averages = pretrain.split_averages(report)
     assert averages["test"]["class_accuracy_pct"] == report["bucket"]["class_accuracy_pct"]
+
+
+def test_a_head_keeps_the_concepts_it_was_trained_on(tmp_path):
+    """A head saved before concepts joined the library loads with its own vocabulary: its
+    labels, bounds and estimates index that, and a category of a concept it lacks is left
+    out of its report."""
+    from sage_jax.expert import pretrain
+
+    older = dataclasses.replace(CFG, concepts=tuple(
+        c for c in dataset.CONCEPT_IDS if c not in ("bucket", "revolute_door")))
+    st.save(tmp_path, 0, st.init(jax.random.PRNGKey(0), older), older, SMALL)
+    loaded, model, _ = st.load(tmp_path)
+    assert model == older and loaded["identify"]["layer1"]["w"].shape[-1] == len(older.concepts)
+    with pytest.raises(ValueError, match="does not know the concept 'revolute_door'"):
+        model.concept_index("revolute_door")
+    drawer = model.concept_index("prismatic_drawer")
+    assert drawer == dataset.CONCEPT_IDS.index("prismatic_drawer") - 1
+    batch = {k: v[:4] for k, v in _tiny().items()}  # the drawers
+    labels = {**batch, "concept": jnp.full(4, drawer)}
+    decoded = jax.vmap(lambda e: st.decode(model, drawer, e))(st.targets(model, labels))
+    real = st.param_bounds(model.concepts)[2][drawer]
+    np.testing.assert_allclose(np.asarray(decoded)[:, real], np.asarray(batch["params"])[:, real],
+                               rtol=1e-5, atol=1e-6)
+    data = {k: np.asarray(v) for k, v in _tiny().items()}
+    data["category"] = np.repeat(["drawer", "door"], 4)
+    assert sorted(pretrain.evaluate(loaded, model, data)) == ["drawer"]
+    with pytest.raises(ValueError, match="the head to train has"):
+        pretrain.train(pretrain.PretrainConfig(steps=1, batch=2), older, data, log_every=0)
+
+
+def test_the_committed_experts_load_with_their_own_concepts():
+    for name in ("expert_h100_32", "expert_cpu32"):
+        _, model, _ = st.load(f"benchmarks/results/{name}")
+        assert "sliding_window" not in model.concepts and len(model.concepts) == 8
 
 
 def test_loading_names_a_directory_that_is_not_an_expert(tmp_path):
