@@ -572,17 +572,13 @@ class SlidingWindow(Blueprint):
 
     def base_geoms(self, p):
         c = p["carcass"]
-        hw, hh, hd, ht = 0.5 * c["width"], 0.5 * c["height"], 0.5 * c["depth"], 0.5 * c["wall"]
         open_w, open_h = self._opening(p)
-        z = 0.0 * hw
-        return {
-            "carcass_top": _box([hd, z, c["height"] - ht], [hd, hw, ht]),
-            "carcass_bottom": _box([hd, z, ht], [hd, hw, ht]),
-            "carcass_left": _box([hd, -hw + ht, hh], [hd, ht, hh]),
-            "carcass_right": _box([hd, hw - ht, hh], [hd, ht, hh]),
-            "carcass_pane": _box([hd, z, c["wall"] + 1.5 * open_h],
-                                 [z + 0.003, open_w, 0.5 * open_h]),
-        }
+        frame = _carcass(c["width"], c["height"], c["depth"], c["wall"])
+        del frame["carcass_back"]
+        z = 0.0 * open_w
+        pane = _box([0.5 * c["depth"], z, c["wall"] + 1.5 * open_h],
+                    [z + 0.003, open_w, 0.5 * open_h])
+        return {**frame, "carcass_pane": pane}
 
     def part_specs(self, p):
         c, sash = p["carcass"], p["sash"]

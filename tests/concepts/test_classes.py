@@ -43,8 +43,8 @@ def _joint_axis(category: str) -> tuple[float, ...]:
 
 
 def test_each_held_out_part_moves_as_a_training_part_of_its_class():
-    """A held-out part's class is learnt from training parts that move the same way: the pot's
-    lid slides up as the window's sash does (a drawer slides toward the robot)."""
+    """Every held-out part moves as some training part of its class does: the pot's lid
+    slides up as the window's sash does (a drawer slides toward the robot)."""
     for held_out in library.categories("test"):
         alike = [c for c in library.categories("train") if c in EXPECTED
                  and EXPECTED[c] == EXPECTED[held_out]
