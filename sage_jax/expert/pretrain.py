@@ -35,8 +35,19 @@ class PretrainConfig:
     steps: int = 3000
     batch: int = 64
     learning_rate: float = 1e-3
+    warmup_steps: int = 0  # linear from 0 to learning_rate, then the cosine decay
     seed: int = 0
     eval_per_category: int = 128
+
+
+def learning_rate_schedule(cfg: PretrainConfig) -> optax.Schedule:
+    """Cosine decay over `steps`, after a linear warm-up of `warmup_steps` (a deep encoder's)."""
+    if not 0 <= cfg.warmup_steps < cfg.steps:
+        raise ValueError(f"warmup_steps={cfg.warmup_steps} must lie in [0, steps={cfg.steps})")
+    if cfg.warmup_steps == 0:
+        return optax.cosine_decay_schedule(cfg.learning_rate, cfg.steps)
+    return optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, cfg.warmup_steps,
+                                              cfg.steps)
 
 
 def train(cfg: PretrainConfig, model: st.StructuralConfig, data: dict[str, np.ndarray],
@@ -47,7 +58,7 @@ def train(cfg: PretrainConfig, model: st.StructuralConfig, data: dict[str, np.nd
                          f"to train has {list(model.concepts)}")
     key = jax.random.PRNGKey(cfg.seed)
     params = st.init(key, model)
-    optimizer = optax.adam(optax.cosine_decay_schedule(cfg.learning_rate, cfg.steps))
+    optimizer = optax.adam(learning_rate_schedule(cfg))
     opt_state = optimizer.init(params)
     step = st.train_step(optimizer, model)
     arrays = {k: jnp.asarray(v) for k, v in data.items() if k != "category"}
@@ -132,6 +143,9 @@ def main() -> None:
     parser.add_argument("--per-category", type=int, default=512)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--learning-rate", type=float, default=PretrainConfig.learning_rate)
+    parser.add_argument("--warmup-steps", type=int, default=PretrainConfig.warmup_steps,
+                        help="linear learning-rate warm-up before the cosine decay")
     parser.add_argument("--eval-per-category", type=int, default=128)
     parser.add_argument("--paper-size", action="store_true",
                         help="the paper's encoder: 128 groups × 32 points, 12 layers, 6 heads")
@@ -147,6 +161,7 @@ def main() -> None:
     args = parser.parse_args()
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
     cfg = PretrainConfig(per_category=args.per_category, steps=args.steps, batch=args.batch,
+                         learning_rate=args.learning_rate, warmup_steps=args.warmup_steps,
                          eval_per_category=args.eval_per_category)
     if args.evaluate:
         params, model, clouds = st.load(args.evaluate)

@@ -68,6 +68,20 @@ def test_heads_overfit_a_tiny_dataset():
     assert float(metrics["generic_loss"]) < 0.1 * float(first["generic_loss"])
 
 
+def test_learning_rate_warms_up_linearly_then_decays():
+    from sage_jax.expert import pretrain
+
+    warm = pretrain.learning_rate_schedule(
+        pretrain.PretrainConfig(steps=100, learning_rate=1e-3, warmup_steps=10))
+    np.testing.assert_allclose([float(warm(i)) for i in (0, 5, 10)], [0.0, 5e-4, 1e-3],
+                               rtol=1e-5)
+    assert float(warm(55)) == pytest.approx(5e-4, rel=1e-4)  # half-way down the cosine
+    cold = pretrain.learning_rate_schedule(pretrain.PretrainConfig(steps=100, learning_rate=1e-3))
+    assert float(cold(0)) == pytest.approx(1e-3)
+    with pytest.raises(ValueError, match="warmup_steps=100 must lie in"):
+        pretrain.learning_rate_schedule(pretrain.PretrainConfig(steps=100, warmup_steps=100))
+
+
 def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
     from sage_jax.expert import pretrain
 
