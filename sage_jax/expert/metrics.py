@@ -13,18 +13,26 @@ from sage_jax.concepts.assets import GeomPose
 from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params
 
 
+def _norm(x: jax.Array) -> jax.Array:
+    """Euclidean norm over the last axis, its gradient 0 (not NaN) at the origin; [..., 3] ->
+    [...]."""
+    sq = jnp.sum(x * x, axis=-1)
+    positive = sq > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+
+
 def _surface_distance(kind: str, geom: GeomPose, points: jax.Array) -> jax.Array:
     """Unsigned distance of points [N, 3] (geom frame) to a box, capsule or sphere's surface."""
     if kind == "box":
         q = jnp.abs(points) - geom.size
-        outside = jnp.linalg.norm(jnp.maximum(q, 0.0), axis=-1)
+        outside = _norm(jnp.maximum(q, 0.0))
         return jnp.abs(outside + jnp.minimum(jnp.max(q, axis=-1), 0.0))
     if kind == "capsule":
         r, half = geom.size[0], geom.size[1]
         axis = points.at[:, :2].set(0.0).at[:, 2].set(jnp.clip(points[:, 2], -half, half))
-        return jnp.abs(jnp.linalg.norm(points - axis, axis=-1) - r)
+        return jnp.abs(_norm(points - axis) - r)
     if kind == "sphere":
-        return jnp.abs(jnp.linalg.norm(points, axis=-1) - geom.size[0])
+        return jnp.abs(_norm(points) - geom.size[0])
     raise ValueError(f"no surface distance for geom type '{kind}'")
 
 

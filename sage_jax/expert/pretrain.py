@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import pathlib
 
@@ -24,7 +25,7 @@ import numpy as np
 import optax
 
 from sage_jax.concepts import classes, library
-from sage_jax.expert import dataset, metrics
+from sage_jax.expert import dataset, fit, metrics
 from sage_jax.expert import structural as st
 from sage_jax.nn.point_encoder import PointEncoderConfig
 
@@ -72,51 +73,77 @@ def train(cfg: PretrainConfig, model: st.StructuralConfig, data: dict[str, np.nd
     return params
 
 
-def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array]) -> dict:
-    """Over clouds of one concept [B, N, 3]: concept identification accuracy and the mean
-    surface distance (m) of its own blueprint rebuilt from its estimate; class identification
-    accuracy and the mean distance of the generic part rebuilt from the true class's estimate,
-    and from the true generic P_s (the floor of the class's box shape)."""
-    concept = dataset.CONCEPT_IDS[int(batch["concept"][0])]
-    concept_id, concept_class = model.concept_index(concept), batch["concept_class"]
-    blueprint = library.get(concept)
-    points, joint_range = batch["points"], batch["joint_range"]
+def _p_s_errors(model: st.StructuralConfig, concept: int, estimates: jax.Array,
+                batch: dict[str, jax.Array]) -> dict:
+    """P_s of the concept rebuilt from its estimates [B, MAX_PARAMS + 1] against the truth:
+    mean joint-axis angle (°), distance of the hinge's axis line from the true one (mm; NaN
+    for a slide) and part position (mm)."""
+    blueprint = library.get(model.concepts[concept])
+    p_s = jax.vmap(lambda e: blueprint.structural_params(blueprint.unflatten(
+        st.decode(model, jnp.int32(concept), e))))(estimates)
+    cos = jnp.abs(jnp.sum(p_s.axis_dir * batch["axis_dir"], axis=-1))
+    offset = p_s.axis_origin - batch["axis_origin"]
+    along = jnp.sum(offset * batch["axis_dir"], axis=-1, keepdims=True) * batch["axis_dir"]
+    line = jnp.linalg.norm(offset - along, axis=-1)
+    revolute = np.asarray(batch["revolute"])
+    return {"axis_error_deg": float(jnp.mean(jnp.degrees(jnp.arccos(jnp.clip(cos, 0.0, 1.0))))),
+            "axis_offset_mm": (1000.0 * float(np.mean(np.asarray(line)[revolute]))
+                               if revolute.any() else float("nan")),
+            "part_position_mm": 1000.0 * float(jnp.mean(jnp.linalg.norm(
+                p_s.part_pos - batch["part_pos"], axis=-1)))}
+
+
+def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array],
+            fit_cfg: fit.FitConfig | None) -> dict:
+    """Over clouds of one concept [B, N, 3]: concept identification accuracy, the mean surface
+    distance (m) of its own blueprint rebuilt from its estimate and that P_s's errors; class
+    identification accuracy and the mean distance of the generic part rebuilt from the true
+    class's estimate, and from the true generic P_s (the floor of the class's box shape).
+    With `fit_cfg`, the distances and errors again (`fit_*`) after fitting both to the
+    points."""
+    concept_id = model.concept_index(dataset.CONCEPT_IDS[int(batch["concept"][0])])
+    points, concept_class = batch["points"], batch["concept_class"]
     out = jax.vmap(lambda x: st.apply(params, model, x))(points)
     own = out.estimates[:, concept_id]
-    q = joint_range[:, 0] + own[:, -1] * (joint_range[:, 1] - joint_range[:, 0])
-    estimated = jax.vmap(lambda e: st.decode(model, jnp.int32(concept_id), e))(own)
-    distance = jax.vmap(lambda v, qq, x: jnp.mean(metrics.part_surface_distance(
-        blueprint, blueprint.unflatten(v), qq, x)))(estimated, q, points)
-    revolute = concept_class != classes.SLIDE
-
-    def generic_distance(estimate, cls, centroid, is_revolute, x):
-        part, u_q = st.decode_generic(estimate, cls, centroid)
-        q_class = part.joint_range[0] + u_q * (part.joint_range[1] - part.joint_range[0])
-        return jnp.mean(metrics.box_surface_distance(part, is_revolute, q_class, x))
-
-    class_distance = jax.vmap(generic_distance)(
-        st.row_of(out.generic, concept_class), concept_class, out.centroid, revolute, points)
+    generic = st.row_of(out.generic, concept_class)
+    distance = jax.jit(jax.vmap(functools.partial(fit.concept_distance, model, concept_id)))
+    generic_distance = jax.jit(jax.vmap(fit.class_distance))
     truth = st.generic_labels(batch)
     floor = jax.vmap(lambda part, r, q0, x: jnp.mean(metrics.box_surface_distance(
-        part, r, q0, x)))(truth, revolute, batch["p_k0"], points)
+        part, r, q0, x)))(truth, concept_class != classes.SLIDE, batch["p_k0"], points)
     identified = np.asarray(jnp.argmax(out.concept_logits, -1))
     classified = np.asarray(jnp.argmax(out.class_logits, -1))
     share = np.bincount(classified, minlength=st.NUM_CLASSES) / classified.shape[0]
     true_classes = np.asarray(concept_class)
-    return {"accuracy_pct": 100.0 * float(np.mean(identified == concept_id)),
-            "distance_mm": 1000.0 * float(jnp.mean(distance)),
-            "class": "+".join(classes.CLASSES[i] for i in np.unique(true_classes)),
-            "classes_predicted": {c: float(f)
-                                  for c, f in zip(classes.CLASSES, share, strict=True) if f},
-            "class_accuracy_pct": 100.0 * float(np.mean(classified == true_classes)),
-            "class_distance_mm": 1000.0 * float(jnp.mean(class_distance)),
-            "class_floor_mm": 1000.0 * float(jnp.mean(floor))}
+    mm = lambda d: 1000.0 * float(jnp.mean(d))  # noqa: E731
+    scores = {"accuracy_pct": 100.0 * float(np.mean(identified == concept_id)),
+              "distance_mm": mm(distance(own, points)),
+              **_p_s_errors(model, concept_id, own, batch),
+              "class": "+".join(classes.CLASSES[i] for i in np.unique(true_classes)),
+              "classes_predicted": {c: float(f)
+                                    for c, f in zip(classes.CLASSES, share, strict=True) if f},
+              "class_accuracy_pct": 100.0 * float(np.mean(classified == true_classes)),
+              "class_distance_mm": mm(generic_distance(generic, concept_class, out.centroid,
+                                                       points)),
+              "class_floor_mm": mm(floor)}
+    if fit_cfg is None:
+        return scores
+    fitted = jax.jit(jax.vmap(lambda e, x: fit.fit_concept(model, concept_id, e, x, fit_cfg))
+                     )(own, points)
+    fitted_generic = jax.jit(jax.vmap(functools.partial(fit.fit_class, fit=fit_cfg)))(
+        generic, concept_class, out.centroid, points)
+    return {**scores, "fit_distance_mm": mm(distance(fitted, points)),
+            **{f"fit_{k}": v for k, v in _p_s_errors(model, concept_id, fitted, batch).items()},
+            "fit_class_distance_mm": mm(generic_distance(fitted_generic, concept_class,
+                                                         out.centroid, points))}
 
 
-def evaluate(params, model: st.StructuralConfig, data: dict[str, np.ndarray]) -> dict:
+def evaluate(params, model: st.StructuralConfig, data: dict[str, np.ndarray],
+             fit_cfg: fit.FitConfig | None = None) -> dict:
     """Per category (visible rows): identification accuracy (%) and mean surface distance
-    (mm), of the concept and of the concept class (`_scores`). A category whose concept the
-    head does not know (one added to the library after it was trained) is left out."""
+    (mm), of the concept and of the concept class, and the concept's P_s errors (`_scores`;
+    with `fit_cfg`, also after fitting the instances to the points). A category whose concept
+    the head does not know (one added to the library after it was trained) is left out."""
     out = {}
     for category in sorted(set(data["category"].tolist())):
         if library.CATEGORIES[category].concept not in model.concepts:
@@ -125,17 +152,22 @@ def evaluate(params, model: st.StructuralConfig, data: dict[str, np.ndarray]) ->
         rows = (data["category"] == category) & (data["visible"] > 0)
         batch = {k: jnp.asarray(v[rows]) for k, v in data.items() if k != "category"}
         out[category] = {"split": library.CATEGORIES[category].split,
-                         "instances": int(rows.sum()), **_scores(params, model, batch)}
+                         "instances": int(rows.sum()), **_scores(params, model, batch, fit_cfg)}
     return out
 
 
 def split_averages(report: dict) -> dict:
-    """Per split: the mean of each figure over its categories."""
-    keys = ("accuracy_pct", "distance_mm", "class_accuracy_pct", "class_distance_mm",
-            "class_floor_mm")
-    return {split: {k: float(np.mean([r[k] for r in report.values() if r["split"] == split]))
-                    for k in keys}
-            for split in sorted({r["split"] for r in report.values()})}
+    """Per split: the mean of each figure over its categories (of the hinged ones for
+    `axis_offset_mm`, NaN for a slide)."""
+    figures = [k for k, v in next(iter(report.values())).items()
+               if isinstance(v, float) and k != "instances"]
+    out = {}
+    for split in sorted({r["split"] for r in report.values()}):
+        rows = [r for r in report.values() if r["split"] == split]
+        out[split] = {k: (float(np.nanmean(values)) if not np.all(np.isnan(values))
+                          else float("nan"))
+                      for k in figures for values in [np.array([r[k] for r in rows])]}
+    return out
 
 
 def main() -> None:
@@ -157,6 +189,9 @@ def main() -> None:
     parser.add_argument("--evaluate", default=None, metavar="DIR",
                         help="report on the checkpoint in DIR (its own cloud settings) instead "
                              "of training one")
+    parser.add_argument("--fit-steps", type=int, default=fit.FitConfig.steps,
+                        help="also report the instances fitted to the points in this many Adam "
+                             "steps (0: the head's estimates alone)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
@@ -176,17 +211,25 @@ def main() -> None:
     report = {}
     for split in ("train", "test"):  # fresh instances: another seed than training's
         report.update(evaluate(params, model, dataset.generate_split(
-            split, cfg.eval_per_category, seed=cfg.seed + 1, cfg=clouds)))
+            split, cfg.eval_per_category, seed=cfg.seed + 1, cfg=clouds),
+            fit.FitConfig(steps=args.fit_steps) if args.fit_steps else None))
     averages = split_averages(report)
     for name, row in [*report.items(), *((f"{s} average", r) for s, r in averages.items())]:
         print(f"{name:>18}: identification {row['accuracy_pct']:5.1f} % | distance "
               f"{row['distance_mm']:6.2f} mm | class {row.get('class', '(all)')}: "
               f"{row['class_accuracy_pct']:5.1f} %, {row['class_distance_mm']:6.2f} mm "
               f"(true P_s: {row['class_floor_mm']:5.2f} mm)")
+        if "fit_distance_mm" in row:
+            print(f"{'fitted':>18}: distance {row['fit_distance_mm']:6.2f} mm | class "
+                  f"{row['fit_class_distance_mm']:6.2f} mm | P_s errors, head → fitted: axis "
+                  f"{row['axis_error_deg']:.2f}° → {row['fit_axis_error_deg']:.2f}°, hinge "
+                  f"line {row['axis_offset_mm']:.1f} → {row['fit_axis_offset_mm']:.1f} mm, "
+                  f"part {row['part_position_mm']:.1f} → {row['fit_part_position_mm']:.1f} mm")
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(
             {"config": dataclasses.asdict(cfg), "encoder": dataclasses.asdict(model.encoder),
              "dataset": dataclasses.asdict(clouds), "evaluated": args.evaluate,
+             "fit_steps": args.fit_steps,
              "device": jax.devices()[0].device_kind, "categories": report,
              "averages": averages}, indent=1))
 

@@ -10,7 +10,7 @@ import numpy as np
 import optax
 import pytest
 
-from sage_jax.expert import dataset
+from sage_jax.expert import dataset, fit
 from sage_jax.expert import structural as st
 from sage_jax.nn.point_encoder import PointEncoderConfig
 
@@ -101,7 +101,7 @@ def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
     back = jax.vmap(lambda x: st.apply(loaded, CFG, x))(points)
     for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(ours), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-6)
-    report = pretrain.evaluate(loaded, CFG, data)
+    report = pretrain.evaluate(loaded, CFG, data, fit.FitConfig(steps=2))
     assert report["drawer"]["split"] == "train" and report["bucket"]["split"] == "test"
     assert report["drawer"]["class"] == "slide"
     assert report["bucket"]["class"] == "horizontal_hinge"
@@ -110,8 +110,14 @@ def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
         assert 0.0 <= row["class_accuracy_pct"] <= 100.0
         assert np.isfinite(row["class_distance_mm"]) and np.isfinite(row["class_floor_mm"])
         assert abs(sum(row["classes_predicted"].values()) - 1.0) < 1e-6
+        for key in ("distance_mm", "class_distance_mm", "axis_error_deg", "part_position_mm"):
+            assert np.isfinite(row[key]) and np.isfinite(row[f"fit_{key}"]), key
+    # A slide has no hinge line; the bucket's handle does.
+    assert np.isnan(report["drawer"]["axis_offset_mm"])
+    assert np.isfinite(report["bucket"]["fit_axis_offset_mm"])
     averages = pretrain.split_averages(report)
     assert averages["test"]["class_accuracy_pct"] == report["bucket"]["class_accuracy_pct"]
+    assert np.isnan(averages["train"]["axis_offset_mm"])  # the drawer is the split's only one
 
 
 def test_a_head_keeps_the_concepts_it_was_trained_on(tmp_path):
