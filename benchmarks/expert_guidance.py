@@ -1,7 +1,9 @@
 """How far the concept expert's instance is from the simulator's, in the terms the guidance
 uses: on B fresh episodes of a task (camera at the env's default resolution), the estimated
 G_set's grasp positions against the true ones (mm), the joint axis direction (degrees), its
-origin (mm, revolute joints), the joint range and P_k^0 (% of the true range).
+origin (mm, revolute joints), the joint range and P_k^0 (% of the true range); with
+`--fit-steps`, of the instance fitted to the points (`sage.fit_steps`). Also the time of one
+batched instance (`instance_ms`), which the guide spends on every env step.
 
     python -m benchmarks.expert_guidance --expert benchmarks/results/expert_cpu32 \\
         --tasks drawer door --batch 256
@@ -10,6 +12,7 @@ origin (mm, revolute joints), the joint range and P_k^0 (% of the true range).
 from __future__ import annotations
 
 import argparse
+import time
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +21,7 @@ import numpy as np
 from benchmarks import report
 from sage_jax.concepts.blueprints import KinematicParams
 from sage_jax.expert.concept_expert import ConceptExpert
+from sage_jax.expert.fit import FitConfig
 from sage_jax.expert.tracker import TrackerConfig
 from sage_jax.sim import tasks
 
@@ -45,26 +49,44 @@ def instance_errors(env, expert: ConceptExpert, keys: jax.Array) -> dict[str, np
     return jax.device_get(jax.jit(jax.vmap(one))(keys))
 
 
+def instance_seconds(env, expert: ConceptExpert, keys: jax.Array, repeats: int = 5) -> float:
+    """Median wall time (s) of the expert's instance (head, and fit if any) on B first-frame
+    clouds, compiled, one jitted call; what the guide adds to each batched env step."""
+    points = jax.jit(jax.vmap(lambda k: env.reset(k).obs["object_points"]))(keys)
+    instance = jax.jit(jax.vmap(expert.instance))
+    jax.block_until_ready(instance(points))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(instance(points))
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--expert", required=True, help="a pretrain checkpoint directory")
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fit-steps", type=int, default=0,
+                        help="fit the instance to the points first (expert/fit.py)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     jax.config.update("jax_compilation_cache_dir", ".jax_cache")
     rows = []
     for name in args.tasks:
         env = tasks.make(name, camera=True)
-        expert = ConceptExpert(args.expert, env.blueprint.name, "estimated", TrackerConfig())
-        errors = instance_errors(env, expert, jax.random.split(jax.random.PRNGKey(args.seed),
-                                                               args.batch))
+        expert = ConceptExpert(args.expert, env.blueprint.name, "estimated", TrackerConfig(),
+                               FitConfig(steps=args.fit_steps))
+        keys = jax.random.split(jax.random.PRNGKey(args.seed), args.batch)
+        errors = instance_errors(env, expert, keys)
         seen = errors.pop("visible") > 0
-        row = {"task": name, "batch": args.batch, "seed": args.seed,
+        row = {"task": name, "batch": args.batch, "seed": args.seed, "fit_steps": args.fit_steps,
                "part_in_view": float(seen.mean()),
                **{k: float(np.mean(v[seen])) for k, v in errors.items()},
                **{f"{k}_median": float(np.median(v[seen])) for k, v in errors.items()},
+               "instance_ms": 1000 * instance_seconds(env, expert, keys),
                "device": jax.devices()[0].device_kind}
         report.emit(rows, row)
     report.save(rows, args.json)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from sage_jax.expert import alignment, tracker
+from sage_jax.expert import alignment, fit, tracker
 from sage_jax.expert import structural as st
 from sage_jax.nn.layers import Params
 from sage_jax.sim.camera import Camera
@@ -21,11 +21,12 @@ GUIDANCE = ("estimated", "gt_k", "gt_all")
 
 
 class ConceptExpert:
-    """The pre-trained structural head in `directory` (frozen) for the concept `concept`, and
-    the dynamic head's config; the dynamic head's parameters are the trainer's."""
+    """The pre-trained structural head in `directory` (frozen) for the concept `concept`, the
+    dynamic head's config (its parameters are the trainer's) and how the first frame's
+    instance is fitted to its points (`fit_cfg.steps` = 0: not at all)."""
 
     def __init__(self, directory: str, concept: str, mode: str,
-                 tracker_cfg: tracker.TrackerConfig):
+                 tracker_cfg: tracker.TrackerConfig, fit_cfg: fit.FitConfig | None = None):
         if mode not in GUIDANCE:
             raise ValueError(f"guidance '{mode}' unknown; allowed: {GUIDANCE}")
         self.structural, self.cfg, _ = st.load(directory)
@@ -40,6 +41,7 @@ class ConceptExpert:
         self.concept_id = self.cfg.concepts.index(concept)
         self.mode = mode
         self.tracker_cfg = tracker_cfg
+        self.fit_cfg = fit_cfg or fit.FitConfig(steps=0)
 
     @property
     def token_dim(self) -> int:
@@ -52,9 +54,11 @@ class ConceptExpert:
 
     def instance(self, points: jax.Array) -> tuple[jax.Array, jax.Array]:
         """The frozen structural head on one first-frame part cloud [N, 3]: the concept's
-        estimate (fractions of the ranges [MAX_PARAMS + 1], P_k^0 last) and the object tokens
-        [G, D]."""
+        estimate (fractions of the ranges [MAX_PARAMS + 1], P_k^0 last; fitted to the points
+        with `fit_cfg`) and the object tokens [G, D]."""
         own, tokens = st.instantiate(self.structural, self.cfg, self.concept_id, points)
+        if self.fit_cfg.steps:
+            own = fit.fit_concept(self.cfg, self.concept_id, own, points, self.fit_cfg)
         return jax.lax.stop_gradient(own), jax.lax.stop_gradient(tokens)
 
     def track_logit(self, tracker_params: Params, adapted: jax.Array, own: jax.Array,

@@ -108,6 +108,24 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     assert ConceptExpert(expert_dir, "bucket", "gt_all", TrackerConfig()).mode == "gt_all"
 
 
+def test_a_fitted_instance_lies_closer_to_its_points(expert_dir, env_fns):
+    """With `fit_cfg`, the first frame's instance is fitted to its points (expert/fit.py)."""
+    from sage_jax.expert import fit
+    from sage_jax.expert.concept_expert import ConceptExpert
+
+    env, reset, _ = env_fns("drawer", camera=True, camera_width=16, camera_height=16,
+                            object_points=64)
+    points = reset(jax.random.split(jax.random.PRNGKey(1), 2)).obs["object_points"]
+    distance = {}
+    for steps in (0, 100):
+        expert = ConceptExpert(expert_dir, env.blueprint.name, "estimated", TrackerConfig(),
+                               fit.FitConfig(steps=steps))
+        own, _ = jax.vmap(expert.instance)(points)
+        distance[steps] = np.asarray(jax.vmap(functools.partial(
+            fit.concept_distance, expert.cfg, expert.concept_id))(own, points))
+    assert np.all(distance[100] < 0.7 * distance[0]), distance  # from an untrained head
+
+
 def test_config_errors_name_what_the_expert_needs(expert_dir):
     with pytest.raises(ValueError, match="sage.params=estimated needs the concept expert"):
         TrainConfig(sage=SageConfig(params="estimated"))
