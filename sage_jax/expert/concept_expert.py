@@ -18,6 +18,7 @@ from sage_jax.sim.env import EpisodeInfo, Guide
 # Where the guidance's concept parameters come from: the expert's P_s, P_k^0 and tracked
 # P_k^t; its P_s with the simulator's P_k; or the simulator's P_s and P_k.
 GUIDANCE = ("estimated", "gt_k", "gt_all")
+NO_FIT = fit.FitConfig(steps=0)  # the head's estimate as it is
 
 
 class ConceptExpert:
@@ -26,7 +27,7 @@ class ConceptExpert:
     instance is fitted to its points (`fit_cfg.steps` = 0: not at all)."""
 
     def __init__(self, directory: str, concept: str, mode: str,
-                 tracker_cfg: tracker.TrackerConfig, fit_cfg: fit.FitConfig | None = None):
+                 tracker_cfg: tracker.TrackerConfig, fit_cfg: fit.FitConfig = NO_FIT):
         if mode not in GUIDANCE:
             raise ValueError(f"guidance '{mode}' unknown; allowed: {GUIDANCE}")
         self.structural, self.cfg, _ = st.load(directory)
@@ -41,7 +42,7 @@ class ConceptExpert:
         self.concept_id = self.cfg.concepts.index(concept)
         self.mode = mode
         self.tracker_cfg = tracker_cfg
-        self.fit_cfg = fit_cfg or fit.FitConfig(steps=0)
+        self.fit_cfg = fit_cfg
 
     @property
     def token_dim(self) -> int:

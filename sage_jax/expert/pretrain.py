@@ -98,9 +98,8 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array],
     """Over clouds of one concept [B, N, 3]: concept identification accuracy, the mean surface
     distance (m) of its own blueprint rebuilt from its estimate and that P_s's errors; class
     identification accuracy and the mean distance of the generic part rebuilt from the true
-    class's estimate, and from the true generic P_s (the floor of the class's box shape).
-    With `fit_cfg`, the distances and errors again (`fit_*`) after fitting both to the
-    points."""
+    class's estimate, and from the true generic P_s. With `fit_cfg`, the distances and errors
+    again (`fit_*`) after fitting both to the points."""
     concept_id = model.concept_index(dataset.CONCEPT_IDS[int(batch["concept"][0])])
     points, concept_class = batch["points"], batch["concept_class"]
     out = jax.vmap(lambda x: st.apply(params, model, x))(points)
