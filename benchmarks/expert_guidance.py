@@ -31,7 +31,8 @@ def instance_errors(env, expert: ConceptExpert, keys: jax.Array) -> dict[str, np
     def one(key):
         state = env.reset(key)
         info = state.info
-        own, _ = expert.instance(state.obs["object_points"])
+        own = expert.fit(expert.instance(state.obs["object_points"])[0],
+                         state.obs["object_points"])
         guide = expert.guide(env.blueprint, own, jnp.float32(0.0), info)
         true_g = env.blueprint.grasp_set(info.params, info.p_s, KinematicParams(q=info.q0))
         est_g = env.blueprint.grasp_set(guide.params, guide.p_s, KinematicParams(q=guide.q0))
@@ -53,7 +54,7 @@ def instance_seconds(env, expert: ConceptExpert, keys: jax.Array, repeats: int =
     """Median wall time (s) of the expert's instance (head, and fit if any) on B first-frame
     clouds, compiled, one jitted call; what the guide adds to each batched env step."""
     points = jax.jit(jax.vmap(lambda k: env.reset(k).obs["object_points"]))(keys)
-    instance = jax.jit(jax.vmap(expert.instance))
+    instance = jax.jit(jax.vmap(lambda x: expert.fit(expert.instance(x)[0], x)))
     jax.block_until_ready(instance(points))
     times = []
     for _ in range(repeats):

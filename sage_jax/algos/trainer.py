@@ -16,11 +16,12 @@ from sage_jax.algos.gae import gae
 from sage_jax.algos.rollout import Transition, rollout
 from sage_jax.expert import alignment, tracker
 from sage_jax.expert.concept_expert import GUIDANCE, ConceptExpert
+from sage_jax.expert.fit import FitConfig
 from sage_jax.guidance.losses import align_loss, align_weight
 from sage_jax.policy import state_policy
 from sage_jax.policy.vla import VLA, VLAConfig
 from sage_jax.sim import tasks
-from sage_jax.sim.env import PK_FRACTION, State
+from sage_jax.sim.env import PK_FRACTION, Guide, State
 from sage_jax.types import PyTreeNode
 
 ALGOS = ("ppo", "grpo")
@@ -34,7 +35,10 @@ class SageConfig:
     λ_a(t)·L_align (VLA with the camera only), λ_a decaying to 0 over `align_horizon` of the RL
     iterations; `expert`, a pre-trained structural head (python -m sage_jax.expert.pretrain),
     turns on the concept expert (structural head + Adapter + dynamic head), and `params` says
-    which parameters guide (GUIDANCE; `auto`: estimated with an expert, else gt_all)."""
+    which parameters guide (GUIDANCE; `auto`: estimated with an expert, else gt_all).
+    `fit_steps` > 0 fits the expert's instance to the first frame's points (expert/fit.py),
+    once per episode and for at most `fit_share` of the envs per step; an env waiting for its
+    fit is guided by the head's estimate."""
 
     reward: str = "concept"
     kcs: bool = True
@@ -44,6 +48,8 @@ class SageConfig:
     align_horizon: float = 1.0
     expert: str | None = None
     params: str = "auto"
+    fit_steps: int = 0
+    fit_share: float = 0.125
 
     @property
     def guidance(self) -> str:
@@ -91,6 +97,9 @@ class TrainConfig:
         if self.sage.guidance != "gt_all" and not self.sage.expert:
             raise ValueError(f"sage.params={self.sage.guidance} needs the concept expert: "
                              "sage.expert=<dir> (python -m sage_jax.expert.pretrain --out <dir>)")
+        if self.sage.fit_steps < 0 or not 0.0 < self.sage.fit_share <= 1.0:
+            raise ValueError("sage.fit_steps must be >= 0 (0: no fit) and sage.fit_share in "
+                             f"(0, 1]; got {self.sage.fit_steps} and {self.sage.fit_share}")
         if self.sage.expert and not vision:
             raise ValueError("sage.expert (the concept expert) reads the first frame's part "
                              "points and F_VLA: it needs policy.kind=vla and env.camera=true")
@@ -154,8 +163,11 @@ class Trainer:
         self.rl_apply = _with_min_std(self.apply, self.algo_cfg.min_std)
         self.align = cfg.sage.align
         self.concept_expert = (ConceptExpert(cfg.sage.expert, self.env.blueprint.name,
-                                             cfg.sage.guidance, cfg.tracker)
+                                             cfg.sage.guidance, cfg.tracker,
+                                             FitConfig(steps=cfg.sage.fit_steps))
                                if cfg.sage.expert else None)
+        self.fits_per_step = (max(1, int(cfg.sage.fit_share * cfg.num_envs))
+                              if cfg.sage.fit_steps and cfg.sage.guidance != "gt_all" else 0)
         # The teacher L_align aligns to: the expert's encoder, else random features.
         self.teacher_dim = (self.concept_expert.token_dim if self.concept_expert
                             else cfg.vla.dim)
@@ -196,7 +208,29 @@ class Trainer:
         fraction = jax.nn.sigmoid(self._track_logits(params, f_vla, obs))
         guide = jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
                          )(own, fraction, state.info)
+        if self.fits_per_step:
+            guide = self._fitted_guide(guide, own, fraction, state)
         return state.replace(obs=obs, info=state.info.replace(guide=guide))
+
+    def _fitted_guide(self, guide: Guide, own: jax.Array, fraction: jax.Array, state: State
+                      ) -> Guide:
+        """The batch's guide [B] with each episode's fitted instance: an env fitted earlier in
+        its episode keeps its instance (with the tracked P_k^t `fraction` [B] placed in its
+        range); up to `fits_per_step` of the others are fitted now (their head estimates `own`
+        [B, MAX_PARAMS + 1] to their first frame's points); the rest keep the head's."""
+        expert, info = self.concept_expert, state.info
+        b = own.shape[0]
+        waiting = jnp.nonzero(~info.guide.fitted, size=self.fits_per_step, fill_value=b)[0]
+        pick = lambda x: x[jnp.minimum(waiting, b - 1)]  # noqa: E731
+        fitted = jax.vmap(expert.fit)(pick(own), pick(state.obs["object_points"]))
+        new = jax.vmap(lambda o, f, i: expert.guide(self.env.blueprint, o, f, i)
+                       )(fitted, pick(fraction), jax.tree.map(pick, info))
+        new = new.replace(fitted=jnp.ones_like(new.fitted))
+        guide = jax.tree.map(lambda g, n: g.at[waiting].set(n, mode="drop"), guide, new)
+        lo, hi = info.guide.p_s.joint_range[:, 0], info.guide.p_s.joint_range[:, 1]
+        kept = info.guide.replace(q=lo + fraction * (hi - lo))
+        return jax.tree.map(lambda k, g: jnp.where(
+            info.guide.fitted.reshape((b,) + (1,) * (g.ndim - 1)), k, g), kept, guide)
 
     def _forward(self, params: dict, obs: dict[str, jax.Array]):
         """The policy on a batch of observations [N, ...], once: (distribution [N, A], value

@@ -37,6 +37,8 @@ sage:
   align_horizon: 1.0 # λ_a reaches 0 after this fraction of the RL iterations
   expert: null     # a pre-trained structural head (python -m sage_jax.expert.pretrain --out DIR)
   params: auto     # estimated | gt_k | gt_all (auto: estimated with an expert, else gt_all)
+  fit_steps: 0     # Adam steps fitting the expert's instance to its first frame (0: no fit)
+  fit_share: 0.125 # the most envs fitted per step, as a share of num_envs
 sft:               # sage_jax.algos.sft.SFTConfig
   iterations: 40
   epochs: 8

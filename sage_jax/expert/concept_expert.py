@@ -55,12 +55,18 @@ class ConceptExpert:
 
     def instance(self, points: jax.Array) -> tuple[jax.Array, jax.Array]:
         """The frozen structural head on one first-frame part cloud [N, 3]: the concept's
-        estimate (fractions of the ranges [MAX_PARAMS + 1], P_k^0 last; fitted to the points
-        with `fit_cfg`) and the object tokens [G, D]."""
+        estimate (fractions of the ranges [MAX_PARAMS + 1], P_k^0 last) and the object tokens
+        [G, D]."""
         own, tokens = st.instantiate(self.structural, self.cfg, self.concept_id, points)
-        if self.fit_cfg.steps:
-            own = fit.fit_concept(self.cfg, self.concept_id, own, points, self.fit_cfg)
         return jax.lax.stop_gradient(own), jax.lax.stop_gradient(tokens)
+
+    def fit(self, own: jax.Array, points: jax.Array) -> jax.Array:
+        """The head's estimate `own` [MAX_PARAMS + 1] fitted to its cloud [N, 3] in
+        `fit_cfg.steps` Adam steps (expert/fit.py); as it is for 0 steps."""
+        if not self.fit_cfg.steps:
+            return own
+        return jax.lax.stop_gradient(fit.fit_concept(self.cfg, self.concept_id, own, points,
+                                                     self.fit_cfg))
 
     def track_logit(self, tracker_params: Params, adapted: jax.Array, own: jax.Array,
                     tokens: jax.Array) -> jax.Array:
@@ -85,7 +91,7 @@ class ConceptExpert:
             q0 = lo + own[-1] * (hi - lo) if self.mode == "estimated" else info.q0
         lo, hi = p_s.joint_range[0], p_s.joint_range[1]
         return Guide(params=p, p_s=p_s, q0=q0, q=lo + fraction * (hi - lo),
-                     tracked=jnp.asarray(self.mode == "estimated"))
+                     tracked=jnp.asarray(self.mode == "estimated"), fitted=jnp.zeros((), bool))
 
     def teacher_features(self, camera: Camera, point_maps: jax.Array) -> jax.Array:
         """L_align's teacher with this expert: its encoder's tokens of one frame's patch point

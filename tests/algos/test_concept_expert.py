@@ -43,8 +43,8 @@ def _config(expert, params="auto", **sage):
 
 
 @functools.cache
-def _trainer(expert, params, align=False):
-    return Trainer(_config(expert, params, align=align))
+def _trainer(expert, params, align=False, fit_steps=0):
+    return Trainer(_config(expert, params, align=align, fit_steps=fit_steps))
 
 
 def test_the_trainer_loads_the_pretrained_head(expert_dir):
@@ -57,7 +57,8 @@ def test_the_trainer_loads_the_pretrained_head(expert_dir):
 
 
 def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir):
-    trainer = _trainer(expert_dir, "estimated", align=True)
+    """... with every part of the guide on: L_align, the tracked P_k^t, the fitted instance."""
+    trainer = _trainer(expert_dir, "estimated", align=True, fit_steps=5)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     after, metrics = jax.jit(trainer.iteration)(runner)
     assert 0.0 < float(metrics["loss_track"]) < 1.0
@@ -72,7 +73,7 @@ def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir)
     assert "structural" not in after.params
     guided = jax.jit(trainer.guide)(after.params, after.env_state)
     info = guided.info
-    assert bool(jnp.all(info.guide.tracked))
+    assert bool(jnp.all(info.guide.tracked)) and bool(jnp.any(info.guide.fitted))
     # The guided observation carries the first frame's instance the losses read.
     own, tokens = jax.vmap(trainer.concept_expert.instance)(guided.obs["object_points"])
     np.testing.assert_allclose(guided.obs["object_estimate"], own, rtol=1e-5, atol=1e-6)
@@ -108,22 +109,31 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     assert ConceptExpert(expert_dir, "bucket", "gt_all", TrackerConfig()).mode == "gt_all"
 
 
-def test_a_fitted_instance_lies_closer_to_its_points(expert_dir, env_fns):
-    """With `fit_cfg`, the first frame's instance is fitted to its points (expert/fit.py)."""
+def test_the_guide_fits_each_episode_once_and_keeps_it(expert_dir):
+    """sage.fit_steps: each step fits the instances of at most fit_share of the envs still
+    waiting (2 of 4 here) to their first frame's points; a fitted env keeps its instance."""
     from sage_jax.expert import fit
-    from sage_jax.expert.concept_expert import ConceptExpert
 
-    env, reset, _ = env_fns("drawer", camera=True, camera_width=16, camera_height=16,
-                            object_points=64)
-    points = reset(jax.random.split(jax.random.PRNGKey(1), 2)).obs["object_points"]
-    distance = {}
-    for steps in (0, 100):
-        expert = ConceptExpert(expert_dir, env.blueprint.name, "estimated", TrackerConfig(),
-                               fit.FitConfig(steps=steps))
-        own, _ = jax.vmap(expert.instance)(points)
-        distance[steps] = np.asarray(jax.vmap(functools.partial(
-            fit.concept_distance, expert.cfg, expert.concept_id))(own, points))
-    assert np.all(distance[100] < 0.7 * distance[0]), distance  # from an untrained head
+    trainer = Trainer(_config(expert_dir, "estimated", fit_steps=100, fit_share=0.5))
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    guide = jax.jit(trainer.guide)
+    first = guide(runner.params, runner.env_state)
+    np.testing.assert_array_equal(first.info.guide.fitted, [True, True, False, False])
+    second = guide(runner.params, first)
+    assert bool(jnp.all(second.info.guide.fitted))
+    np.testing.assert_array_equal(second.info.guide.p_s.part_pos[:2],
+                                  first.info.guide.p_s.part_pos[:2])
+    # The guide is the fitted instance, which lies closer to the points than the head's.
+    expert, points = trainer.concept_expert, first.obs["object_points"]
+    own = first.obs["object_estimate"]
+    fitted = jax.vmap(expert.fit)(own, points)
+    expected = jax.vmap(lambda o, i: expert.guide(trainer.env.blueprint, o, 0.0, i))(
+        fitted, first.info)
+    np.testing.assert_allclose(second.info.guide.p_s.part_pos, expected.p_s.part_pos,
+                               atol=1e-5)
+    distance = jax.vmap(functools.partial(fit.concept_distance, expert.cfg, expert.concept_id))
+    head, ours = np.asarray(distance(own, points)), np.asarray(distance(fitted, points))
+    assert np.all(ours < 0.7 * head), (head, ours)  # from an untrained head
 
 
 def test_config_errors_name_what_the_expert_needs(expert_dir):
@@ -131,6 +141,8 @@ def test_config_errors_name_what_the_expert_needs(expert_dir):
         TrainConfig(sage=SageConfig(params="estimated"))
     with pytest.raises(ValueError, match="sage.params 'exact' unknown"):
         TrainConfig(sage=SageConfig(params="exact"))
+    with pytest.raises(ValueError, match="sage.fit_steps must be >= 0"):
+        TrainConfig(sage=SageConfig(fit_share=0.0))
     with pytest.raises(ValueError, match="policy.kind=vla and env.camera=true"):
         TrainConfig(sage=SageConfig(expert=expert_dir))
     assert TrainConfig().sage.guidance == "gt_all"
