@@ -36,9 +36,9 @@ class SageConfig:
     iterations; `expert`, a pre-trained structural head (python -m sage_jax.expert.pretrain),
     turns on the concept expert (structural head + Adapter + dynamic head), and `params` says
     which parameters guide (GUIDANCE; `auto`: estimated with an expert, else gt_all).
-    `fit_steps` > 0 fits the expert's instance to the first frame's points (expert/fit.py),
-    once per episode and for at most `fit_share` of the envs per step; an env waiting for its
-    fit is guided by the head's estimate."""
+    `fit_steps` > 0 fits the expert's instance to the first frame's points (expert/fit.py)
+    once per episode, at its first step: there all envs when all start together, else at most
+    `fit_share` of the batch (those beyond it keep the head's estimate for that episode)."""
 
     reward: str = "concept"
     kcs: bool = True
@@ -206,31 +206,39 @@ class Trainer:
         obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
         f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
         fraction = jax.nn.sigmoid(self._track_logits(params, f_vla, obs))
-        guide = jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
-                         )(own, fraction, state.info)
-        if self.fits_per_step:
-            guide = self._fitted_guide(guide, own, fraction, state)
+        guide = (self._fitted_guide(own, fraction, state) if self.fits_per_step
+                 else self._expert_guides(own, fraction, state.info))
         return state.replace(obs=obs, info=state.info.replace(guide=guide))
 
-    def _fitted_guide(self, guide: Guide, own: jax.Array, fraction: jax.Array, state: State
-                      ) -> Guide:
-        """The batch's guide [B] with each episode's fitted instance: an env fitted earlier in
-        its episode keeps its instance (with the tracked P_k^t `fraction` [B] placed in its
-        range); up to `fits_per_step` of the others are fitted now (their head estimates `own`
-        [B, MAX_PARAMS + 1] to their first frame's points); the rest keep the head's."""
-        expert, info = self.concept_expert, state.info
+    def _expert_guides(self, own: jax.Array, fraction: jax.Array, info) -> Guide:
+        """The concept expert's guides [B] from its estimates [B, MAX_PARAMS + 1] and tracked
+        P_k^t fractions [B]."""
+        return jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
+                        )(own, fraction, info)
+
+    def _fitted_guide(self, own: jax.Array, fraction: jax.Array, state: State) -> Guide:
+        """The batch's guide [B] with each episode's instance fitted once, at its first step:
+        the head's estimates `own` [B, MAX_PARAMS + 1] of the envs starting an episode are
+        fitted to their first frame's points (all of them when all start, else at most
+        `fits_per_step`; the rest keep the head's); an env further into its episode keeps
+        the instance it started with, its tracked P_k^t `fraction` [B] placed in its range."""
+        expert, info, points = self.concept_expert, state.info, state.obs["object_points"]
+        starting = info.step == 0
         b = own.shape[0]
-        waiting = jnp.nonzero(~info.guide.fitted, size=self.fits_per_step, fill_value=b)[0]
-        pick = lambda x: x[jnp.minimum(waiting, b - 1)]  # noqa: E731
-        fitted = jax.vmap(expert.fit)(pick(own), pick(state.obs["object_points"]))
-        new = jax.vmap(lambda o, f, i: expert.guide(self.env.blueprint, o, f, i)
-                       )(fitted, pick(fraction), jax.tree.map(pick, info))
-        new = new.replace(fitted=jnp.ones_like(new.fitted))
-        guide = jax.tree.map(lambda g, n: g.at[waiting].set(n, mode="drop"), guide, new)
+
+        def fit_some() -> jax.Array:
+            envs = jnp.nonzero(starting, size=self.fits_per_step, fill_value=b)[0]
+            pick = lambda x: x[jnp.minimum(envs, b - 1)]  # noqa: E731
+            return own.at[envs].set(jax.vmap(expert.fit)(pick(own), pick(points)), mode="drop")
+
+        branch = jnp.where(jnp.all(starting), 2, jnp.where(jnp.any(starting), 1, 0))
+        fitted = jax.lax.switch(branch, [lambda: own, fit_some,
+                                         lambda: jax.vmap(expert.fit)(own, points)])
+        new = self._expert_guides(fitted, fraction, info)
         lo, hi = info.guide.p_s.joint_range[:, 0], info.guide.p_s.joint_range[:, 1]
         kept = info.guide.replace(q=lo + fraction * (hi - lo))
-        return jax.tree.map(lambda k, g: jnp.where(
-            info.guide.fitted.reshape((b,) + (1,) * (g.ndim - 1)), k, g), kept, guide)
+        return jax.tree.map(lambda n, k: jnp.where(
+            starting.reshape((b,) + (1,) * (n.ndim - 1)), n, k), new, kept)
 
     def _forward(self, params: dict, obs: dict[str, jax.Array]):
         """The policy on a batch of observations [N, ...], once: (distribution [N, A], value

@@ -38,7 +38,7 @@ sage:
   expert: null     # a pre-trained structural head (python -m sage_jax.expert.pretrain --out DIR)
   params: auto     # estimated | gt_k | gt_all (auto: estimated with an expert, else gt_all)
   fit_steps: 0     # Adam steps fitting the expert's instance to its first frame (0: no fit)
-  fit_share: 0.125 # the most envs fitted per step, as a share of num_envs
+  fit_share: 0.125 # the most envs fitted in a step where not all start (share of num_envs)
 sft:               # sage_jax.algos.sft.SFTConfig
   iterations: 40
   epochs: 8

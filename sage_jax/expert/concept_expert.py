@@ -91,7 +91,7 @@ class ConceptExpert:
             q0 = lo + own[-1] * (hi - lo) if self.mode == "estimated" else info.q0
         lo, hi = p_s.joint_range[0], p_s.joint_range[1]
         return Guide(params=p, p_s=p_s, q0=q0, q=lo + fraction * (hi - lo),
-                     tracked=jnp.asarray(self.mode == "estimated"), fitted=jnp.zeros((), bool))
+                     tracked=jnp.asarray(self.mode == "estimated"))
 
     def teacher_features(self, camera: Camera, point_maps: jax.Array) -> jax.Array:
         """L_align's teacher with this expert: its encoder's tokens of one frame's patch point

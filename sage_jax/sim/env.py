@@ -116,7 +116,6 @@ class Guide(PyTreeNode):
     q0: jax.Array
     q: jax.Array
     tracked: jax.Array
-    fitted: jax.Array
 
 
 class EpisodeInfo(PyTreeNode):
@@ -221,8 +220,7 @@ class ArticulationEnv:
             qpos = qpos.at[self._hand_qadr[:3]].set(jitter)
             qpos = qpos.at[self._finger_qadr].set(self._finger_open)
             ctrl = jnp.asarray(self._ctrl_home).at[:3].set(jitter)
-            guide = Guide(params=params, p_s=p_s, q0=q0, q=q0, tracked=jnp.zeros((), bool),
-                          fitted=jnp.zeros((), bool))
+            guide = Guide(params=params, p_s=p_s, q0=q0, q=q0, tracked=jnp.zeros((), bool))
             n = self.config.object_points if self.camera is not None else 0
             info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
                                target=target, fields=fields, p_s=p_s, q0=q0,

@@ -73,7 +73,7 @@ def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir)
     assert "structural" not in after.params
     guided = jax.jit(trainer.guide)(after.params, after.env_state)
     info = guided.info
-    assert bool(jnp.all(info.guide.tracked)) and bool(jnp.any(info.guide.fitted))
+    assert bool(jnp.all(info.guide.tracked))
     # The guided observation carries the first frame's instance the losses read.
     own, tokens = jax.vmap(trainer.concept_expert.instance)(guided.obs["object_points"])
     np.testing.assert_allclose(guided.obs["object_estimate"], own, rtol=1e-5, atol=1e-6)
@@ -110,30 +110,33 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
 
 
 def test_the_guide_fits_each_episode_once_and_keeps_it(expert_dir):
-    """sage.fit_steps: each step fits the instances of at most fit_share of the envs still
-    waiting (2 of 4 here) to their first frame's points; a fitted env keeps its instance."""
+    """sage.fit_steps: an episode's instance is fitted to its first frame's points at its
+    first step (all envs when all start; else at most fit_share of the batch, 1 of 4 here)
+    and kept to its end."""
     from sage_jax.expert import fit
 
-    trainer = Trainer(_config(expert_dir, "estimated", fit_steps=100, fit_share=0.5))
+    trainer = Trainer(_config(expert_dir, "estimated", fit_steps=100, fit_share=0.25))
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     guide = jax.jit(trainer.guide)
-    first = guide(runner.params, runner.env_state)
-    np.testing.assert_array_equal(first.info.guide.fitted, [True, True, False, False])
-    second = guide(runner.params, first)
-    assert bool(jnp.all(second.info.guide.fitted))
-    np.testing.assert_array_equal(second.info.guide.p_s.part_pos[:2],
-                                  first.info.guide.p_s.part_pos[:2])
-    # The guide is the fitted instance, which lies closer to the points than the head's.
+    first = guide(runner.params, runner.env_state)  # every env starts an episode
     expert, points = trainer.concept_expert, first.obs["object_points"]
     own = first.obs["object_estimate"]
     fitted = jax.vmap(expert.fit)(own, points)
-    expected = jax.vmap(lambda o, i: expert.guide(trainer.env.blueprint, o, 0.0, i))(
-        fitted, first.info)
-    np.testing.assert_allclose(second.info.guide.p_s.part_pos, expected.p_s.part_pos,
-                               atol=1e-5)
+    part_pos = lambda estimates: np.asarray(trainer._expert_guides(  # noqa: E731
+        estimates, jnp.zeros(4), first.info).p_s.part_pos)
+    np.testing.assert_allclose(first.info.guide.p_s.part_pos, part_pos(fitted), atol=1e-5)
+    # Env 1 is 3 steps into its episode (its guide, the true instance here, stays); the
+    # others start one, and only the first of them is fitted.
+    later = runner.env_state.replace(info=runner.env_state.info.replace(
+        step=jnp.array([0, 3, 0, 0], jnp.int32)))
+    guides = np.asarray(guide(runner.params, later).info.guide.p_s.part_pos)
+    np.testing.assert_allclose(guides[1], later.info.p_s.part_pos[1], atol=1e-6)
+    np.testing.assert_allclose(guides[0], part_pos(fitted)[0], atol=1e-5)
+    np.testing.assert_allclose(guides[2:], part_pos(own)[2:], atol=1e-5)
+    # The fitted instance lies closer to the points than the (untrained) head's.
     distance = jax.vmap(functools.partial(fit.concept_distance, expert.cfg, expert.concept_id))
     head, ours = np.asarray(distance(own, points)), np.asarray(distance(fitted, points))
-    assert np.all(ours < 0.7 * head), (head, ours)  # from an untrained head
+    assert np.all(ours < 0.7 * head), (head, ours)
 
 
 def test_config_errors_name_what_the_expert_needs(expert_dir):
