@@ -117,13 +117,16 @@ def _flat(cfg: Mapping, prefix: str = "") -> dict:
 
 def warmup_mismatch(source: Mapping, resolved: Mapping) -> list[str]:
     """The keys that the warm-up reads and in which `resolved` differs from the config of the
-    run whose warm-up it would start from; [] when it may."""
+    run whose warm-up it would start from; [] when it may. A key one of them lacks (a run
+    from before the key existed) counts as its default."""
     a, b = _flat(source), _flat(resolved)
+    default = _flat(dataclasses.asdict(TrainConfig()))
 
     def free(key: str) -> bool:
         return (key in _RL_KEYS or key.split(".")[0] in _RUN_KEYS
                 or (key.startswith("algo.") and key not in _WARMUP_ALGO_KEYS))
-    return sorted(k for k in set(a) | set(b) if not free(k) and a.get(k) != b.get(k))
+    return sorted(k for k in set(a) | set(b)
+                  if not free(k) and a.get(k, default.get(k)) != b.get(k, default.get(k)))
 
 
 def warmup_of(source: str | os.PathLike, resolved: Mapping, sft_iterations: int, template

@@ -173,6 +173,11 @@ def test_a_shared_warmup_refuses_what_its_warmup_did_not_run(tmp_path):
            "algo": {**arm["algo"], "name": "grpo", "gamma": 0.9}}
     assert loop.warmup_mismatch(source, bad) == [
         "algo.gamma", "algo.name", "num_envs", "sage.reward", "sft.epochs"]
+    # A key the source's config predates counts as its default there.
+    newer = {**arm, "sage": {**arm["sage"], "fit_steps": 0}}
+    assert loop.warmup_mismatch(source, newer) == []
+    assert loop.warmup_mismatch(source, {**arm, "sage": {**arm["sage"], "fit_steps": 5}}) == [
+        "sage.fit_steps"]
     run_dir = tmp_path / "source"
     with pytest.raises(loop.ConfigError, match=r"warmup_from=.*source: no config.json"):
         loop.warmup_of(run_dir, arm, 2, None)
