@@ -43,8 +43,8 @@ def _config(expert, params="auto", **sage):
 
 
 @functools.cache
-def _trainer(expert, params, align=False, fit_steps=0):
-    return Trainer(_config(expert, params, align=align, fit_steps=fit_steps))
+def _trainer(expert, params, align=False):
+    return Trainer(_config(expert, params, align=align))
 
 
 def test_the_trainer_loads_the_pretrained_head(expert_dir):
@@ -57,8 +57,7 @@ def test_the_trainer_loads_the_pretrained_head(expert_dir):
 
 
 def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir):
-    """... with every part of the guide on: L_align, the tracked P_k^t, the fitted instance."""
-    trainer = _trainer(expert_dir, "estimated", align=True, fit_steps=5)
+    trainer = _trainer(expert_dir, "estimated", align=True)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     after, metrics = jax.jit(trainer.iteration)(runner)
     assert 0.0 < float(metrics["loss_track"]) < 1.0

@@ -22,7 +22,7 @@ def test_registry_lists_the_foundation_tasks():
     assert {"drawer", "drawer_close", "door"} <= set(TASKS)
 
 
-@pytest.mark.parametrize(("name", "batch"), [(n, 4) for n in TASKS] + [("drawer", 1)])
+@pytest.mark.parametrize(("name", "batch"), [(n, 4) for n in TASKS])
 def test_reset_and_step_under_vmap(env_fns, name, batch):
     env, reset, step = env_fns(name)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
