@@ -31,15 +31,15 @@ class ConceptExpert:
         if mode not in GUIDANCE:
             raise ValueError(f"guidance '{mode}' unknown; allowed: {GUIDANCE}")
         self.structural, self.cfg, _ = st.load(directory)
-        if concept not in self.cfg.concepts:
-            raise ValueError(f"the concept expert in {directory} does not know the concept "
-                             f"'{concept}'; it knows {list(self.cfg.concepts)}")
+        try:
+            self.concept_id = self.cfg.concept_index(concept)
+        except ValueError as e:
+            raise ValueError(f"the concept expert in {directory}: {e}") from None
         if concept not in st.TRAINED_CONCEPTS and mode != "gt_all":
             raise ValueError(
                 f"the concept '{concept}' is held out of the concept expert's pre-training "
                 f"(trained: {list(st.TRAINED_CONCEPTS)}), so its estimate is untrained; train "
                 "a training category's task, or guide with sage.params=gt_all")
-        self.concept_id = self.cfg.concepts.index(concept)
         self.mode = mode
         self.tracker_cfg = tracker_cfg
         self.fit_cfg = fit_cfg
