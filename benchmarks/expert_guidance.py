@@ -26,13 +26,18 @@ from sage_jax.expert.tracker import TrackerConfig
 from sage_jax.sim import tasks
 
 
+def estimate(expert: ConceptExpert, points: jax.Array) -> jax.Array:
+    """The expert's estimate [MAX_PARAMS + 1] from a first-frame cloud [N, 3]: the head's,
+    fitted to the points when the expert fits."""
+    return expert.fit(expert.instance(points)[0], points)
+
+
 def instance_errors(env, expert: ConceptExpert, keys: jax.Array) -> dict[str, np.ndarray]:
     """Per episode [B]: the errors of the expert's instance (P_s, G_set, P_k^0) at reset."""
     def one(key):
         state = env.reset(key)
         info = state.info
-        own = expert.fit(expert.instance(state.obs["object_points"])[0],
-                         state.obs["object_points"])
+        own = estimate(expert, state.obs["object_points"])
         guide = expert.guide(env.blueprint, own, jnp.float32(0.0), info)
         true_g = env.blueprint.grasp_set(info.params, info.p_s, KinematicParams(q=info.q0))
         est_g = env.blueprint.grasp_set(guide.params, guide.p_s, KinematicParams(q=guide.q0))
@@ -54,7 +59,7 @@ def instance_seconds(env, expert: ConceptExpert, keys: jax.Array, repeats: int =
     """Median wall time (s) of the expert's instance (head, and fit if any) on B first-frame
     clouds, compiled, one jitted call; what the guide adds to each batched env step."""
     points = jax.jit(jax.vmap(lambda k: env.reset(k).obs["object_points"]))(keys)
-    instance = jax.jit(jax.vmap(lambda x: expert.fit(expert.instance(x)[0], x)))
+    instance = jax.jit(jax.vmap(lambda x: estimate(expert, x)))
     jax.block_until_ready(instance(points))
     times = []
     for _ in range(repeats):

@@ -155,18 +155,20 @@ def evaluate(params, model: st.StructuralConfig, data: dict[str, np.ndarray],
     return out
 
 
+def _mean(values: list[float]) -> float:
+    """The mean of the figures that are not NaN; NaN where none is."""
+    values = np.asarray(values, float)
+    kept = values[~np.isnan(values)]
+    return float(np.mean(kept)) if kept.size else float("nan")
+
+
 def split_averages(report: dict) -> dict:
     """Per split: the mean of each figure over its categories (of the hinged ones for
     `axis_offset_mm`, NaN for a slide)."""
-    figures = [k for k, v in next(iter(report.values())).items()
-               if isinstance(v, float) and k != "instances"]
-    out = {}
-    for split in sorted({r["split"] for r in report.values()}):
-        rows = [r for r in report.values() if r["split"] == split]
-        out[split] = {k: (float(np.nanmean(values)) if not np.all(np.isnan(values))
-                          else float("nan"))
-                      for k in figures for values in [np.array([r[k] for r in rows])]}
-    return out
+    figures = [k for k, v in next(iter(report.values())).items() if isinstance(v, float)]
+    return {split: {k: _mean([r[k] for r in report.values() if r["split"] == split])
+                    for k in figures}
+            for split in sorted({r["split"] for r in report.values()})}
 
 
 def main() -> None:
