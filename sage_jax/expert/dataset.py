@@ -2,7 +2,7 @@
 instances of its concept with a random initial joint state P_k^0, and the target part's point
 cloud as the front camera sees it (self-occlusion included, Gaussian sensor noise), labelled
 with the concept id, P_s and P_k^0, and with the shared concept class and its generic P_s
-(concepts/classes.py). Deterministic per seed."""
+(concepts/classes.py), beside the task's instruction for that part. Deterministic per seed."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sage_jax.concepts import classes, library
+from sage_jax.policy import tokenizer
 from sage_jax.sim import tasks
 from sage_jax.sim.env import ArticulationEnv
 
@@ -47,7 +48,8 @@ def _instance(env: ArticulationEnv, cfg: DatasetConfig, key: jax.Array) -> dict[
     cloud, visible = env.part_point_cloud(env.with_part_position(state, q0), k_cloud,
                                           cfg.num_points, cfg.resolution, cfg.noise_std)
     generic = classes.generic_part(env.blueprint, state.info.params)
-    return {"concept_class": classes.class_of(p_s),
+    instructions = jnp.asarray(np.stack([tokenizer.tokenize(t) for t in env.task.instructions]))
+    return {"instruction": instructions[state.info.target], "concept_class": classes.class_of(p_s),
             **{f"generic_{f.name}": getattr(generic, f.name)
                for f in dataclasses.fields(generic)},
             "points": cloud, "visible": visible, "p_k0": q0,
@@ -63,7 +65,8 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
     """`num` labelled instances of `category`: points [num, N, 3], concept [num] (index into
     CONCEPT_IDS), the free parameters [num, MAX_PARAMS] (`Blueprint.flatten` order, zero
     padded), P_s fields, p_k0 [num], concept_class [num] (index into classes.CLASSES), the
-    generic P_s fields (generic_<GenericPart field>) and visible [num] (pixels of the part in
+    generic P_s fields (generic_<GenericPart field>), instruction [num, L] (the task's, for the
+    target part: `tokenizer.tokenize`) and visible [num] (pixels of the part in
     view; where 0, the cloud is meaningless and a consumer drops the row)."""
     if category not in library.CATEGORIES:
         raise KeyError(f"unknown category '{category}'; allowed: {sorted(library.CATEGORIES)}")

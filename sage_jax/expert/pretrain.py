@@ -102,7 +102,7 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array],
     again (`fit_*`) after fitting both to the points."""
     concept_id = model.concept_index(dataset.CONCEPT_IDS[int(batch["concept"][0])])
     points, concept_class = batch["points"], batch["concept_class"]
-    out = jax.vmap(lambda x: st.apply(params, model, x))(points)
+    out = jax.vmap(lambda x, i: st.apply(params, model, x, i))(points, batch["instruction"])
     own = out.estimates[:, concept_id]
     generic = st.row_of(out.generic, concept_class)
     distance = jax.jit(jax.vmap(functools.partial(fit.concept_distance, model, concept_id)))
@@ -182,6 +182,8 @@ def main() -> None:
     parser.add_argument("--eval-per-category", type=int, default=128)
     parser.add_argument("--paper-size", action="store_true",
                         help="the paper's encoder: 128 groups × 32 points, 12 layers, 6 heads")
+    parser.add_argument("--points-only", action="store_true",
+                        help="identify the concept from the points alone, not the instruction")
     parser.add_argument("--points", type=int, default=dataset.DatasetConfig.num_points,
                         help="points per cloud")
     parser.add_argument("--resolution", type=int, default=dataset.DatasetConfig.resolution,
@@ -204,7 +206,7 @@ def main() -> None:
     else:
         encoder = (PointEncoderConfig(groups=128, group_size=32, dim=384, depth=12, heads=6)
                    if args.paper_size else PointEncoderConfig())
-        model = st.StructuralConfig(encoder=encoder)
+        model = st.StructuralConfig(encoder=encoder, instruction=not args.points_only)
         clouds = dataset.DatasetConfig(num_points=args.points, resolution=args.resolution)
         data = dataset.generate_split("train", cfg.per_category, seed=cfg.seed, cfg=clouds)
         params = train(cfg, model, data)

@@ -1,15 +1,15 @@
 """The concept expert's structural head and concept identification (paper §3.2): from the
 target part's point cloud at t = 0, the point encoder's tokens are average-pooled and joined by
-the cloud's centroid and bounding box; a classifier names the concept (the stand-in for the
-VLM's choice), and a 3-layer ReLU MLP estimates, for every concept, its free parameters (each
-as a fraction of its range) and P_k^0 (as a fraction of the joint range). The identified
-concept's estimate instantiates it: its blueprint rebuilds P_s and the part's geometry from the
-parameters.
+the cloud's centroid and bounding box; a classifier names the concept from them and the task's
+instruction (the stand-in for the VLM's choice, which sees the image and the prompt), and a
+3-layer ReLU MLP estimates, for every concept, its free parameters (each as a fraction of its
+range) and P_k^0 (as a fraction of the joint range). The identified concept's estimate
+instantiates it: its blueprint rebuilds P_s and the part's geometry from the parameters.
 
 Beside them, a second classifier names the shared concept class (concepts/classes.py: slide,
-vertical or horizontal hinge) and a second MLP estimates each class's generic P_s and P_k^0,
-so that a category whose own concept was never trained on is still identified and instantiated
-as a class it shares with the training categories."""
+vertical or horizontal hinge) from the points alone, and a second MLP estimates each class's
+generic P_s and P_k^0, so that a category whose own concept was never trained on is still
+identified and instantiated as a class it shares with the training categories."""
 
 from __future__ import annotations
 
@@ -30,6 +30,7 @@ from sage_jax.io import checkpoint
 from sage_jax.nn import layers
 from sage_jax.nn import point_encoder as pe
 from sage_jax.nn.layers import Params
+from sage_jax.policy import tokenizer
 from sage_jax.types import PyTreeNode
 
 # What pre-training fits (the training categories' concepts); the others' estimates are
@@ -41,6 +42,7 @@ OUTPUTS = MAX_PARAMS + 1  # the free parameters, then P_k^0
 # smaller than the layer-normed tokens, and the heads hardly learned the object's pose.
 GEOMETRY_SCALE = 10.0
 NUM_CLASSES = len(classes.CLASSES)
+WORD_DIM = 32  # the instruction's word embeddings, averaged, beside the pooled tokens
 # A class's generic P_s relative to the cloud's centroid: joint origin [3], heading (cos, sin),
 # axis [3], body and handle boxes (centres [2, 3], half extents [2, 3]), joint range [2], then
 # P_k^0 as a fraction of the range. Lengths in decimetres (GEOMETRY_SCALE), angles in radians.
@@ -67,11 +69,13 @@ def param_bounds(concepts: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.
 class StructuralConfig:
     """The encoder's sizes (PointEncoderConfig; the paper's is one config away), the heads'
     hidden width and the concepts they identify and estimate (a concept label is an index
-    into `concepts`; a head trained on an earlier library keeps that library's)."""
+    into `concepts`; a head trained on an earlier library keeps that library's), and whether
+    identification also reads the instruction (heads saved before it could did not)."""
 
     encoder: pe.PointEncoderConfig = dataclasses.field(default_factory=pe.PointEncoderConfig)
     hidden: int = 128
     concepts: tuple[str, ...] = CONCEPT_IDS
+    instruction: bool = True
 
     def concept_index(self, concept: str) -> int:
         """`concept`'s index into this head's vocabulary; a ValueError names the known ones."""
@@ -82,23 +86,28 @@ class StructuralConfig:
 
 
 def init(key: jax.Array, cfg: StructuralConfig) -> Params:
-    k_enc, k_id, k_par, k_cls, k_gen = jax.random.split(key, 5)
+    k_enc, k_id, k_par, k_cls, k_gen, k_word = jax.random.split(key, 6)
     d, h = cfg.encoder.dim + 9, cfg.hidden  # pooled tokens, the cloud's centroid and box
     num = len(cfg.concepts)
-    return {"encoder": pe.init(k_enc, cfg.encoder),
-            "identify": layers.mlp_init(k_id, (d, h, num)),
-            "estimate": layers.mlp_init(k_par, (d, h, h, num * OUTPUTS)),
-            "classify": layers.mlp_init(k_cls, (d, h, NUM_CLASSES)),
-            "estimate_generic": layers.mlp_init(k_gen, (d, h, h, NUM_CLASSES * GENERIC_OUTPUTS))}
+    params = {"encoder": pe.init(k_enc, cfg.encoder),
+              "identify": layers.mlp_init(k_id, (d + cfg.instruction * WORD_DIM, h, num)),
+              "estimate": layers.mlp_init(k_par, (d, h, h, num * OUTPUTS)),
+              "classify": layers.mlp_init(k_cls, (d, h, NUM_CLASSES)),
+              "estimate_generic": layers.mlp_init(k_gen,
+                                                  (d, h, h, NUM_CLASSES * GENERIC_OUTPUTS))}
+    if cfg.instruction:
+        params["words"] = 0.02 * jax.random.normal(k_word, (len(tokenizer.VOCABULARY), WORD_DIM))
+    return params
 
 
 class HeadOutput(PyTreeNode):
     """The structural head on one cloud: concept logits [C], per-concept estimates in [0, 1]
     [C, MAX_PARAMS + 1] (free parameters, then P_k^0, as fractions of their ranges), class
     logits [K], per-class generic estimates [K, GENERIC_OUTPUTS] (`decode_generic`), the
-    cloud's centroid [3] and the object tokens [G, D]."""
+    cloud's centroid [3] and the object tokens [G, D]. `concept_logits` is None where the
+    head identifies from the instruction too and none was given."""
 
-    concept_logits: jax.Array
+    concept_logits: jax.Array | None
     estimates: jax.Array
     class_logits: jax.Array
     generic: jax.Array
@@ -106,8 +115,16 @@ class HeadOutput(PyTreeNode):
     tokens: jax.Array
 
 
-def apply(params: Params, cfg: StructuralConfig, points: jax.Array) -> HeadOutput:
-    """The structural head on one cloud [N, 3] (world frame)."""
+def _words_mean(params: Params, instruction: jax.Array) -> jax.Array:
+    """The mean embedding [WORD_DIM] of an instruction's words (token ids [L], PAD left out)."""
+    real = (instruction != tokenizer.PAD)[:, None]
+    return jnp.sum(params["words"][instruction] * real, 0) / jnp.maximum(jnp.sum(real), 1)
+
+
+def apply(params: Params, cfg: StructuralConfig, points: jax.Array,
+          instruction: jax.Array | None = None) -> HeadOutput:
+    """The structural head on one cloud [N, 3] (world frame) and the task's instruction (token
+    ids [L], `tokenizer.tokenize`; read only where `cfg.instruction`)."""
     centroid = jnp.mean(points, axis=0)
     tokens, _ = pe.apply(params["encoder"], cfg.encoder, points - centroid)
     box = jnp.concatenate([centroid, jnp.min(points, axis=0), jnp.max(points, axis=0)])
@@ -115,7 +132,14 @@ def apply(params: Params, cfg: StructuralConfig, points: jax.Array) -> HeadOutpu
     raw = layers.mlp(params["estimate"], pooled, jax.nn.relu).reshape(len(cfg.concepts),
                                                                        OUTPUTS)
     generic = layers.mlp(params["estimate_generic"], pooled, jax.nn.relu)
-    return HeadOutput(concept_logits=layers.mlp(params["identify"], pooled, jax.nn.relu),
+    if not cfg.instruction:
+        concept_logits = layers.mlp(params["identify"], pooled, jax.nn.relu)
+    elif instruction is not None:
+        concept_logits = layers.mlp(params["identify"], jnp.concatenate(
+            [pooled, _words_mean(params, instruction)]), jax.nn.relu)
+    else:
+        concept_logits = None
+    return HeadOutput(concept_logits=concept_logits,
                       estimates=jax.nn.sigmoid(raw),
                       class_logits=layers.mlp(params["classify"], pooled, jax.nn.relu),
                       generic=generic.reshape(NUM_CLASSES, GENERIC_OUTPUTS),
@@ -198,7 +222,7 @@ def loss(params: Params, cfg: StructuralConfig, batch: dict[str, jax.Array]
     """Cross-entropy of the concept and of its class + squared error of the true concept's
     estimate (its real parameters and P_k^0, as fractions of their ranges) and of the true
     class's generic estimate, over a batch; rows with no visible part pixels are left out."""
-    out = jax.vmap(lambda x: apply(params, cfg, x))(batch["points"])
+    out = jax.vmap(lambda x, i: apply(params, cfg, x, i))(batch["points"], batch["instruction"])
     concept, concept_class = batch["concept"], batch["concept_class"]
     keep = (batch["visible"] > 0).astype(jnp.float32)
     n = jnp.maximum(jnp.sum(keep), 1.0)
@@ -246,7 +270,8 @@ def save(directory: str | pathlib.Path, step: int, params: Params, cfg: Structur
     clouds it was trained on (`expert.json`)."""
     path = checkpoint.save(directory, step, params, keep=1)
     meta = {"encoder": dataclasses.asdict(cfg.encoder), "hidden": cfg.hidden,
-            "dataset": dataclasses.asdict(data), "concepts": list(cfg.concepts)}
+            "dataset": dataclasses.asdict(data), "concepts": list(cfg.concepts),
+            "instruction": cfg.instruction}
     (pathlib.Path(directory) / CONFIG_FILE).write_text(json.dumps(meta, indent=1))
     return path
 
@@ -267,7 +292,8 @@ def load(directory: str | pathlib.Path) -> tuple[Params, StructuralConfig, Datas
             f"{meta_path} was trained on concepts {unknown} that this library does not have "
             f"(it has {list(CONCEPT_IDS)})")
     cfg = StructuralConfig(encoder=pe.PointEncoderConfig(**meta["encoder"]),
-                           hidden=meta["hidden"], concepts=tuple(meta["concepts"]))
+                           hidden=meta["hidden"], concepts=tuple(meta["concepts"]),
+                           instruction=meta.get("instruction", False))
     template = init(jax.random.PRNGKey(0), cfg)
     _, params = checkpoint.load(checkpoint.latest(directory), template)
     return params, cfg, DatasetConfig(**meta["dataset"])

@@ -42,6 +42,18 @@ def test_noise_free_points_lie_on_the_part_rebuilt_from_the_true_parameters(cate
     assert float(jnp.mean(off[seen])) > 5e-3
 
 
+def test_each_instance_carries_its_target_part_s_instruction():
+    from sage_jax.policy.tokenizer import tokenize
+    from sage_jax.sim import tasks
+
+    d = dataset.generate("storage_furniture", 6, seed=0, cfg=SMALL)
+    asked = {tuple(t) for t in d["instruction"]}
+    allowed = {tuple(tokenize(t)) for t in tasks.TASKS["storage_furniture"].instructions}
+    assert d["instruction"].shape == (6, 8) and asked <= allowed and len(asked) > 1
+    door = dataset.generate("door", 2, seed=0, cfg=SMALL)["instruction"]
+    np.testing.assert_array_equal(door, np.stack([tokenize("open the door")] * 2))
+
+
 def test_split_stacks_its_categories_and_unknown_names_fail():
     with pytest.raises(KeyError, match="unknown category 'oven'"):
         dataset.generate("oven", 1, 0, SMALL)

@@ -13,6 +13,7 @@ import pytest
 from sage_jax.expert import dataset, fit
 from sage_jax.expert import structural as st
 from sage_jax.nn.point_encoder import PointEncoderConfig
+from sage_jax.policy import tokenizer
 
 CFG = st.StructuralConfig(PointEncoderConfig(groups=8, group_size=8, dim=32, depth=1, heads=2),
                           hidden=64)
@@ -28,10 +29,15 @@ def _tiny():
 def test_outputs_under_vmap_and_label_round_trip():
     batch = _tiny()
     params = st.init(jax.random.PRNGKey(0), CFG)
-    out = jax.vmap(lambda x: st.apply(params, CFG, x))(batch["points"])
+    out = jax.vmap(lambda x, i: st.apply(params, CFG, x, i))(batch["points"],
+                                                             batch["instruction"])
     est = out.estimates
     num_concepts = len(dataset.CONCEPT_IDS)
     assert out.concept_logits.shape == (8, num_concepts)
+    # Without the instruction the head still estimates, but does not identify.
+    blind = jax.vmap(lambda x: st.apply(params, CFG, x))(batch["points"])
+    assert blind.concept_logits is None
+    np.testing.assert_array_equal(blind.estimates, est)
     assert est.shape == (8, num_concepts, st.OUTPUTS)
     assert out.class_logits.shape == (8, st.NUM_CLASSES)
     assert out.generic.shape == (8, st.NUM_CLASSES, st.GENERIC_OUTPUTS)
@@ -68,6 +74,26 @@ def test_heads_overfit_a_tiny_dataset():
     assert float(metrics["generic_loss"]) < 0.1 * float(first["generic_loss"])
 
 
+def test_identification_reads_the_instruction():
+    """The same drawer clouds, half of them asked as the door's task and labelled so: only a
+    head that reads the instruction can tell the halves apart."""
+    drawers = {k: v[:4] for k, v in _tiny().items()}
+    door = dataset.CONCEPT_IDS.index("revolute_door")
+    batch = {k: jnp.concatenate([v, v]) for k, v in drawers.items()}
+    batch["concept"] = batch["concept"].at[4:].set(door)
+    batch["instruction"] = batch["instruction"].at[4:].set(tokenizer.tokenize("open the door"))
+    accuracy = {}
+    for reads in (True, False):
+        cfg = dataclasses.replace(CFG, instruction=reads)
+        params = st.init(jax.random.PRNGKey(0), cfg)
+        optimizer = optax.adam(3e-3)
+        opt_state, step = optimizer.init(params), st.train_step(optimizer, cfg)
+        for _ in range(150):
+            params, opt_state, metrics = step(params, opt_state, batch)
+        accuracy[reads] = float(metrics["accuracy"])
+    assert accuracy == {True: 1.0, False: 0.5}
+
+
 def test_learning_rate_warms_up_linearly_then_decays():
     from sage_jax.expert import pretrain
 
@@ -96,9 +122,9 @@ def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
     st.save(tmp_path, cfg.steps, params, CFG, SMALL)
     loaded, model, clouds = st.load(tmp_path)
     assert model == CFG and clouds == SMALL
-    points = jnp.asarray(data["points"][:2])
-    ours = jax.vmap(lambda x: st.apply(params, CFG, x))(points)
-    back = jax.vmap(lambda x: st.apply(loaded, CFG, x))(points)
+    points, words = jnp.asarray(data["points"][:2]), jnp.asarray(data["instruction"][:2])
+    ours = jax.vmap(lambda x, i: st.apply(params, CFG, x, i))(points, words)
+    back = jax.vmap(lambda x, i: st.apply(loaded, CFG, x, i))(points, words)
     for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(ours), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-6)
     report = pretrain.evaluate(loaded, CFG, data, fit.FitConfig(steps=2))
@@ -149,9 +175,12 @@ def test_a_head_keeps_the_concepts_it_was_trained_on(tmp_path):
 
 
 def test_the_committed_experts_load_with_their_own_concepts():
+    """Heads saved before the library's window and before identification read the instruction
+    load as they were trained."""
     for name in ("expert_h100_32", "expert_cpu32"):
-        _, model, _ = st.load(f"benchmarks/results/{name}")
+        params, model, _ = st.load(f"benchmarks/results/{name}")
         assert "sliding_window" not in model.concepts and len(model.concepts) == 8
+        assert not model.instruction and "words" not in params
 
 
 def test_loading_names_a_directory_that_is_not_an_expert(tmp_path):
