@@ -48,7 +48,7 @@ def _instance(env: ArticulationEnv, cfg: DatasetConfig, key: jax.Array) -> dict[
     cloud, visible = env.part_point_cloud(env.with_part_position(state, q0), k_cloud,
                                           cfg.num_points, cfg.resolution, cfg.noise_std)
     generic = classes.generic_part(env.blueprint, state.info.params)
-    instructions = jnp.asarray(np.stack([tokenizer.tokenize(t) for t in env.task.instructions]))
+    instructions = jnp.asarray(tokenizer.tokenize_all(env.task.instructions))
     return {"instruction": instructions[state.info.target], "concept_class": classes.class_of(p_s),
             **{f"generic_{f.name}": getattr(generic, f.name)
                for f in dataclasses.fields(generic)},

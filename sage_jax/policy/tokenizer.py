@@ -21,3 +21,8 @@ def tokenize(text: str, length: int = 8) -> np.ndarray:
     words = re.findall(r"[a-z]+", text.lower())
     ids = [_INDEX.get(w, UNK) for w in words][:length]
     return np.asarray(ids + [PAD] * (length - len(ids)), np.int32)
+
+
+def tokenize_all(texts: tuple[str, ...], length: int = 8) -> np.ndarray:
+    """Each text's token ids (`tokenize`), stacked: [len(texts), length]."""
+    return np.stack([tokenize(text, length) for text in texts])

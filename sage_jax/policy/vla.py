@@ -10,12 +10,11 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from sage_jax.nn import attention, layers
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.policy.state_policy import normalized_state
-from sage_jax.policy.tokenizer import PAD, VOCABULARY, tokenize
+from sage_jax.policy.tokenizer import PAD, VOCABULARY, tokenize_all
 from sage_jax.sim.camera import LABEL_NAMES
 
 NUM_LABELS = len(LABEL_NAMES)
@@ -66,8 +65,8 @@ class VLA:
     def __init__(self, config: VLAConfig, instructions: tuple[str, ...],
                  obs_shapes: dict[str, tuple], action_dim: int = 7):
         self.config = config
-        self.instruction_tokens = jnp.asarray(np.stack(
-            [tokenize(text, config.instruction_length) for text in instructions]))
+        self.instruction_tokens = jnp.asarray(tokenize_all(instructions,
+                                                           config.instruction_length))
         self.vision = "depth" in obs_shapes
         self.obs_shapes = obs_shapes
         self.action_dim = action_dim
