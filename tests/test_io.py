@@ -38,8 +38,10 @@ def test_scalar_writer_frames_events(tmp_path):
 
 def test_checkpoint_errors_are_clear(tmp_path):
     path = checkpoint.save(tmp_path, 3, {"a": jnp.ones(2)})
-    with pytest.raises(checkpoint.CheckpointError, match="does not match"):
+    with pytest.raises(checkpoint.CheckpointError, match=r"\['a'\] is \[2\] there, \[3\] here"):
         checkpoint.load(path, {"a": jnp.ones(3)})
+    with pytest.raises(checkpoint.CheckpointError, match="1 arrays, expected 2"):
+        checkpoint.load(path, {"a": jnp.ones(2), "b": jnp.ones(2)})
     bad = tmp_path / "ckpt_00000009.npz"
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(checkpoint.CheckpointError, match="cannot read checkpoint"):

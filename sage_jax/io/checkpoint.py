@@ -80,9 +80,13 @@ def load(path: str | os.PathLike, template) -> tuple[int, object]:
             leaves = [f[f"leaf_{i}"] for i in range(len(f.files) - 1)]
     except (OSError, ValueError, KeyError) as e:
         raise CheckpointError(f"cannot read checkpoint {path}: {e}") from e
-    ref, treedef = jax.tree.flatten(template)
-    if len(leaves) != len(ref) or any(a.shape != np.shape(b) for a, b in zip(leaves, ref,
-                                                                           strict=True)):
+    ref, treedef = jax.tree_util.tree_flatten_with_path(template)
+    if len(leaves) != len(ref):
         raise CheckpointError(f"checkpoint {path} does not match this run's configuration "
-                              f"({len(leaves)} arrays, expected {len(ref)} of the same shapes)")
+                              f"({len(leaves)} arrays, expected {len(ref)})")
+    for a, (key, b) in zip(leaves, ref, strict=True):
+        if a.shape != np.shape(b):
+            raise CheckpointError(
+                f"checkpoint {path} does not match this run's configuration: "
+                f"{jax.tree_util.keystr(key)} is {list(a.shape)} there, {list(np.shape(b))} here")
     return step, jax.tree.unflatten(treedef, [jax.numpy.asarray(x) for x in leaves])

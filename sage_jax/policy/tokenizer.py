@@ -12,6 +12,7 @@ VOCABULARY = (
     "the", "a", "drawer", "door", "microwave", "laptop", "lid", "faucet", "lever", "pot",
     "kitchen", "bucket", "handle", "cabinet", "storage", "furniture", "upper", "lower",
     "middle", "top", "bottom", "left", "right", "first", "second", "third", "part",
+    "raise", "window", "sash",
 )
 _INDEX = {w: i for i, w in enumerate(VOCABULARY)}
 

@@ -46,6 +46,13 @@ def test_tokenizer_pads_and_marks_unknown_words():
     assert list(ids[5:]) == [tokenizer.PAD] * 3
 
 
+def test_every_task_instruction_is_in_the_vocabulary():
+    from sage_jax.sim import tasks
+    for task in tasks.TASKS.values():
+        for text in task.instructions:
+            assert tokenizer.UNK not in tokenizer.tokenize(text), (task.name, text)
+
+
 @pytest.mark.parametrize("shapes", [SHAPES_VISION, SHAPES_WRIST, SHAPES_STATE],
                          ids=["vision", "wrist", "state"])
 def test_shapes_under_vmap(shapes):
