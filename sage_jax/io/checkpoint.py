@@ -81,12 +81,11 @@ def load(path: str | os.PathLike, template) -> tuple[int, object]:
     except (OSError, ValueError, KeyError) as e:
         raise CheckpointError(f"cannot read checkpoint {path}: {e}") from e
     ref, treedef = jax.tree_util.tree_flatten_with_path(template)
+    mismatch = f"checkpoint {path} does not match this run's configuration"
     if len(leaves) != len(ref):
-        raise CheckpointError(f"checkpoint {path} does not match this run's configuration "
-                              f"({len(leaves)} arrays, expected {len(ref)})")
+        raise CheckpointError(f"{mismatch} ({len(leaves)} arrays, expected {len(ref)})")
     for a, (key, b) in zip(leaves, ref, strict=True):
         if a.shape != np.shape(b):
-            raise CheckpointError(
-                f"checkpoint {path} does not match this run's configuration: "
-                f"{jax.tree_util.keystr(key)} is {list(a.shape)} there, {list(np.shape(b))} here")
+            raise CheckpointError(f"{mismatch}: {jax.tree_util.keystr(key)} is "
+                                  f"{list(a.shape)} there, {list(np.shape(b))} here")
     return step, jax.tree.unflatten(treedef, [jax.numpy.asarray(x) for x in leaves])

@@ -7,6 +7,7 @@ import pytest
 
 from sage_jax.policy import tokenizer
 from sage_jax.policy.vla import NUM_LABELS, PIXEL_FEATURES, VLA, VLAConfig, _patches
+from sage_jax.sim import tasks
 from sage_jax.sim.camera import HANDLE, PART
 
 SHAPES_VISION = {"proprio": (14,), "privileged": (11,), "depth": (16, 16), "seg": (16, 16)}
@@ -47,7 +48,6 @@ def test_tokenizer_pads_and_marks_unknown_words():
 
 
 def test_every_task_instruction_is_in_the_vocabulary():
-    from sage_jax.sim import tasks
     for task in tasks.TASKS.values():
         for text in task.instructions:
             assert tokenizer.UNK not in tokenizer.tokenize(text), (task.name, text)
