@@ -18,14 +18,15 @@ from benchmarks import report
 from sage_jax.sim import tasks
 
 
-def _time(fn, *args, repeats: int) -> float:
-    """Seconds per call of a jitted fn after one warm-up (compile) call."""
-    jax.block_until_ready(fn(*args))
+def _time(fn, *args, repeats: int) -> tuple[float, object]:
+    """Seconds per call of a jitted fn after one warm-up (compile) call, and the last call's
+    output (computed: nothing is left running)."""
+    out = jax.block_until_ready(fn(*args))
     start = time.perf_counter()
     for _ in range(repeats):
         out = fn(*args)
     jax.block_until_ready(out)
-    return (time.perf_counter() - start) / repeats
+    return (time.perf_counter() - start) / repeats, out
 
 
 def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Array, object]:
@@ -45,8 +46,7 @@ def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Arra
         (state, _), ctrls = jax.lax.scan(body, (state, key), None, length=steps)
         return state, ctrls
 
-    seconds = _time(run, state, jax.random.PRNGKey(1), repeats=repeats)
-    _, ctrls = run(state, jax.random.PRNGKey(1))
+    seconds, (_, ctrls) = _time(run, state, jax.random.PRNGKey(1), repeats=repeats)
     return batch * steps / seconds, ctrls, state
 
 
@@ -71,7 +71,8 @@ def physics_rate(env, state, ctrls: jax.Array, repeats: int) -> float:
 
         return jax.vmap(one, in_axes=(0, 0, 1))(fields, data, ctrls)
 
-    return batch * steps / _time(run, state.info.fields, state.data, ctrls, repeats=repeats)
+    seconds, _ = _time(run, state.info.fields, state.data, ctrls, repeats=repeats)
+    return batch * steps / seconds
 
 
 def type_value(text: str):
