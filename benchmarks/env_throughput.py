@@ -18,7 +18,7 @@ from benchmarks import report
 from sage_jax.sim import tasks
 
 
-def _time(fn, *args, repeats: int) -> tuple[float, object]:
+def seconds_per_call(fn, *args, repeats: int) -> tuple[float, object]:
     """Seconds per call of a jitted fn after one warm-up (compile) call, and the last call's
     output (computed: nothing is left running)."""
     out = jax.block_until_ready(fn(*args))
@@ -46,7 +46,7 @@ def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Arra
         (state, _), ctrls = jax.lax.scan(body, (state, key), None, length=steps)
         return state, ctrls
 
-    seconds, (_, ctrls) = _time(run, state, jax.random.PRNGKey(1), repeats=repeats)
+    seconds, (_, ctrls) = seconds_per_call(run, state, jax.random.PRNGKey(1), repeats=repeats)
     return batch * steps / seconds, ctrls, state
 
 
@@ -71,7 +71,7 @@ def physics_rate(env, state, ctrls: jax.Array, repeats: int) -> float:
 
         return jax.vmap(one, in_axes=(0, 0, 1))(fields, data, ctrls)
 
-    seconds, _ = _time(run, state.info.fields, state.data, ctrls, repeats=repeats)
+    seconds, _ = seconds_per_call(run, state.info.fields, state.data, ctrls, repeats=repeats)
     return batch * steps / seconds
 
 

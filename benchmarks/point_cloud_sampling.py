@@ -7,11 +7,11 @@ every step with the camera: autoreset is a select, so the first-frame cloud is d
 from __future__ import annotations
 
 import argparse
-import time
 
 import jax
 import numpy as np
 
+from benchmarks.env_throughput import seconds_per_call
 from sage_jax.sim import camera as cam
 
 
@@ -26,13 +26,8 @@ def main() -> None:
     maps = rng.randn(args.batch, 32, 32, 3).astype(np.float32)
     keys = jax.random.split(jax.random.PRNGKey(0), args.batch)
     draw = jax.jit(jax.vmap(lambda k, p, s: cam.part_point_cloud(k, p, s, args.points)))
-    jax.block_until_ready(draw(keys, maps, seg))
-    start = time.perf_counter()
-    for _ in range(args.repeats):
-        out = draw(keys, maps, seg)
-    jax.block_until_ready(out)
-    ms = (time.perf_counter() - start) / args.repeats * 1000
-    print(f"{args.batch} clouds of {args.points} points: {ms:.1f} ms per call "
+    seconds, _ = seconds_per_call(draw, keys, maps, seg, repeats=args.repeats)
+    print(f"{args.batch} clouds of {args.points} points: {seconds * 1000:.1f} ms per call "
           f"({jax.devices()[0].device_kind})")
 
 

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks.env_throughput import _time
+from benchmarks.env_throughput import seconds_per_call
 
 
 def test_the_timer_returns_the_last_calls_finished_output():
@@ -18,7 +18,7 @@ def test_the_timer_returns_the_last_calls_finished_output():
         calls.append(x)
         return double(x)
 
-    seconds, out = _time(counted, jnp.arange(4.0), repeats=3)
+    seconds, out = seconds_per_call(counted, jnp.arange(4.0), repeats=3)
     assert seconds > 0
     assert len(calls) == 4  # one compile call, then the timed ones; none after them
     assert out.is_ready()
