@@ -1,6 +1,7 @@
 """Run by test_distributed.py in a fresh process with 4 forced host devices (XLA_FLAGS must be
-set before JAX starts): one iteration on 4 devices against 1, the batch shardings, and a
-resume across device counts. Prints one JSON object."""
+set before JAX starts): one PPO iteration on 4 devices against 1, the batch shardings, and a
+GRPO run after its warm-up cut on 4 devices and resumed on 1 against the same run on 1. Prints
+one JSON object."""
 
 import dataclasses
 import json
@@ -13,8 +14,10 @@ from jax.sharding import PartitionSpec
 
 from sage_jax.algos import distributed, grpo, loop, ppo, sft
 from sage_jax.algos.trainer import TrainConfig, Trainer
+from sage_jax.io import checkpoint
 
 jax.config.update("jax_compilation_cache_dir", sys.argv[2])
+KEY = jax.random.PRNGKey(0)
 
 
 def config(algo: str, warmup: str = "none") -> TrainConfig:
@@ -25,15 +28,28 @@ def config(algo: str, warmup: str = "none") -> TrainConfig:
                        sft=sft.SFTConfig(iterations=2, epochs=1, minibatches=2))
 
 
-def one_iteration(cfg: TrainConfig, devices: int):
+def steps_on(cfg: TrainConfig, devices: int) -> loop.ShardedSteps:
+    """The trainer's jitted functions on a mesh of `devices`, as `loop.run` builds them."""
     mesh = distributed.make_mesh(devices)
-    trainer = Trainer(cfg, mesh)
-    key = jax.random.PRNGKey(0)
-    shardings = distributed.runner_shardings(jax.eval_shape(trainer.init, key), mesh)
-    runner = jax.jit(trainer.init, out_shardings=shardings)(key)
-    step = jax.jit(trainer.iteration, out_shardings=(shardings, distributed.replicated(mesh)))
-    runner, metrics = step(runner)
-    return runner, metrics
+    return loop.ShardedSteps.build(Trainer(cfg, mesh), mesh, KEY)
+
+
+def one_iteration(cfg: TrainConfig, devices: int):
+    """(runner, metrics) after the first iteration on `devices`."""
+    steps = steps_on(cfg, devices)
+    return steps.iteration(steps.init(KEY))
+
+
+def laid_out(runner) -> dict[str, bool]:
+    """Whether the env state is split along `data` (2 of the 8 envs on each of the 4 devices)
+    and the parameters and optimiser state are replicated."""
+    return {"envs_along_data": all(x.sharding.spec == PartitionSpec(distributed.DATA)
+                                   and len(x.sharding.device_set) == 4
+                                   and x.addressable_shards[0].data.shape[0] == 2
+                                   for x in jax.tree.leaves(runner.env_state)),
+            "params_replicated": all(x.sharding.is_fully_replicated
+                                     for x in jax.tree.leaves((runner.params,
+                                                               runner.opt_state)))}
 
 
 def max_difference(a, b) -> float:
@@ -44,33 +60,38 @@ def max_difference(a, b) -> float:
     return max(jax.tree.leaves(diffs))
 
 
-out = {"devices": jax.device_count()}
-for algo in ("ppo", "grpo"):
-    one, m1 = one_iteration(config(algo), 1)
-    four, m4 = one_iteration(config(algo), 4)
-    out[algo] = {"params": max_difference(four.params, one.params),
-                 "metrics": max_difference({k: m4[k] for k in m1}, m1),
-                 "envs_along_data": all(x.sharding.spec == PartitionSpec(distributed.DATA)
-                                        and len(x.sharding.device_set) == 4
-                                        and x.addressable_shards[0].data.shape[0] == 2
-                                        for x in jax.tree.leaves(four.env_state)),
-                 "params_replicated": all(x.sharding.is_fully_replicated
-                                          for x in jax.tree.leaves((four.params,
-                                                                    four.opt_state)))}
+def rows_difference(reference: list[dict], rows: list[dict]) -> float:
+    """Largest relative difference of the metric rows from the reference's first ones (the
+    timings aside)."""
+    return max(abs(a[k] - b[k]) / (1.0 + abs(a[k]))
+               for a, b in zip(reference[:len(rows)], rows, strict=True)
+               for k in a if k != "steps_per_s" and a[k] is not None)
 
+
+out = {"devices": jax.device_count()}
+one, m1 = one_iteration(config("ppo"), 1)
+four, m4 = one_iteration(config("ppo"), 4)
+out["ppo"] = {"params": max_difference(four.params, one.params),
+              "metrics": max_difference({k: m4[k] for k in m1}, m1), **laid_out(four)}
+
+# GRPO after its SFT warm-up: iterations 0–1 SFT, 2–3 GRPO. The cut runs 0–2 on 4 devices.
 tmp = pathlib.Path(sys.argv[1])
 cfg = config("grpo", warmup="sft")
 whole = loop.run(cfg, tmp / "whole", {}, checkpoint_every=1, progress=False, plot=False,
                  devices=1)
-loop.run(cfg, tmp / "cut", {}, checkpoint_every=1, max_iterations=3, progress=False,
-         plot=False, devices=4)
+cut = loop.run(cfg, tmp / "cut", {}, checkpoint_every=1, max_iterations=3, progress=False,
+               plot=False, devices=4)
+template = steps_on(cfg, 4).init(KEY)
+(_, on_one), (_, on_four) = (checkpoint.load(checkpoint.at(tmp / run / "checkpoints", 3),
+                                             template) for run in ("whole", "cut"))
+out["cut"] = [r["iteration"] for r in cut]
+out["grpo"] = {"params": max_difference(on_four.params, on_one.params),
+               "metrics": rows_difference(whole, cut), **laid_out(template)}
 # Back on one device: the same functions as `whole` (the compilation cache serves them).
 resumed = loop.run(cfg, tmp / "cut", {}, resume=True, checkpoint_every=1, progress=False,
                    plot=False, devices=1)
 out["resume"] = {"iterations": [r["iteration"] for r in resumed],
-                 "max_rel_diff": max(abs(a[k] - b[k]) / (1.0 + abs(a[k]))
-                                     for a, b in zip(whole, resumed, strict=True) for k in a
-                                     if k != "steps_per_s" and a[k] is not None)}
+                 "max_rel_diff": rows_difference(whole, resumed)}
 for name, (num_envs, group_size) in {"indivisible": (6, 2), "straddling": (8, 4)}.items():
     try:
         bad = dataclasses.replace(config("grpo"), num_envs=num_envs,

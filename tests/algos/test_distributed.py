@@ -1,6 +1,7 @@
 """Data-parallel training on 4 forced CPU devices (in a subprocess: the device count is fixed
-when JAX starts): one iteration equals the single-device one, envs are split along `data`,
-parameters replicated, resume works across device counts, bad batches are refused."""
+when JAX starts): a PPO iteration, and GRPO's warm-up and first RL iteration, equal the
+single-device ones; envs are split along `data`, parameters replicated; resume works across
+device counts; bad batches are refused."""
 
 import json
 import os
@@ -41,6 +42,7 @@ def test_envs_split_along_data_and_parameters_replicated(report, algo):
 
 
 def test_resume_on_another_device_count(report):
+    assert report["cut"] == [0, 1, 2]
     assert report["resume"]["iterations"] == [0, 1, 2, 3]
     assert report["resume"]["max_rel_diff"] < 1e-4
 

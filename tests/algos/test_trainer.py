@@ -244,26 +244,6 @@ def test_config_yaml_env_section_matches_env_config_defaults():
     assert cfg["env"] == defaults
 
 
-def test_vla_policy_trains_on_camera_observations():
-    """The VLA on the front and the wrist camera: one PPO iteration moves both cameras' patch
-    embeddings."""
-    from sage_jax.policy.state_policy import StatePolicyConfig
-    from sage_jax.policy.vla import VLAConfig
-
-    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 5, warmup="none",
-                      env={"episode_steps": 10, "camera": True, "wrist_camera": True,
-                           "camera_width": 16, "camera_height": 16},
-                      policy=StatePolicyConfig(kind="vla"),
-                      vla=VLAConfig(dim=16, depth=2, heads=2, patch=8),
-                      ppo=ppo.PPOConfig(rollout_steps=5, epochs=1, minibatches=2))
-    trainer = Trainer(cfg)
-    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-    after, metrics = jax.jit(trainer.iteration)(runner)
-    assert np.isfinite(float(metrics["loss"]))
-    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), runner.params, after.params)
-    assert moved["patches"]["w"] > 0 and moved["wrist_patches"]["w"] > 0
-
-
 def test_config_yaml_policy_sections_match_their_defaults():
     import dataclasses
     import pathlib
@@ -288,30 +268,34 @@ def test_config_yaml_policy_sections_match_their_defaults():
         top.task, top.warmup, top.num_envs, top.total_steps)
 
 
-def test_align_trains_the_adapter_against_the_frozen_teacher():
+def test_vla_trains_on_both_cameras_and_its_adapter_against_the_frozen_teacher():
+    """The VLA on the front and the wrist camera, with L_align (the random-feature teacher):
+    two PPO iterations move both cameras' patch embeddings and the Adapter, with λ_a(t)
+    decaying over them."""
     from sage_jax.algos.trainer import SageConfig
     from sage_jax.policy.state_policy import StatePolicyConfig
     from sage_jax.policy.vla import VLAConfig
 
-    cfg = TrainConfig(algo="grpo", num_envs=4, total_steps=4 * 5 * 2, warmup="none",
-                      env={"episode_steps": 5, "camera": True, "camera_width": 16,
-                           "camera_height": 16},
+    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 5 * 2, warmup="none",
+                      env={"episode_steps": 10, "camera": True, "wrist_camera": True,
+                           "camera_width": 16, "camera_height": 16},
                       sage=SageConfig(align=True, lambda_align=0.5),
                       policy=StatePolicyConfig(kind="vla"),
                       vla=VLAConfig(dim=16, depth=2, heads=2, patch=8, feature_layer=1),
-                      grpo=grpo.GRPOConfig(group_size=2, epochs=1, minibatches=2))
+                      ppo=ppo.PPOConfig(rollout_steps=5, epochs=1, minibatches=2))
     trainer = Trainer(cfg)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     step = jax.jit(trainer.iteration)
     after, first = step(runner)
     _, second = step(after)
+    assert np.isfinite(float(first["loss"]))
     assert 0.0 < float(first["loss_align"]) < 2.0
     # λ_a(t) = λ_a0 · max(0, 1 − t / T_a), T_a = the 2 RL iterations.
     assert float(first["lambda_align"]) == pytest.approx(0.5)
     assert float(second["lambda_align"]) == pytest.approx(0.25)
-    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()),
-                         runner.params["adapter"], after.params["adapter"])
-    assert max(jax.tree.leaves(moved)) > 0
+    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), runner.params, after.params)
+    assert moved["patches"]["w"] > 0 and moved["wrist_patches"]["w"] > 0
+    assert max(jax.tree.leaves(moved["adapter"])) > 0
 
 
 def test_align_needs_the_vla_with_the_camera():

@@ -86,14 +86,14 @@ def test_keys_give_distinct_objects_and_same_key_same_trajectory(env_fns, name):
 
 
 def test_episode_truncates_at_its_length(env_fns):
-    env, reset, step = env_fns("drawer", episode_steps=3)
-    state = reset(jax.random.split(jax.random.PRNGKey(5), 2))
+    env, reset, step = env_fns("drawer")  # the registry test's compiled env, B = 4
+    state = reset(jax.random.split(jax.random.PRNGKey(5), 4))
     first = state.info.params["pose"]["x"]
     flags = []
-    for _ in range(3):
-        state = step(state, jnp.zeros((2, 7)))
+    for _ in range(env.config.episode_steps):
+        state = step(state, jnp.zeros((4, 7)))
         flags.append((bool(state.done[0]), bool(state.truncated[0])))
-    assert flags == [(False, False), (False, False), (True, True)]
+    assert flags == [(False, False)] * (env.config.episode_steps - 1) + [(True, True)]
     assert int(state.info.step[0]) == 0
     assert not np.allclose(first, state.info.params["pose"]["x"])
 
@@ -142,8 +142,8 @@ def test_gripper_action_is_binary():
 
 def test_observation_holds_the_nearest_grasp_and_the_episode_clock(env_fns):
     env, reset, step = env_fns("door")
-    state = reset(jax.random.split(jax.random.PRNGKey(4), 2))
-    state = step(state, jnp.zeros((2, env.action_size)))
+    state = reset(jax.random.split(jax.random.PRNGKey(4), 4))
+    state = step(state, jnp.zeros((4, env.action_size)))
     for i in range(2):
         one = jax.tree.map(lambda x, i=i: x[i], state)
         g_pos, _ = env.nearest_grasp(one.data, one.info)
@@ -154,7 +154,7 @@ def test_observation_holds_the_nearest_grasp_and_the_episode_clock(env_fns):
 
 def test_holding_needs_the_grasp_and_closed_fingers(env_fns):
     env, reset, _ = env_fns("drawer")
-    state = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(6), 1)))
+    state = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(6), 4)))
     g_pos, _ = env.nearest_grasp(state.data, state.info)
     at_grasp = state.data.qpos.at[env._hand_qadr[:3]].set(g_pos - env.tcp_home)
     closed = at_grasp.at[env._finger_qadr].set(0.2 * env._finger_open)
