@@ -14,8 +14,10 @@ import pytest
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    # Compile-bound (tiny batches, ten functions): the CPU backend's LLVM optimisation off
-    # cuts its compile time by a sixth; 1 and 4 devices are compiled alike.
+    # Compile-bound (tiny batches, a dozen functions): the CPU backend's LLVM optimisation
+    # off cuts its compile time by a sixth; 1 and 4 devices are compiled alike. Not for the
+    # whole suite: at level 0 the class fit's gradient (expert/fit.py) comes out NaN under
+    # jit, finite at the default level and op by op (jax 0.10.2).
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4 "
                                       "--xla_backend_optimization_level=0"}
     root = pathlib.Path(__file__).parents[2]
