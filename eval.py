@@ -17,6 +17,7 @@ import numpy as np
 
 from sage_jax import demo
 from sage_jax.algos import demos, loop, record
+from sage_jax.cache import use_compilation_cache
 from sage_jax.io import mcap, video
 from sage_jax.io.checkpoint import CheckpointError
 from sage_jax.sim import tasks
@@ -71,7 +72,7 @@ def policy_under_test(args: dict[str, str]):
 
 def main(argv: list[str]) -> dict:
     args = parse(argv)
-    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    use_compilation_cache()
     env, policy, params, name, guide = policy_under_test(args)
     keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), int(args["episodes"]))
     guided = guide and (lambda s: guide(params, s))

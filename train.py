@@ -4,17 +4,17 @@ import json
 import pathlib
 
 import hydra
-import jax
 from omegaconf import DictConfig, OmegaConf
 
 from sage_jax.algos import distributed, loop
+from sage_jax.cache import use_compilation_cache
 from sage_jax.io.checkpoint import CheckpointError
 
 
 @hydra.main(config_path="sage_jax/configs", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     distributed.initialize_from_environment()  # multi-host: one process per host
-    jax.config.update("jax_compilation_cache_dir", cfg.cache_dir)
+    use_compilation_cache(cfg.cache_dir)
     if cfg.resume:
         run_dir = pathlib.Path(cfg.resume)
         saved = run_dir / "config.json"

@@ -1,7 +1,8 @@
 """The paper's ablation table from learning-benchmark sweeps: final success per (algo, arm),
 mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone),
 the learning curve's mean (every student row's success: where the finals saturate, the arms
-still differ in how fast they got there) and the env steps to 90 % success.
+still differ in how fast they got there) and the env steps to 90 % success; then each arm
+against `sage` paired by seed (the same warm-up), since the seed moves every arm of it together.
 
     python -m benchmarks.ablation_table benchmarks/results/ablation_shared/grpo \
         benchmarks/results/ablation_shared/ppo
@@ -85,6 +86,28 @@ def table(runs: list[dict]) -> list[dict]:
     return lines
 
 
+def paired(runs: list[dict]) -> list[dict]:
+    """One line per (algo, arm other than `sage`) with a `sage` run of the same seed: those
+    seeds, and the arm's final success and curve mean minus `sage`'s, per seed and mean ± std."""
+    lines = []
+    for algo in PAPER:
+        sage = {r["seed"]: r for r in runs if r["algo"] == algo and r["variant"] == "sage"}
+        for arm in ARMS[1:]:
+            pairs = sorted(((r["seed"], r, sage[r["seed"]]) for r in runs
+                            if r["algo"] == algo and r["variant"] == arm and r["seed"] in sage),
+                           key=lambda pair: pair[0])
+            if not pairs:
+                continue
+            line = {"algo": algo, "arm": arm, "seeds": [seed for seed, _, _ in pairs]}
+            for key in ("final_success", "curve_mean"):
+                delta = np.array([r[key] - s[key] for _, r, s in pairs], dtype=float)
+                line |= {f"{key}_delta": delta.tolist(), f"{key}_delta_mean": float(delta.mean()),
+                         f"{key}_delta_std": float(delta.std())}
+            line["paper_delta"] = PAPER[algo][arm] - PAPER[algo]["sage"]
+            lines.append(line)
+    return lines
+
+
 def mean_of(values: list) -> float | None:
     """The mean of `values`, None where one of them is None."""
     return None if not values or None in values else float(np.mean(values))
@@ -106,6 +129,26 @@ def markdown(lines: list[dict]) -> str:
     return "\n".join(out)
 
 
+def points(delta: float, sign: str = "+") -> str:
+    """A success difference in points to one decimal, signed (never "-0.0")."""
+    return f"{round(100 * delta, 1) + 0.0:{sign}.1f}"
+
+
+def paired_markdown(lines: list[dict]) -> str:
+    """The paired differences as Markdown, in points of success (signed, one decimal)."""
+    out = ["| algo | arm − sage | seeds | final, per seed | final, mean ± std | "
+           "curve mean, mean ± std | paper |",
+           "| --- | --- | --- | --- | ---: | ---: | ---: |"]
+    for x in lines:
+        per_seed = " / ".join(points(v) for v in x["final_success_delta"])
+        spread = {key: f"{points(x[f'{key}_delta_mean'])} ± {points(x[f'{key}_delta_std'], '')}"
+                  for key in ("final_success", "curve_mean")}
+        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {per_seed} | "
+                   f"{spread['final_success']} | {spread['curve_mean']} | "
+                   f"{100 * x['paper_delta']:+.0f} |")
+    return "\n".join(out)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folders", nargs="+", type=pathlib.Path)
@@ -113,9 +156,12 @@ def main() -> None:
     args = parser.parse_args()
     runs = runs_of(args.folders)
     check_comparable(runs)
-    lines = table(runs)
+    lines, pairs = table(runs), paired(runs)
     print(markdown(lines))
-    report.save(lines, args.json)
+    if pairs:
+        print("\nEach arm minus `sage` of the same seed, in points of success:\n")
+        print(paired_markdown(pairs))
+    report.save({"arms": lines, "paired": pairs}, args.json)
 
 
 if __name__ == "__main__":

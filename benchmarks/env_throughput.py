@@ -15,6 +15,7 @@ import jax
 from mujoco import mjx
 
 from benchmarks import report
+from sage_jax.cache import use_compilation_cache
 from sage_jax.sim import tasks
 
 
@@ -97,7 +98,7 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="env settings, e.g. sim_dt=0.0125 ls_iterations=4")
     args = parser.parse_args()
-    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    use_compilation_cache()
     device = jax.devices()[0].device_kind
     overrides = {k: type_value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     rows = []

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks import report
+from sage_jax.cache import use_compilation_cache
 from sage_jax.concepts.blueprints import KinematicParams
 from sage_jax.expert.concept_expert import ConceptExpert
 from sage_jax.expert.fit import FitConfig
@@ -79,7 +80,7 @@ def main() -> None:
                         help="fit the instance to the points first (expert/fit.py)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    use_compilation_cache()
     rows = []
     for name in args.tasks:
         env = tasks.make(name, camera=True)

@@ -15,6 +15,7 @@ import numpy as np
 
 from benchmarks import report
 from sage_jax.algos import demos
+from sage_jax.cache import use_compilation_cache
 from sage_jax.sim import tasks
 
 
@@ -26,7 +27,7 @@ def main() -> None:
     parser.add_argument("--urdf", nargs="*", default=[], help="PartNet-Mobility style folders")
     parser.add_argument("--json", default=None, help="write the rows to this file")
     args = parser.parse_args()
-    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    use_compilation_cache()
     rows = []
     envs = [(n, tasks.make(n)) for n in args.tasks] + [(f, tasks.make_urdf(f)) for f in args.urdf]
     for name, env in envs:

@@ -18,6 +18,7 @@ from benchmarks import report
 from benchmarks.learning import resolved_config
 from sage_jax.algos import loop
 from sage_jax.algos.trainer import Trainer
+from sage_jax.cache import use_compilation_cache
 
 GIB = 2 ** 30
 
@@ -40,7 +41,7 @@ def main() -> None:
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     resolved = resolved_config([f"num_envs={args.batch}", *args.set])
-    jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+    use_compilation_cache(resolved["cache_dir"])
     trainer = Trainer(loop.train_config(resolved))
     runner = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     row = {"batch": args.batch, "overrides": args.set, "device": jax.devices()[0].device_kind,

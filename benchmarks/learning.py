@@ -51,6 +51,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from sage_jax.algos import loop
 from sage_jax.algos.trainer import ALGOS
+from sage_jax.cache import use_compilation_cache
 from sage_jax.io import checkpoint
 from sage_jax.io.metrics import acted_alone, training_seconds
 
@@ -180,7 +181,7 @@ def shared_warmup(run_dir: pathlib.Path, overrides: list[str], started: list[str
             f"Put that checkpoint back, or take those rows out of its summary.json to run "
             f"them again from a new warm-up (with deterministic=true it is run again as it was).")
     shutil.rmtree(run_dir, ignore_errors=True)
-    jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+    use_compilation_cache(resolved["cache_dir"])
     loop.run(cfg, run_dir, resolved, progress=False, checkpoint_every=cfg.sft.iterations,
              max_iterations=cfg.sft.iterations, plot=False)
     return final
@@ -236,7 +237,7 @@ def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
         if warmup_digest:
             run_dir.mkdir(parents=True)
             (run_dir / "warmup_digest").write_text(warmup_digest)
-    jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+    use_compilation_cache(resolved["cache_dir"])
     start = time.perf_counter()
     cfg = loop.train_config(resolved)
     done = (checkpoint.step_of(checkpoint.latest(run_dir / "checkpoints")) if resume

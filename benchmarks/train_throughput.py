@@ -22,6 +22,7 @@ from benchmarks.env_throughput import env_rate
 from benchmarks.learning import resolved_config
 from sage_jax.algos import distributed, loop
 from sage_jax.algos.trainer import Trainer
+from sage_jax.cache import use_compilation_cache
 
 
 def training_rate(trainer: Trainer, repeats: int, mesh=None, warmup: bool = False) -> float:
@@ -59,7 +60,7 @@ def main() -> None:
     for batch in args.batch:
         phase = "warmup=sft" if args.warmup else "warmup=none"
         resolved = resolved_config([f"num_envs={batch}", phase, *args.set])
-        jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+        use_compilation_cache(resolved["cache_dir"])
         mesh = None if args.devices is None else distributed.make_mesh(args.devices)
         trainer = Trainer(loop.train_config(resolved), mesh)
         train = training_rate(trainer, args.repeats, mesh, args.warmup)

@@ -29,6 +29,7 @@ from benchmarks import report
 from benchmarks.learning import resolved_config
 from sage_jax.algos import demos, loop, sft
 from sage_jax.algos.trainer import Trainer
+from sage_jax.cache import use_compilation_cache
 from sage_jax.policy import state_policy
 
 STUDENTS = {"state": ["policy.kind=state"], "vla": ["policy.kind=vla"],
@@ -128,7 +129,7 @@ def main() -> None:
     for student in args.students:
         resolved = resolved_config([f"task={args.task}", f"seed={args.seed}",
                                     f"num_envs={args.envs}", *STUDENTS[student], *args.set])
-        jax.config.update("jax_compilation_cache_dir", resolved["cache_dir"])
+        use_compilation_cache(resolved["cache_dir"])
         start = time.perf_counter()
         trainer = Trainer(loop.train_config(resolved))
         keys = jax.random.split(jax.random.PRNGKey(args.seed), 5)

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from sage_jax.algos import demos
+from sage_jax.cache import use_compilation_cache
 from sage_jax.sim import tasks
 
 
@@ -51,5 +52,5 @@ if __name__ == "__main__":
     parser.add_argument("--num-envs", type=int, default=32)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    use_compilation_cache()
     run(args.tasks, args.num_envs, args.seed)

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from sage_jax.cache import use_compilation_cache
 from sage_jax.concepts import classes, library
 from sage_jax.expert import dataset, fit, metrics
 from sage_jax.expert import structural as st
@@ -197,7 +198,7 @@ def main() -> None:
                              "steps (0: the head's estimates alone)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    jax.config.update("jax_compilation_cache_dir", ".jax_cache")
+    use_compilation_cache()
     cfg = PretrainConfig(per_category=args.per_category, steps=args.steps, batch=args.batch,
                          learning_rate=args.learning_rate, warmup_steps=args.warmup_steps,
                          eval_per_category=args.eval_per_category)

@@ -46,6 +46,23 @@ def test_the_table_averages_each_arms_seeds(tmp_path):
     assert "| 1.50 M | 0.82 |" in ablation_table.markdown([fast])
 
 
+def test_each_arm_is_set_against_sage_of_the_same_seed(tmp_path):
+    _sweep(tmp_path / "sage", "ppo", "sage", [0.9, 0.7, 0.8])
+    _sweep(tmp_path / "gt_k", "ppo", "gt_k", [0.96, 0.4])  # seeds 0 and 1 only
+    _sweep(tmp_path / "grpo", "grpo", "gt_all", [0.5])  # no grpo sage: no pair
+    runs = ablation_table.runs_of([tmp_path / "sage", tmp_path / "gt_k", tmp_path / "grpo"])
+    [line] = ablation_table.paired(runs)
+    assert (line["algo"], line["arm"], line["seeds"]) == ("ppo", "gt_k", [0, 1])
+    assert line["final_success_delta"] == pytest.approx([0.06, -0.3])
+    assert line["final_success_delta_mean"] == pytest.approx(-0.12)
+    assert line["final_success_delta_std"] == pytest.approx(0.18)
+    assert line["curve_mean_delta"] == pytest.approx([0.03, -0.15])  # (0.1 + final) / 2
+    assert line["paper_delta"] == pytest.approx(0.03)
+    assert ("| ppo | gt_k | 2 | +6.0 / -30.0 | -12.0 ± 18.0 | -6.0 ± 9.0 | +3 |"
+            in ablation_table.paired_markdown([line]))
+    assert ablation_table.points(-0.0004) == "+0.0"
+
+
 def test_a_run_without_its_metrics_is_named(tmp_path):
     _sweep(tmp_path / "grpo", "grpo", "sage", [0.6])
     (tmp_path / "grpo" / "drawer-grpo-sage-s0" / "metrics.jsonl").unlink()
