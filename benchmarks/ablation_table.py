@@ -93,14 +93,13 @@ def paired(runs: list[dict]) -> list[dict]:
     for algo in PAPER:
         sage = {r["seed"]: r for r in runs if r["algo"] == algo and r["variant"] == "sage"}
         for arm in ARMS[1:]:
-            pairs = sorted(((r["seed"], r, sage[r["seed"]]) for r in runs
-                            if r["algo"] == algo and r["variant"] == arm and r["seed"] in sage),
-                           key=lambda pair: pair[0])
-            if not pairs:
+            mine = sorted((r for r in runs if r["algo"] == algo and r["variant"] == arm
+                           and r["seed"] in sage), key=lambda r: r["seed"])
+            if not mine:
                 continue
-            line = {"algo": algo, "arm": arm, "seeds": [seed for seed, _, _ in pairs]}
+            line = {"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine]}
             for key in ("final_success", "curve_mean"):
-                delta = np.array([r[key] - s[key] for _, r, s in pairs], dtype=float)
+                delta = np.array([r[key] - sage[r["seed"]][key] for r in mine], dtype=float)
                 line |= {f"{key}_delta": delta.tolist(), f"{key}_delta_mean": float(delta.mean()),
                          f"{key}_delta_std": float(delta.std())}
             line["paper_delta"] = PAPER[algo][arm] - PAPER[algo]["sage"]
