@@ -634,6 +634,51 @@ class KitchenPot(Blueprint):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class Kettle(Blueprint):
+    """A closed kettle body with a spout on its +y side and a grip on its -y side; a small lid
+    set in the top, `lid.offset` behind the top's centre, lifted straight up (+z) by a loop
+    knob. Origin: the bottom of the body's front face."""
+
+    name: str = "kettle"
+    template: str = "kettle"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.LoopKnob)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.18, 0.24), "height": (0.16, 0.24), "depth": (0.18, 0.24)},
+        "lid": {"half": (0.055, 0.075), "thickness": (0.006, 0.01), "offset": (0.0, 0.015)},
+        "joint": assets.LIFT.param_ranges,
+        "handle": {"length": (0.05, 0.08), "radius": (0.007, 0.010),
+                   "standoff": (0.032, 0.042)},
+        "pose": POSE_RANGES,
+    })
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        w, h, d = c["width"], c["height"], c["depth"]
+        z = 0.0 * h
+        return {
+            "carcass_body": _box([0.5 * d, z, 0.5 * h], [0.5 * d, 0.5 * w, 0.5 * h]),
+            # Below the lid's height, so a level approach to the knob passes over both.
+            "carcass_spout": _box([0.5 * d, 0.5 * w + 0.03, 0.55 * h], [z + 0.012, z + 0.03,
+                                                                         z + 0.012]),
+            "carcass_grip": _box([0.5 * d, -0.5 * w - 0.01, 0.5 * h], [z + 0.01, z + 0.01,
+                                                                         0.3 * h]),
+        }
+
+    def part_specs(self, p):
+        c, lid = p["carcass"], p["lid"]
+        z = 0.0 * c["height"]
+        extents = jnp.stack([lid["half"], lid["half"], 0.5 * lid["thickness"]])
+        return (PartSpec(
+            body=BodyPose(pos=jnp.stack([0.5 * c["depth"] + lid["offset"], z, c["height"]]),
+                          quat=jnp.asarray(_IDENTITY)),
+            joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
+            extents=extents,
+            geoms={"part_lid": geom_pose(jnp.stack([z, z, extents[2]]), extents)},
+            mount=BodyPose(pos=jnp.stack([z, z, lid["thickness"]]),
+                           quat=jnp.asarray(_TOP, jnp.float32))),)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class Bucket(Blueprint):
     """An open bucket whose arc handle pivots about +y at the rim's middle; the handle lies
     folded toward the front and is swung up. Origin: the bottom of the bucket's front face."""

@@ -2,9 +2,10 @@
 categories built from them with their training / held-out split.
 
 The split follows the paper's appendix (concept-instantiation reliability table): bucket and
-pot are held-out (testing) categories there, the cabinet-like and hinged categories are training
-ones. Laptop and window are not in that table; they are training categories here (the
-window's sash is the training slide that moves vertically, as the held-out pot's lid does).
+pot are held-out (testing) categories there; the cabinet-like and hinged categories, the
+window and the kettle are training ones (the kettle's lid is the training part lifted off by
+a knob, as the held-out pot's lid is). Laptop is not in that table; it is a training category
+here.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from sage_jax.concepts import blueprints as bp
 
 CONCEPTS: dict[str, bp.Blueprint] = {b.name: b for b in (
     bp.PrismaticDrawer(), bp.RevoluteDoor(), bp.Microwave(), bp.Laptop(), bp.Faucet(),
-    bp.KitchenPot(), bp.Bucket(), bp.StorageFurniture(), bp.SlidingWindow())}
+    bp.KitchenPot(), bp.Bucket(), bp.StorageFurniture(), bp.SlidingWindow(), bp.Kettle())}
 
 TRAIN, TEST = "train", "test"
 
@@ -37,6 +38,7 @@ CATEGORIES: dict[str, Category] = {c.name: c for c in (
     Category("faucet", "faucet", TRAIN),
     Category("storage_furniture", "storage_furniture", TRAIN),
     Category("window", "sliding_window", TRAIN),
+    Category("kettle", "kettle", TRAIN),
     Category("kitchen_pot", "kitchen_pot", TEST),
     Category("bucket", "bucket", TEST),
 )}

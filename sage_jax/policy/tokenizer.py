@@ -12,7 +12,7 @@ VOCABULARY = (
     "the", "a", "drawer", "door", "microwave", "laptop", "lid", "faucet", "lever", "pot",
     "kitchen", "bucket", "handle", "cabinet", "storage", "furniture", "upper", "lower",
     "middle", "top", "bottom", "left", "right", "first", "second", "third", "part",
-    "raise", "window", "sash",
+    "raise", "window", "sash", "kettle",
 )
 _INDEX = {w: i for i, w in enumerate(VOCABULARY)}
 

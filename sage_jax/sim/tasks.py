@@ -28,6 +28,7 @@ TASKS: dict[str, Task] = {t.name: t for t in (
     _task("kitchen_pot", "kitchen_pot", "lift the pot lid"),
     _task("bucket", "bucket", "swing up the bucket handle"),
     _task("window", "sliding_window", "raise the window sash"),
+    _task("kettle", "kettle", "lift the kettle lid"),
     _task("storage_furniture", "storage_furniture",
           ("open the upper drawer", "open the lower drawer", "open the cabinet door")),
 )}

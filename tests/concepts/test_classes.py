@@ -15,7 +15,8 @@ from sage_jax.expert import structural as st
 SMALL = dataset.DatasetConfig(num_points=64, resolution=16, noise_std=0.0)
 EXPECTED = {"drawer": "slide", "door": "vertical_hinge", "microwave": "vertical_hinge",
             "laptop": "horizontal_hinge", "faucet": "vertical_hinge",
-            "window": "slide", "kitchen_pot": "slide", "bucket": "horizontal_hinge"}
+            "window": "slide", "kettle": "slide", "kitchen_pot": "slide",
+            "bucket": "horizontal_hinge"}
 
 
 @pytest.mark.parametrize("category", sorted(EXPECTED))
@@ -44,13 +45,17 @@ def _joint_axis(category: str) -> tuple[float, ...]:
 
 def test_each_held_out_part_moves_as_a_training_part_of_its_class():
     """Every held-out part moves as some training part of its class does: the pot's lid
-    slides up as the window's sash does (a drawer slides toward the robot)."""
+    slides up as the window's sash and the kettle's knobbed lid do (a drawer slides toward
+    the robot)."""
     for held_out in library.categories("test"):
         alike = [c for c in library.categories("train") if c in EXPECTED
                  and EXPECTED[c] == EXPECTED[held_out]
                  and np.allclose(np.abs(_joint_axis(c)), np.abs(_joint_axis(held_out)))]
         assert alike, held_out
-    assert _joint_axis("kitchen_pot") == _joint_axis("window") == (0.0, 0.0, 1.0)
+    assert _joint_axis("kitchen_pot") == _joint_axis("window") == _joint_axis("kettle") == (
+        0.0, 0.0, 1.0)
+    pot, kettle = (library.get(library.CATEGORIES[c].concept) for c in ("kitchen_pot", "kettle"))
+    assert type(pot.handle) is type(kettle.handle)
 
 
 def test_part_boxes_bound_the_body_and_the_handle():
