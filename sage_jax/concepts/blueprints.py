@@ -168,6 +168,21 @@ def door_part(prefix: str, y: jax.Array, z: jax.Array, half_w: jax.Array, half_h
                        quat=jnp.asarray(_FRONT_VERTICAL, jnp.float32)))
 
 
+def lifted_lid(x: jax.Array, z: jax.Array, half_x: jax.Array, half_y: jax.Array,
+               thickness: jax.Array, travel: jax.Array) -> PartSpec:
+    """A lid resting on a top at height z, centred at (x, 0), with half size (half_x, half_y),
+    lifted straight up (+z) by up to `travel`; the handle frame (a knob) is on the lid's
+    centre."""
+    zero = 0.0 * z
+    extents = jnp.stack([half_x, half_y, 0.5 * thickness])
+    return PartSpec(
+        body=BodyPose(pos=jnp.stack([x, zero, z]), quat=jnp.asarray(_IDENTITY)),
+        joint=_joint(jnp.array([0.0, 0.0, 1.0]), travel),
+        extents=extents,
+        geoms={"part_lid": geom_pose(jnp.stack([zero, zero, extents[2]]), extents)},
+        mount=BodyPose(pos=jnp.stack([zero, zero, thickness]), quat=jnp.asarray(_TOP, jnp.float32)))
+
+
 def _joint(axis: jax.Array, travel: jax.Array) -> JointFrame:
     """A joint through the part frame's origin with range [0, travel]."""
     return JointFrame(pos=jnp.zeros(3), axis=axis, range=jnp.stack([0.0 * travel, travel]))
@@ -620,24 +635,15 @@ class KitchenPot(Blueprint):
 
     def part_specs(self, p):
         c, lid = p["carcass"], p["lid"]
-        z = 0.0 * c["height"]
-        extents = jnp.stack([0.5 * c["depth"] + lid["lip"], 0.5 * c["width"] + lid["lip"],
-                             0.5 * lid["thickness"]])
-        return (PartSpec(
-            body=BodyPose(pos=jnp.stack([0.5 * c["depth"], z, c["height"]]),
-                          quat=jnp.asarray(_IDENTITY)),
-            joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
-            extents=extents,
-            geoms={"part_lid": geom_pose(jnp.stack([z, z, extents[2]]), extents)},
-            mount=BodyPose(pos=jnp.stack([z, z, lid["thickness"]]),
-                           quat=jnp.asarray(_TOP, jnp.float32))),)
+        return (lifted_lid(0.5 * c["depth"], c["height"], 0.5 * c["depth"] + lid["lip"],
+                           0.5 * c["width"] + lid["lip"], lid["thickness"], p["joint"]["range"]),)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Kettle(Blueprint):
     """A closed kettle body with a spout on its +y side and a grip on its -y side; a small lid
-    set in the top, `lid.offset` behind the top's centre, lifted straight up (+z) by a loop
-    knob. Origin: the bottom of the body's front face."""
+    on its top, `lid.offset` behind the top's centre, lifted straight up (+z) by a loop knob.
+    Origin: the bottom of the body's front face."""
 
     name: str = "kettle"
     template: str = "kettle"
@@ -666,16 +672,8 @@ class Kettle(Blueprint):
 
     def part_specs(self, p):
         c, lid = p["carcass"], p["lid"]
-        z = 0.0 * c["height"]
-        extents = jnp.stack([lid["half"], lid["half"], 0.5 * lid["thickness"]])
-        return (PartSpec(
-            body=BodyPose(pos=jnp.stack([0.5 * c["depth"] + lid["offset"], z, c["height"]]),
-                          quat=jnp.asarray(_IDENTITY)),
-            joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
-            extents=extents,
-            geoms={"part_lid": geom_pose(jnp.stack([z, z, extents[2]]), extents)},
-            mount=BodyPose(pos=jnp.stack([z, z, lid["thickness"]]),
-                           quat=jnp.asarray(_TOP, jnp.float32))),)
+        return (lifted_lid(0.5 * c["depth"] + lid["offset"], c["height"], lid["half"],
+                           lid["half"], lid["thickness"], p["joint"]["range"]),)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
