@@ -185,6 +185,8 @@ def main() -> None:
                         help="the paper's encoder: 128 groups × 32 points, 12 layers, 6 heads")
     parser.add_argument("--points-only", action="store_true",
                         help="identify the concept from the points alone, not the instruction")
+    parser.add_argument("--class-reads-instruction", action="store_true",
+                        help="the concept-class head reads the instruction beside the points")
     parser.add_argument("--points", type=int, default=dataset.DatasetConfig.num_points,
                         help="points per cloud")
     parser.add_argument("--resolution", type=int, default=dataset.DatasetConfig.resolution,
@@ -207,7 +209,8 @@ def main() -> None:
     else:
         encoder = (PointEncoderConfig(groups=128, group_size=32, dim=384, depth=12, heads=6)
                    if args.paper_size else PointEncoderConfig())
-        model = st.StructuralConfig(encoder=encoder, instruction=not args.points_only)
+        model = st.StructuralConfig(encoder=encoder, instruction=not args.points_only,
+                                    class_instruction=args.class_reads_instruction)
         clouds = dataset.DatasetConfig(num_points=args.points, resolution=args.resolution)
         data = dataset.generate_split("train", cfg.per_category, seed=cfg.seed, cfg=clouds)
         params = train(cfg, model, data)

@@ -70,12 +70,14 @@ class StructuralConfig:
     """The encoder's sizes (PointEncoderConfig; the paper's is one config away), the heads'
     hidden width and the concepts they identify and estimate (a concept label is an index
     into `concepts`; a head trained on an earlier library keeps that library's), and whether
-    identification also reads the instruction (heads saved before it could did not)."""
+    identification (`instruction`) and the class head (`class_instruction`) also read the
+    instruction (heads saved before either could did not)."""
 
     encoder: pe.PointEncoderConfig = dataclasses.field(default_factory=pe.PointEncoderConfig)
     hidden: int = 128
     concepts: tuple[str, ...] = CONCEPT_IDS
     instruction: bool = True
+    class_instruction: bool = False
 
     def concept_index(self, concept: str) -> int:
         """`concept`'s index into this head's vocabulary; a ValueError names the known ones."""
@@ -92,10 +94,11 @@ def init(key: jax.Array, cfg: StructuralConfig) -> Params:
     params = {"encoder": pe.init(k_enc, cfg.encoder),
               "identify": layers.mlp_init(k_id, (d + cfg.instruction * WORD_DIM, h, num)),
               "estimate": layers.mlp_init(k_par, (d, h, h, num * OUTPUTS)),
-              "classify": layers.mlp_init(k_cls, (d, h, NUM_CLASSES)),
+              "classify": layers.mlp_init(k_cls,
+                                          (d + cfg.class_instruction * WORD_DIM, h, NUM_CLASSES)),
               "estimate_generic": layers.mlp_init(k_gen,
                                                   (d, h, h, NUM_CLASSES * GENERIC_OUTPUTS))}
-    if cfg.instruction:
+    if cfg.instruction or cfg.class_instruction:
         params["words"] = 0.02 * jax.random.normal(k_word, (len(tokenizer.VOCABULARY), WORD_DIM))
     return params
 
@@ -104,12 +107,12 @@ class HeadOutput(PyTreeNode):
     """The structural head on one cloud: concept logits [C], per-concept estimates in [0, 1]
     [C, MAX_PARAMS + 1] (free parameters, then P_k^0, as fractions of their ranges), class
     logits [K], per-class generic estimates [K, GENERIC_OUTPUTS] (`decode_generic`), the
-    cloud's centroid [3] and the object tokens [G, D]. `concept_logits` is None where the
-    head identifies from the instruction too and none was given."""
+    cloud's centroid [3] and the object tokens [G, D]. `concept_logits` (`class_logits`) is
+    None where that head reads the instruction too and none was given."""
 
     concept_logits: jax.Array | None
     estimates: jax.Array
-    class_logits: jax.Array
+    class_logits: jax.Array | None
     generic: jax.Array
     centroid: jax.Array
     tokens: jax.Array
@@ -121,10 +124,23 @@ def _words_mean(params: Params, instruction: jax.Array) -> jax.Array:
     return jnp.sum(params["words"][instruction] * real, 0) / jnp.maximum(jnp.sum(real), 1)
 
 
+def _logits(params: Params, head: str, pooled: jax.Array, reads: bool,
+            instruction: jax.Array | None) -> jax.Array | None:
+    """A classifier's logits from the pooled features [D] and, where it `reads` it, the mean
+    of the instruction's words (None where it reads one and none was given)."""
+    if not reads:
+        return layers.mlp(params[head], pooled, jax.nn.relu)
+    if instruction is None:
+        return None
+    return layers.mlp(params[head], jnp.concatenate([pooled, _words_mean(params, instruction)]),
+                      jax.nn.relu)
+
+
 def apply(params: Params, cfg: StructuralConfig, points: jax.Array,
           instruction: jax.Array | None = None) -> HeadOutput:
     """The structural head on one cloud [N, 3] (world frame) and the task's instruction (token
-    ids [L], `tokenizer.tokenize`; read only where `cfg.instruction`)."""
+    ids [L], `tokenizer.tokenize`; read only where `cfg.instruction` or
+    `cfg.class_instruction`)."""
     centroid = jnp.mean(points, axis=0)
     tokens, _ = pe.apply(params["encoder"], cfg.encoder, points - centroid)
     box = jnp.concatenate([centroid, jnp.min(points, axis=0), jnp.max(points, axis=0)])
@@ -132,16 +148,11 @@ def apply(params: Params, cfg: StructuralConfig, points: jax.Array,
     raw = layers.mlp(params["estimate"], pooled, jax.nn.relu).reshape(len(cfg.concepts),
                                                                        OUTPUTS)
     generic = layers.mlp(params["estimate_generic"], pooled, jax.nn.relu)
-    if not cfg.instruction:
-        concept_logits = layers.mlp(params["identify"], pooled, jax.nn.relu)
-    elif instruction is not None:
-        concept_logits = layers.mlp(params["identify"], jnp.concatenate(
-            [pooled, _words_mean(params, instruction)]), jax.nn.relu)
-    else:
-        concept_logits = None
-    return HeadOutput(concept_logits=concept_logits,
+    return HeadOutput(concept_logits=_logits(params, "identify", pooled, cfg.instruction,
+                                             instruction),
                       estimates=jax.nn.sigmoid(raw),
-                      class_logits=layers.mlp(params["classify"], pooled, jax.nn.relu),
+                      class_logits=_logits(params, "classify", pooled, cfg.class_instruction,
+                                           instruction),
                       generic=generic.reshape(NUM_CLASSES, GENERIC_OUTPUTS),
                       centroid=centroid, tokens=tokens)
 
@@ -271,7 +282,7 @@ def save(directory: str | pathlib.Path, step: int, params: Params, cfg: Structur
     path = checkpoint.save(directory, step, params, keep=1)
     meta = {"encoder": dataclasses.asdict(cfg.encoder), "hidden": cfg.hidden,
             "dataset": dataclasses.asdict(data), "concepts": list(cfg.concepts),
-            "instruction": cfg.instruction}
+            "instruction": cfg.instruction, "class_instruction": cfg.class_instruction}
     (pathlib.Path(directory) / CONFIG_FILE).write_text(json.dumps(meta, indent=1))
     return path
 
@@ -293,7 +304,8 @@ def load(directory: str | pathlib.Path) -> tuple[Params, StructuralConfig, Datas
             f"(it has {list(CONCEPT_IDS)})")
     cfg = StructuralConfig(encoder=pe.PointEncoderConfig(**meta["encoder"]),
                            hidden=meta["hidden"], concepts=tuple(meta["concepts"]),
-                           instruction=meta.get("instruction", False))
+                           instruction=meta.get("instruction", False),
+                           class_instruction=meta.get("class_instruction", False))
     template = init(jax.random.PRNGKey(0), cfg)
     _, params = checkpoint.load(checkpoint.latest(directory), template)
     return params, cfg, DatasetConfig(**meta["dataset"])

@@ -10,6 +10,7 @@ import numpy as np
 import optax
 import pytest
 
+from sage_jax.concepts import classes
 from sage_jax.expert import dataset, fit
 from sage_jax.expert import structural as st
 from sage_jax.nn.point_encoder import PointEncoderConfig
@@ -74,23 +75,27 @@ def test_heads_overfit_a_tiny_dataset():
     assert float(metrics["generic_loss"]) < 0.1 * float(first["generic_loss"])
 
 
-def test_identification_reads_the_instruction():
-    """The same drawer clouds, half of them asked as the door's task and labelled so: only a
-    head that reads the instruction can tell the halves apart."""
+@pytest.mark.parametrize(("field", "metric"), [("instruction", "accuracy"),
+                                               ("class_instruction", "class_accuracy")])
+def test_identification_reads_the_instruction(field, metric):
+    """The same drawer clouds, half of them asked as the door's task and labelled so (concept
+    and class): only a head that reads the instruction can tell the halves apart."""
     drawers = {k: v[:4] for k, v in _tiny().items()}
     door = dataset.CONCEPT_IDS.index("revolute_door")
     batch = {k: jnp.concatenate([v, v]) for k, v in drawers.items()}
     batch["concept"] = batch["concept"].at[4:].set(door)
+    batch["concept_class"] = batch["concept_class"].at[4:].set(classes.VERTICAL_HINGE)
     batch["instruction"] = batch["instruction"].at[4:].set(tokenizer.tokenize("open the door"))
     accuracy = {}
     for reads in (True, False):
-        cfg = dataclasses.replace(CFG, instruction=reads)
+        cfg = dataclasses.replace(CFG, **{"instruction": False, "class_instruction": False,
+                                          field: reads})
         params = st.init(jax.random.PRNGKey(0), cfg)
         optimizer = optax.adam(3e-3)
         opt_state, step = optimizer.init(params), st.train_step(optimizer, cfg)
         for _ in range(150):
             params, opt_state, metrics = step(params, opt_state, batch)
-        accuracy[reads] = float(metrics["accuracy"])
+        accuracy[reads] = float(metrics[metric])
     assert accuracy == {True: 1.0, False: 0.5}
 
 
