@@ -180,12 +180,16 @@ def test_a_head_keeps_the_concepts_it_was_trained_on(tmp_path):
 
 
 def test_the_committed_experts_load_with_their_own_concepts():
-    """Heads saved before the library's window and before identification read the instruction
-    load as they were trained."""
+    """Heads saved before the library's window and before identification read the instruction,
+    and one saved before the class head could, load as they were trained."""
     for name in ("expert_h100_32", "expert_cpu32"):
         params, model, _ = st.load(f"benchmarks/results/{name}")
         assert "sliding_window" not in model.concepts and len(model.concepts) == 8
         assert not model.instruction and "words" not in params
+    # Saved with the kettle, identifying from the instruction, before the class head could.
+    params, model, _ = st.load("benchmarks/results/expert_cpu32_kettle")
+    assert model.concepts == dataset.CONCEPT_IDS and "kettle" in model.concepts
+    assert model.instruction and not model.class_instruction and "words" in params
 
 
 def test_loading_names_a_directory_that_is_not_an_expert(tmp_path):
