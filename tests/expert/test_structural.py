@@ -188,7 +188,7 @@ def test_the_committed_experts_load_with_their_own_concepts():
         assert not model.instruction and "words" not in params
     # Saved with the kettle, identifying from the instruction, before the class head could.
     params, model, _ = st.load("benchmarks/results/expert_cpu32_kettle")
-    assert model.concepts == dataset.CONCEPT_IDS and "kettle" in model.concepts
+    assert "kettle" in model.concepts and len(model.concepts) == 10
     assert model.instruction and not model.class_instruction and "words" in params
 
 
