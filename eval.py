@@ -15,12 +15,11 @@ import sys
 import jax
 import numpy as np
 
-from sage_jax import demo
-from sage_jax.algos import demos, loop, record
+from sage_jax import demo, tasks
+from sage_jax.algos import demos, loop, record, rollout
 from sage_jax.cache import use_compilation_cache
 from sage_jax.io import mcap, video
 from sage_jax.io.checkpoint import CheckpointError
-from sage_jax.sim import tasks
 
 POLICIES = ("expert", "random")
 DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "checkpoint": "",
@@ -62,12 +61,12 @@ def policy_under_test(args: dict[str, str]):
                                                       args["checkpoint"] or None)
         except (loop.ConfigError, CheckpointError) as e:
             raise SystemExit(f"eval.py: {e}") from None
-        return (trainer.env, record.mean_action(trainer.apply), params,
+        return (trainer.env, rollout.mean_action(trainer.apply), params,
                 f"{trainer.cfg.algo} iteration {step}", trainer.guide)
     env = tasks.make(args["task"])
     policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
               else demos.random_policy(env))
-    return env, record.scripted(policy), None, args["policy"], None
+    return env, policy, None, args["policy"], None
 
 
 def main(argv: list[str]) -> dict:
@@ -75,9 +74,7 @@ def main(argv: list[str]) -> dict:
     use_compilation_cache()
     env, policy, params, name, guide = policy_under_test(args)
     keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), int(args["episodes"]))
-    guided = guide and (lambda s: guide(params, s))
-    _, metrics = demos.episode_rollout(env, lambda s, k: policy(params, s, k),
-                                       guide=guided)(keys)
+    _, metrics = demos.episode_rollout(env, policy, guide=guide)(keys, params)
     n = int(args["episodes"])
     wins = int(np.sum(np.asarray(metrics["episode_success"][-1])))
     lo, hi = wilson_interval(wins, n)

@@ -15,8 +15,8 @@ import jax
 from mujoco import mjx
 
 from benchmarks import report
+from sage_jax import tasks
 from sage_jax.cache import use_compilation_cache
-from sage_jax.sim import tasks
 
 
 def seconds_per_call(fn, *args, repeats: int) -> tuple[float, object]:

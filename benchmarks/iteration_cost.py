@@ -4,7 +4,7 @@ iteration and the SFT warm-up's, on whatever backend JAX has. The FLOP count tak
 body once: one rollout step and one minibatch step, not their repeats.
 
     python -m benchmarks.iteration_cost --batch 1024 --set policy.kind=vla env.camera=true \
-        sage.expert=benchmarks/results/expert_h100_32 sage.params=estimated sage.align=true
+        sage.expert=pretrained/concept_expert_h100_32 sage.params=estimated sage.align=true
 """
 
 from __future__ import annotations
@@ -15,8 +15,7 @@ import json
 import jax
 
 from benchmarks import report
-from benchmarks.learning import resolved_config
-from sage_jax.algos import loop
+from sage_jax.algos import config
 from sage_jax.algos.trainer import Trainer
 from sage_jax.cache import use_compilation_cache
 
@@ -40,9 +39,9 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], help="more train.py overrides")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    resolved = resolved_config([f"num_envs={args.batch}", *args.set])
+    resolved = config.resolved([f"num_envs={args.batch}", *args.set])
     use_compilation_cache(resolved["cache_dir"])
-    trainer = Trainer(loop.train_config(resolved))
+    trainer = Trainer(config.from_mapping(resolved))
     runner = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     row = {"batch": args.batch, "overrides": args.set, "device": jax.devices()[0].device_kind,
            "rl": compiled_cost(trainer.iteration, runner)}

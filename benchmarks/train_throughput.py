@@ -19,8 +19,7 @@ import jax
 
 from benchmarks import report
 from benchmarks.env_throughput import env_rate
-from benchmarks.learning import resolved_config
-from sage_jax.algos import distributed, loop
+from sage_jax.algos import config, distributed, loop
 from sage_jax.algos.trainer import Trainer
 from sage_jax.cache import use_compilation_cache
 
@@ -59,15 +58,15 @@ def main() -> None:
     rows = []
     for batch in args.batch:
         phase = "warmup=sft" if args.warmup else "warmup=none"
-        resolved = resolved_config([f"num_envs={batch}", phase, *args.set])
+        resolved = config.resolved([f"num_envs={batch}", phase, *args.set])
         use_compilation_cache(resolved["cache_dir"])
         mesh = None if args.devices is None else distributed.make_mesh(args.devices)
-        trainer = Trainer(loop.train_config(resolved), mesh)
+        trainer = Trainer(config.from_mapping(resolved), mesh)
         train = training_rate(trainer, args.repeats, mesh, args.warmup)
         horizon = trainer.env.config.episode_steps if args.warmup else trainer.rollout_steps
         env, _, _ = env_rate(trainer.env, batch, horizon, args.repeats)
         row = {"batch": batch, "devices": args.devices, "overrides": args.set,
-               "algo": "sft" if args.warmup else trainer.cfg.algo,
+               "algo": "sft" if args.warmup else trainer.cfg.algo.name,
                "train_steps_per_s": round(train), "env_steps_per_s": round(env),
                "ratio": round(train / env, 3),
                "device": jax.devices()[0].device_kind}

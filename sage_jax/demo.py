@@ -8,9 +8,9 @@ import time
 import jax
 import jax.numpy as jnp
 
+from sage_jax import tasks
 from sage_jax.algos import demos
 from sage_jax.cache import use_compilation_cache
-from sage_jax.sim import tasks
 
 
 def summarise(metrics: dict[str, jax.Array]) -> dict[str, float]:

@@ -18,7 +18,7 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 @functools.cache
 def jitted_env(name: str, reward: tuple | dict | None = None, **overrides):
     """(env, jit(vmap(reset)), jit(vmap(step))) for a task, built once per session."""
-    from sage_jax.sim import tasks
+    from sage_jax import tasks
 
     env = tasks.make(name, reward=dict(reward) if reward else None, **overrides)
     return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))

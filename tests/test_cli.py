@@ -24,13 +24,13 @@ def test_eval_rejects_unknown_key_policy_and_task():
 
 
 def test_eval_of_a_trained_run_and_clear_errors(tmp_path):
-    from sage_jax.algos import loop
+    from sage_jax.algos import config, loop
 
-    cfg = dict(task="drawer", algo={"name": "grpo", "group_size": 4, "epochs": 1,
-                                    "minibatches": 2},
-               warmup="none", num_envs=8, total_steps=160, env={"episode_steps": 10})
-    loop.run(loop.train_config(cfg), tmp_path / "run", cfg, progress=False, plot=False,
-             rollout_log_every=1, rollout_log_envs=2)
+    cfg = config.from_mapping(dict(
+        task="drawer", algo={"name": "grpo", "group_size": 4, "epochs": 1, "minibatches": 2},
+        warmup="none", num_envs=8, total_steps=160, env={"episode_steps": 10},
+        rollout_log_every=1, rollout_log_envs=2))
+    loop.run(cfg, tmp_path / "run", progress=False, plot=False)
     logs = sorted((tmp_path / "run" / "rollouts").iterdir())
     assert [p.name for p in logs] == ["iteration_000001.mcap", "iteration_000002.mcap"]
     assert mcap.read(logs[-1])["p_k"].shape == (9, 2)  # 10-step episodes less one, 2 envs

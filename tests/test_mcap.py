@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from sage_jax import tasks
 from sage_jax.algos import demos, loop, record
 from sage_jax.io import mcap
-from sage_jax.sim import tasks
 
 
 @functools.cache
 def _recording():
     env = tasks.make("drawer", episode_steps=12)
-    rec = record.recorder(env, record.scripted(demos.expert_policy(demos.ScriptedExpert(env))))
+    rec = record.recorder(env, demos.expert_policy(demos.ScriptedExpert(env)))
     return rec(jax.random.split(jax.random.PRNGKey(0), 2))
 
 

@@ -13,10 +13,10 @@ from sage_jax.io import video
 RENDER = """
 import jax, sys
 from sage_jax.algos import demos, record
-from sage_jax.sim import tasks
+from sage_jax import tasks
 env = tasks.make("drawer", episode_steps=4)
 keys = jax.random.split(jax.random.PRNGKey(0), 2)
-policy = record.scripted(demos.expert_policy(demos.ScriptedExpert(env)))
+policy = demos.expert_policy(demos.ScriptedExpert(env))
 recording = record.recorder(env, policy)(keys)
 record.write_video(env, keys, recording, sys.argv[1], width=32, height=24)
 """

@@ -1,1 +1,1 @@
-"""Rollouts, the scripted expert and the trainers (PPO, GRPO, SFT, CQL)."""
+"""The config, the rollout engine, the scripted expert and the trainers (PPO, GRPO, SFT)."""

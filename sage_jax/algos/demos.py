@@ -8,11 +8,12 @@ policy can imitate it from its observation and it recovers when a grasp slips.""
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 
+from sage_jax.algos import rollout
+from sage_jax.algos.rollout import GuideFn, Policy
 from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.blueprints import interaction_direction
 from sage_jax.sim.env import ArticulationEnv, State
@@ -89,42 +90,31 @@ def _distance_to_axis(p_s, point: jax.Array) -> jax.Array:
     return jnp.linalg.norm(r - jnp.dot(r, p_s.axis_dir) * p_s.axis_dir)
 
 
-BatchPolicy = Callable[[State, jax.Array], jax.Array]
-
-
-def episode_rollout(env: ArticulationEnv, policy: BatchPolicy, num_steps: int | None = None,
-                    guide: Callable[[State], State] | None = None):
-    """A jitted `rollout(keys) -> (final state, per-step metrics [T, B])` of `policy`
-    (batched state [B], key -> actions [B, 7]) from fresh resets, one scan; with `guide`
-    (batched state -> state), every state is guided by the concept expert before its step.
+def episode_rollout(env: ArticulationEnv, policy: Policy, num_steps: int | None = None,
+                    guide: GuideFn | None = None):
+    """A jitted `rollout(keys, params=None) -> (final state, per-step metrics [T, B])` of
+    `policy` from fresh resets, one env per key (rollout.run), guided by `guide` where given.
     Build it once and call it as often as needed: each call of a new one compiles."""
     num_steps = num_steps or env.config.episode_steps
-    guided = guide or (lambda state: state)
-
-    def body(carry, _):
-        state, key = carry
-        key, sub = jax.random.split(key)
-        nxt = guided(jax.vmap(env.step)(state, policy(state, sub)))
-        return (nxt, key), nxt.metrics
 
     @jax.jit
-    def rollout(keys):
-        state = guided(jax.vmap(env.reset)(keys))
-        (state, _), metrics = jax.lax.scan(body, (state, keys[0]), None, length=num_steps)
-        return state, metrics
+    def run(keys: jax.Array, params=None):
+        state = rollout.start(env, keys, params, guide)
+        state, steps, _ = rollout.run(env, policy, params, state, keys[0], num_steps, guide)
+        return state, steps.metrics
 
-    return rollout
-
-
-def expert_policy(expert: ScriptedExpert) -> BatchPolicy:
-    """The scripted expert as a batched policy (it ignores the key)."""
-    return lambda state, key: jax.vmap(expert.act)(state)
+    return run
 
 
-def random_policy(env: ArticulationEnv) -> BatchPolicy:
+def expert_policy(expert: ScriptedExpert) -> Policy:
+    """The scripted expert as a policy (it ignores the parameters and the key)."""
+    return rollout.scripted(lambda state, key: jax.vmap(expert.act)(state))
+
+
+def random_policy(env: ArticulationEnv) -> Policy:
     """Uniform random actions in [-1, 1]."""
-    return lambda state, key: jax.random.uniform(key, (state.reward.shape[0], env.action_size),
-                                                 minval=-1, maxval=1)
+    return rollout.scripted(lambda state, key: jax.random.uniform(
+        key, (state.reward.shape[0], env.action_size), minval=-1, maxval=1))
 
 
 def run_expert(env: ArticulationEnv, keys: jax.Array, num_steps: int | None = None,

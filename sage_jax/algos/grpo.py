@@ -4,43 +4,13 @@ ratio objective, an optional KL to a frozen reference policy (β, default 0), no
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 
-from sage_jax.algos.ppo import Batch, check_min_std, policy_terms
+from sage_jax.algos.config import GRPOConfig, check_groups
+from sage_jax.algos.ppo import Batch, policy_terms
 from sage_jax.algos.rollout import PolicyApply
 from sage_jax.nn.distributions import DiagNormal
-
-
-@dataclasses.dataclass(frozen=True)
-class GRPOConfig:
-    """GRPO hyper-parameters; one iteration rolls out one fixed-horizon episode per env.
-    `kl_beta` weighs the KL to the reference policy: the one RL starts from (the warm-up's);
-    `min_std` floors the policy's std in rollouts and losses (0: no floor)."""
-
-    learning_rate: float = 3e-4
-    anneal_lr: bool = True
-    group_size: int = 8
-    epochs: int = 4
-    minibatches: int = 4
-    clip_eps: float = 0.2
-    kl_beta: float = 0.0
-    entropy_coef: float = 0.0
-    max_grad_norm: float = 0.5
-    eps: float = 1e-6
-    min_std: float = 0.0
-
-    def __post_init__(self):
-        check_min_std(self.min_std)
-
-
-def check_groups(num_envs: int, group_size: int) -> None:
-    """Raise unless the envs split into whole groups."""
-    if num_envs % group_size:
-        raise ValueError(f"num_envs ({num_envs}) must be a multiple of grpo group_size "
-                         f"({group_size})")
 
 
 def group_keys(key: jax.Array, num_envs: int, group_size: int) -> jax.Array:

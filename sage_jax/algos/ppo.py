@@ -3,44 +3,14 @@ kinematic-constraint term λ_k·L_kcs on the action mean's translation."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 
+from sage_jax.algos.config import PPOConfig
 from sage_jax.algos.rollout import PolicyApply
 from sage_jax.guidance.losses import kcs_loss
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.types import PyTreeNode
-
-
-@dataclasses.dataclass(frozen=True)
-class PPOConfig:
-    """PPO hyper-parameters (CleanRL/brax-style defaults); `min_std` floors the policy's std
-    in rollouts and losses (0: no floor)."""
-
-    learning_rate: float = 3e-4
-    anneal_lr: bool = True
-    rollout_steps: int = 20
-    epochs: int = 4
-    minibatches: int = 4
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_eps: float = 0.2
-    value_coef: float = 0.5
-    entropy_coef: float = 0.0
-    max_grad_norm: float = 0.5
-    normalize_advantages: bool = True
-    min_std: float = 0.0
-
-    def __post_init__(self):
-        check_min_std(self.min_std)
-
-
-def check_min_std(min_std: float) -> None:
-    """Raise unless the std floor is a non-negative number."""
-    if not min_std >= 0.0:
-        raise ValueError(f"min_std must be >= 0 (0: no floor), got {min_std}")
 
 
 class Batch(PyTreeNode):

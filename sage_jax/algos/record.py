@@ -11,15 +11,14 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from sage_jax.algos.rollout import GuideFn, guided
+from sage_jax.algos import rollout
+from sage_jax.algos.rollout import GuideFn, Policy, kcs_targets
 from sage_jax.concepts import transforms as tf
 from sage_jax.io import mcap, video
 from sage_jax.sim.env import ArticulationEnv, State
 
 _TYPES = {mujoco.mjtGeom.mjGEOM_BOX: mcap.BOX, mujoco.mjtGeom.mjGEOM_SPHERE: mcap.SPHERE,
           mujoco.mjtGeom.mjGEOM_CAPSULE: mcap.CAPSULE, mujoco.mjtGeom.mjGEOM_MESH: mcap.MESH}
-# (params, batched state, key) -> actions [B, 7]; params may be None (scripted policies).
-ParamPolicy = Callable[[object, State, jax.Array], jax.Array]
 
 
 def drawn_geoms(env: ArticulationEnv) -> np.ndarray:
@@ -27,31 +26,26 @@ def drawn_geoms(env: ArticulationEnv) -> np.ndarray:
     return np.flatnonzero(np.isin(env.mj_model.geom_type, list(_TYPES)))
 
 
-def _step_record(env: ArticulationEnv, state: State, action: jax.Array, geoms: np.ndarray
+def _step_record(env: ArticulationEnv, action: jax.Array, post: State, geoms: np.ndarray
                  ) -> dict[str, jax.Array]:
-    """What one env's log keeps of a step (after `action`)."""
-    data, info = state.data, state.info
+    """What the log keeps of one env's step: the action and the post-step state it led to."""
+    data, info = post.data, post.info
     tcp_pos, tcp_quat = env.tcp_pose(data)
-    v_star, holding = env.kcs_target(data, info)
     grasps = env.grasp_set(data, info)
     model = info.fields.apply(env.mjx_model)
     kin = mjx.kinematics(model, data)
-    # The tracker's P_k^t on this row's observation and the row's own error (the step's
-    # metric is the state's before the action).
-    tracked = ({"p_k_estimated": info.guide.q,
-                "tracking_error": env.tracking_error(data, info)} if env.config.tracking else {})
+    tracked = {"p_k_estimated": info.guide.q} if "tracking_error" in post.metrics else {}
     return {
         "tcp_pos": tcp_pos, "tcp_quat": tcp_quat, "action": action,
-        "p_k": env.kinematic_params(data, info).q, "v_star": v_star, "holding": holding,
-        "qpos": data.qpos,
+        "p_k": env.kinematic_params(data, info).q, "qpos": data.qpos,
         "grasp_pos": grasps.pos, "grasp_quat": grasps.quat,
-        **{k: v for k, v in state.metrics.items()}, **tracked,
+        **post.metrics, **tracked,
         "geom_pos": kin.geom_xpos[geoms],
         "geom_quat": jax.vmap(tf.mat_to_quat)(kin.geom_xmat[geoms].reshape(-1, 3, 3)),
     }
 
 
-def recorder(env: ArticulationEnv, policy: ParamPolicy, num_steps: int | None = None,
+def recorder(env: ArticulationEnv, policy: Policy, num_steps: int | None = None,
              guide: GuideFn | None = None) -> Callable[..., mcap.Recording]:
     """`record(keys, params=None) -> Recording` of `policy` from fresh resets, one env per key,
     for `num_steps` control steps (default: the episode less one step, so no autoreset happens
@@ -61,19 +55,18 @@ def recorder(env: ArticulationEnv, policy: ParamPolicy, num_steps: int | None = 
     num_steps = num_steps or env.config.episode_steps - 1
     geoms = drawn_geoms(env)
 
-    def body(params, carry, _):
-        state, key = carry
-        key, sub = jax.random.split(key)
-        action = policy(params, state, sub)
-        nxt = guided(guide, params, jax.vmap(env.step)(state, action))
-        return (nxt, key), jax.vmap(lambda s, a: _step_record(env, s, a, geoms))(nxt, action)
+    def record_step(state: State, action: jax.Array, post: State) -> dict[str, jax.Array]:
+        v_star, holding = kcs_targets(env, post)
+        row = jax.vmap(lambda a, s: _step_record(env, a, s, geoms))(action, post)
+        return {**row, "v_star": v_star, "holding": holding}
 
     @jax.jit
     def run(keys, params):
-        state = guided(guide, params, jax.vmap(env.reset)(keys))
-        _, steps = jax.lax.scan(lambda c, x: body(params, c, x), (state, keys[0]), None,
-                                length=num_steps)
-        return steps, state.info.p_s, state.info.target, state.info.fields.geom_size[:, geoms]
+        state = rollout.start(env, keys, params, guide)
+        _, steps, _ = rollout.run(env, policy, params, state, keys[0], num_steps, guide,
+                                  record_step)
+        info = state.info
+        return steps.record, info.p_s, info.target, info.fields.geom_size[:, geoms]
 
     mj = env.mj_model
     meshes = {}
@@ -113,14 +106,3 @@ def write_video(env: ArticulationEnv, keys: jax.Array, recording: mcap.Recording
         jax.tree.map(lambda x, e=e: x[e], params)))) for e in range(len(keys))]
     frames = video.render(models, recording.steps["qpos"], width, height)
     return video.write_gif(path, frames, 1.0 / env.config.control_dt)
-
-
-def mean_action(apply) -> ParamPolicy:
-    """A trained policy acting with its mean action: apply(params, obs) -> (dist, ...)."""
-    return lambda params, state, key: apply(params, state.obs)[0].mode()
-
-
-def scripted(policy: Callable[[State, jax.Array], jax.Array]) -> ParamPolicy:
-    """A policy without parameters (the scripted expert, random actions)."""
-    return lambda params, state, key: policy(state, key)
-

@@ -1,58 +1,23 @@
-"""SFT warm-up on the scripted expert (DESIGN "Training protocol": SFT on demonstrations, then
-PPO/GRPO), DAgger-style: the executed action comes from the (noisy) expert with probability β
+"""SFT warm-up on the scripted expert (docs/architecture.md, "Training protocol": SFT on
+demonstrations, then PPO/GRPO), DAgger-style: the executed action comes from the (noisy) expert with probability β
 and from the student otherwise, β decaying from 1 to 0; every visited state is labelled with the
 expert's clean action, so the student learns to recover from its own mistakes."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 
+from sage_jax.algos import rollout
+from sage_jax.algos.config import SFTConfig
 from sage_jax.algos.demos import ScriptedExpert
 from sage_jax.algos.gae import gae
 from sage_jax.algos.ppo import masked_mean
-from sage_jax.algos.rollout import GuideFn, PolicyApply, guided
+from sage_jax.algos.rollout import GuideFn, Policy, PolicyApply
 from sage_jax.guidance.losses import kcs_loss
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import ArticulationEnv, State
 from sage_jax.types import PyTreeNode
-
-WARMUPS = ("none", "sft")
-STUDENT_ACTIONS = ("sample", "mean")
-
-
-@dataclasses.dataclass(frozen=True)
-class SFTConfig:
-    """`iterations` warm-up iterations of one episode per env each; β (the expert's share of
-    executed actions) decays linearly to 0 over the first `expert_fraction` of them; Gaussian
-    `expert_noise` on the expert's executed actions widens the states it visits; the student
-    executes a sample of its Gaussian or (`student_action=mean`) its mean. The expert drives
-    `expert_envs` (a fraction) of the envs throughout: its own states stay in every
-    iteration's data, as DAgger's aggregate dataset keeps them, and the student does not
-    forget them while it trains on its own states."""
-
-    iterations: int = 40
-    epochs: int = 8
-    minibatches: int = 4
-    learning_rate: float = 1e-3
-    max_grad_norm: float = 1.0
-    expert_noise: float = 0.1
-    expert_fraction: float = 0.5
-    student_action: str = "sample"
-    expert_envs: float = 0.0
-
-    def __post_init__(self):
-        if self.iterations < 0 or self.epochs < 1 or self.minibatches < 1:
-            raise ValueError("sft iterations must be >= 0, epochs and minibatches >= 1")
-        if not 0.0 < self.expert_fraction <= 1.0:
-            raise ValueError(f"sft expert_fraction must be in (0, 1], got {self.expert_fraction}")
-        if not 0.0 <= self.expert_envs < 1.0:
-            raise ValueError(f"sft expert_envs must be in [0, 1), got {self.expert_envs}")
-        if self.student_action not in STUDENT_ACTIONS:
-            raise ValueError(f"sft student_action '{self.student_action}' unknown; allowed: "
-                             f"{STUDENT_ACTIONS}")
 
 
 class Demo(PyTreeNode):
@@ -77,42 +42,38 @@ def expert_share(iteration: jax.Array, cfg: SFTConfig) -> jax.Array:
     return jnp.clip(1.0 - jnp.asarray(iteration, jnp.float32) / horizon, 0.0, 1.0)
 
 
-def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, params: dict,
-            state: State, key: jax.Array, length: int, beta: jax.Array, noise: float,
-            gamma: float, guide: GuideFn | None = None,
-            student_mean: bool | jax.Array = False,
-            expert_envs: int | jax.Array = 0) -> tuple[State, Demo]:
-    """Roll out the β-mixture of expert and student (its sample, or its mean where
-    `student_mean`) for `length` steps from a batched state [B], the first `expert_envs` envs
-    driven by the expert alone (guided by the concept expert where `guide` is given, as in
-    rollout.py); returns the final state and the labelled steps [T, B, ...]."""
-    step = jax.vmap(env.step)
-    label_fn = jax.vmap(expert.act)
-    kcs_target = jax.vmap(env.kcs_target)
-
-    def body(carry, _):
-        state, key = carry
-        key, k_student, k_noise, k_mix = jax.random.split(key, 4)
-        state = guided(guide, params, state)  # at the top: F_VLA is shared with the student
-        label = label_fn(state)
+def mixture(expert: ScriptedExpert, apply: PolicyApply, beta: jax.Array, noise: float,
+            student_mean: bool | jax.Array = False, expert_envs: int | jax.Array = 0) -> Policy:
+    """The β-mixture of the (noisy) expert and the student (its sample, or its mean where
+    `student_mean`), the first `expert_envs` envs driven by the expert alone; each decision
+    carries the expert's clean action as the label."""
+    def decide(params: dict, state: State, key: jax.Array) -> dict[str, jax.Array]:
+        k_student, k_noise, k_mix = jax.random.split(key, 3)
+        label = jax.vmap(expert.act)(state)
         dist, _ = apply(params, state.obs)
         noisy = label + noise * jax.random.normal(k_noise, label.shape)
         expert_only = jnp.arange(label.shape[0]) < expert_envs
         use_expert = expert_only | (jax.random.uniform(k_mix, label.shape[:1]) < beta)
         student = jnp.where(student_mean, dist.mean, dist.sample(k_student))
-        action = jnp.where(use_expert[:, None], noisy, student)
-        nxt = step(state, action)
-        v_star, engaged = kcs_target(state.data, state.info)
-        demo = Demo(obs=state.obs, label=label, target=jnp.zeros_like(nxt.reward),
-                    v_star=v_star, kcs_mask=engaged, reward=nxt.reward, done=nxt.done,
-                    truncated=nxt.truncated, metrics=nxt.metrics)
-        return (nxt, key), demo
+        return {"action": jnp.where(use_expert[:, None], noisy, student), "label": label}
+    return decide
 
-    (state, _), demo = jax.lax.scan(body, (state, key), None, length=length)
+
+def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, params: dict,
+            state: State, key: jax.Array, length: int, beta: jax.Array, noise: float,
+            gamma: float, guide: GuideFn | None = None,
+            student_mean: bool | jax.Array = False,
+            expert_envs: int | jax.Array = 0) -> tuple[State, Demo]:
+    """Roll out the `mixture` for `length` steps from a batched state [B] (guided as
+    rollout.start gives it); returns the final state and the labelled steps [T, B, ...]."""
+    policy = mixture(expert, apply, beta, noise, student_mean, expert_envs)
+    state, steps, _ = rollout.run(env, policy, params, state, key, length, guide)
     # Discounted return-to-go: GAE with V = 0 and λ = 1 (truncation bootstraps with V = 0).
-    zeros = jnp.zeros_like(demo.reward)
-    _, returns = gae(demo.reward, zeros, demo.done, demo.truncated, zeros[0], gamma, 1.0)
-    return state, demo.replace(target=returns)
+    zeros = jnp.zeros_like(steps.reward)
+    _, returns = gae(steps.reward, zeros, steps.done, steps.truncated, zeros[0], gamma, 1.0)
+    return state, Demo(obs=steps.obs, label=steps.decision["label"], target=returns,
+                       v_star=steps.v_star, kcs_mask=steps.kcs_mask, reward=steps.reward,
+                       done=steps.done, truncated=steps.truncated, metrics=steps.metrics)
 
 
 def sft_loss(params: dict, apply: PolicyApply, demo: Demo, value_coef: float = 0.0,

@@ -10,99 +10,23 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from sage_jax.algos import distributed, grpo, ppo, sft
+from sage_jax import tasks
+from sage_jax.algos import distributed, grpo, ppo, rollout, sft
+from sage_jax.algos.config import PPOConfig, TrainConfig
 from sage_jax.algos.demos import ScriptedExpert
 from sage_jax.algos.gae import gae
-from sage_jax.algos.rollout import Transition, rollout
 from sage_jax.expert import alignment, tracker
-from sage_jax.expert.concept_expert import GUIDANCE, ConceptExpert
+from sage_jax.expert.concept_expert import ConceptExpert
 from sage_jax.expert.fit import FitConfig
+from sage_jax.expert.guide import ExpertGuide
 from sage_jax.guidance.losses import align_loss, align_weight
+from sage_jax.observation import PK_FRACTION
 from sage_jax.policy import state_policy
-from sage_jax.policy.vla import VLA, VLAConfig
-from sage_jax.sim import tasks
-from sage_jax.sim.env import PK_FRACTION, Guide, State
+from sage_jax.policy.vla import VLA
 from sage_jax.types import PyTreeNode
 
-ALGOS = ("ppo", "grpo")
 # The observation key under which an RL batch carries L_align's teacher features [N, P, D_t].
 TEACHER = "align_teacher"
-
-
-@dataclasses.dataclass(frozen=True)
-class SageConfig:
-    """SAGE switches: the concept reward (else `sparse`: success only), λ_k·L_kcs,
-    λ_a(t)·L_align (VLA with the camera only), λ_a decaying to 0 over `align_horizon` of the RL
-    iterations; `expert`, a pre-trained structural head (python -m sage_jax.expert.pretrain),
-    turns on the concept expert (structural head + Adapter + dynamic head), and `params` says
-    which parameters guide (GUIDANCE; `auto`: estimated with an expert, else gt_all).
-    `fit_steps` > 0 fits the expert's instance to the first frame's points (expert/fit.py)
-    once per episode, at its first step: there all envs when all start together, else at most
-    `fit_share` of the batch (those beyond it keep the head's estimate for that episode)."""
-
-    reward: str = "concept"
-    kcs: bool = True
-    lambda_kcs: float = 0.5
-    align: bool = False
-    lambda_align: float = 0.5
-    align_horizon: float = 1.0
-    expert: str | None = None
-    params: str = "auto"
-    fit_steps: int = 0
-    fit_share: float = 0.125
-
-    @property
-    def guidance(self) -> str:
-        """`params` with `auto` resolved."""
-        if self.params == "auto":
-            return "estimated" if self.expert else "gt_all"
-        return self.params
-
-
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    """Everything one training run needs (typed, frozen; built from the Hydra config)."""
-
-    task: str = "drawer"
-    algo: str = "grpo"
-    warmup: str = "sft"
-    seed: int = 0
-    num_envs: int = 64
-    total_steps: int = 2_000_000
-    env: dict = dataclasses.field(default_factory=dict)
-    sage: SageConfig = SageConfig()
-    ppo: ppo.PPOConfig = ppo.PPOConfig()
-    grpo: grpo.GRPOConfig = grpo.GRPOConfig()
-    sft: sft.SFTConfig = sft.SFTConfig()
-    policy: state_policy.StatePolicyConfig = state_policy.StatePolicyConfig()
-    vla: VLAConfig = VLAConfig()
-    tracker: tracker.TrackerConfig = tracker.TrackerConfig()
-
-    def __post_init__(self):
-        if self.algo not in ALGOS:
-            raise ValueError(f"algo '{self.algo}' unknown; allowed: {ALGOS}")
-        if self.warmup not in sft.WARMUPS:
-            raise ValueError(f"warmup '{self.warmup}' unknown; allowed: {sft.WARMUPS}")
-        if self.num_envs < 1 or self.total_steps < 1:
-            raise ValueError("num_envs and total_steps must be >= 1")
-        if self.algo == "grpo":
-            grpo.check_groups(self.num_envs, self.grpo.group_size)
-        vision = self.policy.kind == "vla" and bool(self.env.get("camera"))
-        if self.sage.align and not vision:
-            raise ValueError("sage.align=true aligns the VLA's image-patch tokens: it needs "
-                             "policy.kind=vla and env.camera=true")
-        if self.sage.params not in ("auto",) + GUIDANCE:
-            raise ValueError(f"sage.params '{self.sage.params}' unknown; allowed: auto, "
-                             f"{', '.join(GUIDANCE)}")
-        if self.sage.guidance != "gt_all" and not self.sage.expert:
-            raise ValueError(f"sage.params={self.sage.guidance} needs the concept expert: "
-                             "sage.expert=<dir> (python -m sage_jax.expert.pretrain --out <dir>)")
-        if self.sage.fit_steps < 0 or not 0.0 < self.sage.fit_share <= 1.0:
-            raise ValueError("sage.fit_steps must be >= 0 (0: no fit) and sage.fit_share in "
-                             f"(0, 1]; got {self.sage.fit_steps} and {self.sage.fit_share}")
-        if self.sage.expert and not vision:
-            raise ValueError("sage.expert (the concept expert) reads the first frame's part "
-                             "points and F_VLA: it needs policy.kind=vla and env.camera=true")
 
 
 class RunnerState(PyTreeNode):
@@ -125,14 +49,12 @@ class Trainer:
         self.cfg = cfg
         self.mesh = mesh
         if mesh is not None:
-            distributed.check_batch(cfg.num_envs, mesh,
-                                    cfg.grpo.group_size if cfg.algo == "grpo" else None)
-        reward = {"mode": "sparse"} if cfg.sage.reward == "sparse" else {"mode": "concept"}
-        env_cfg = {**cfg.env, "tracking": bool(cfg.sage.expert)}
-        self.env = tasks.make(cfg.task, reward=reward, **env_cfg)
-        self.algo_cfg = cfg.ppo if cfg.algo == "ppo" else cfg.grpo
-        self.rollout_steps = (cfg.ppo.rollout_steps if cfg.algo == "ppo"
-                              else self.env.config.episode_steps)
+            distributed.check_batch(cfg.num_envs, mesh, getattr(cfg.algo, "group_size", None))
+        self.env = tasks.make(cfg.task, reward=cfg.sage.reward, tracking=bool(cfg.sage.expert),
+                              **dataclasses.asdict(cfg.env))
+        self.algo_cfg = a = cfg.algo
+        self.is_ppo = isinstance(a, PPOConfig)
+        self.rollout_steps = a.rollout_steps if self.is_ppo else self.env.config.episode_steps
         self.steps_per_iteration = cfg.num_envs * self.rollout_steps
         self.sft_iterations = cfg.sft.iterations if cfg.warmup == "sft" else 0
         self.sft_steps_per_iteration = cfg.num_envs * self.env.config.episode_steps
@@ -142,7 +64,6 @@ class Trainer:
         if self.sft_iterations + self.num_iterations == 0:
             raise ValueError(f"total_steps ({cfg.total_steps}) is less than one iteration "
                              f"({self.steps_per_iteration} env steps)")
-        a = self.algo_cfg
         updates = max(1, self.num_iterations * a.epochs * a.minibatches)
         lr = (optax.linear_schedule(a.learning_rate, 0.0, updates) if a.anneal_lr
               else optax.constant_schedule(a.learning_rate))
@@ -166,14 +87,17 @@ class Trainer:
                                              cfg.sage.guidance, cfg.tracker,
                                              FitConfig(steps=cfg.sage.fit_steps))
                                if cfg.sage.expert else None)
-        self.fits_per_step = (max(1, int(cfg.sage.fit_share * cfg.num_envs))
-                              if cfg.sage.fit_steps and cfg.sage.guidance != "gt_all" else 0)
+        fits_per_step = (max(1, int(cfg.sage.fit_share * cfg.num_envs))
+                         if cfg.sage.fit_steps and cfg.sage.guidance != "gt_all" else 0)
         # The teacher L_align aligns to: the expert's encoder, else random features.
         self.teacher_dim = (self.concept_expert.token_dim if self.concept_expert
                             else cfg.vla.dim)
         if self.align and not self.concept_expert:
             self.teacher = alignment.teacher_init(3 * cfg.vla.patch ** 2, cfg.vla.dim)
-        self.guide = self._guide if self.concept_expert else None
+        features = lambda params, obs: jax.vmap(self.vla.features, in_axes=(None, 0))(
+            params, obs)[0]
+        self.guide = (ExpertGuide(self.concept_expert, self.env.blueprint, features,
+                                  fits_per_step) if self.concept_expert else None)
 
     def _vla_init(self, key: jax.Array) -> dict:
         """VLA parameters, the state statistics, the Adapter (with sage.align or the concept
@@ -186,59 +110,6 @@ class Trainer:
         if self.concept_expert:
             params["tracker"] = self.concept_expert.init_tracker(k_tracker, self.teacher_dim)
         return params
-
-    def _track_logits(self, params: dict, f_vla: jax.Array, obs: dict[str, jax.Array]
-                      ) -> jax.Array:
-        """The logits of the concept expert's P_k^t (a fraction of the estimated range) for a
-        batch of guided observations [N, ...], from Adapter(F_VLA [N, T, D]) and the first
-        frame's instance each carries; [N]."""
-        def one(f: jax.Array, o: dict[str, jax.Array]) -> jax.Array:
-            adapted = alignment.adapter(params["adapter"], f)
-            return self.concept_expert.track_logit(params["tracker"], adapted,
-                                                   o["object_estimate"], o["object_tokens"])
-        return jax.vmap(one)(f_vla, obs)
-
-    def _guide(self, params: dict, state: State) -> State:
-        """A batched state [B] with the concept expert's guide (concept_expert.py). The frozen
-        structural head runs once per step: its instance of the first frame rides in the
-        observation (`object_estimate`, `object_tokens`), where the losses read it."""
-        own, tokens = jax.vmap(self.concept_expert.instance)(state.obs["object_points"])
-        obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
-        f_vla = jax.vmap(self.vla.features, in_axes=(None, 0))(params, obs)[0]
-        fraction = jax.nn.sigmoid(self._track_logits(params, f_vla, obs))
-        guide = (self._fitted_guide(own, fraction, state) if self.fits_per_step
-                 else self._expert_guides(own, fraction, state.info))
-        return state.replace(obs=obs, info=state.info.replace(guide=guide))
-
-    def _expert_guides(self, own: jax.Array, fraction: jax.Array, info) -> Guide:
-        """The concept expert's guides [B] from its estimates [B, MAX_PARAMS + 1] and tracked
-        P_k^t fractions [B]."""
-        return jax.vmap(lambda o, f, i: self.concept_expert.guide(self.env.blueprint, o, f, i)
-                        )(own, fraction, info)
-
-    def _fitted_guide(self, own: jax.Array, fraction: jax.Array, state: State) -> Guide:
-        """The batch's guide [B] with each episode's instance fitted once, at its first step:
-        the head's estimates `own` [B, MAX_PARAMS + 1] of the envs starting an episode are
-        fitted to their first frame's points (all of them when all start, else at most
-        `fits_per_step`; the rest keep the head's); an env further into its episode keeps
-        the instance it started with, its tracked P_k^t `fraction` [B] placed in its range."""
-        expert, info, points = self.concept_expert, state.info, state.obs["object_points"]
-        starting = info.step == 0
-        b = own.shape[0]
-
-        def fit_some() -> jax.Array:
-            envs = jnp.nonzero(starting, size=self.fits_per_step, fill_value=b)[0]
-            pick = lambda x: x[jnp.minimum(envs, b - 1)]  # noqa: E731
-            return own.at[envs].set(jax.vmap(expert.fit)(pick(own), pick(points)), mode="drop")
-
-        branch = jnp.where(jnp.all(starting), 2, jnp.where(jnp.any(starting), 1, 0))
-        fitted = jax.lax.switch(branch, [lambda: own, fit_some,
-                                         lambda: jax.vmap(expert.fit)(own, points)])
-        new = self._expert_guides(fitted, fraction, info)
-        lo, hi = info.guide.p_s.joint_range[:, 0], info.guide.p_s.joint_range[:, 1]
-        kept = info.guide.replace(q=lo + fraction * (hi - lo))
-        return jax.tree.map(lambda n, k: jnp.where(
-            starting.reshape((b,) + (1,) * (n.ndim - 1)), n, k), new, kept)
 
     def _forward(self, params: dict, obs: dict[str, jax.Array]):
         """The policy on a batch of observations [N, ...], once: (distribution [N, A], value
@@ -255,7 +126,7 @@ class Trainer:
         """Fresh parameters, optimiser state and envs."""
         k_params, k_env, key = jax.random.split(key, 3)
         params = self._init_params(k_params)
-        env_state = self._reset(self._reset_keys(k_env))
+        env_state = self._reset(self._reset_keys(k_env), params)
         optimizer = self.sft_optimizer if self.sft_iterations else self.optimizer
         return RunnerState(params=params, opt_state=optimizer.init(params),
                            env_state=env_state, key=key, iteration=jnp.zeros((), jnp.int32),
@@ -264,37 +135,46 @@ class Trainer:
     @property
     def uses_reference(self) -> bool:
         """Whether the RL loss has a KL to a reference policy (GRPO with kl_beta > 0)."""
-        return self.cfg.algo == "grpo" and self.cfg.grpo.kl_beta > 0
+        return not self.is_ppo and self.cfg.algo.kl_beta > 0
 
-    def _reset(self, keys: jax.Array):
-        """Fresh envs [B], one per key, split over the mesh's devices when there is one."""
-        return distributed.constrain_envs(jax.vmap(self.env.reset)(keys), self.mesh)
+    @property
+    def warmup_gamma(self) -> float:
+        """The discount of the warm-up's return-to-go, the value target PPO's critic fits there
+        (GRPO has no critic: the default γ, weighted 0)."""
+        return self.algo_cfg.gamma if self.is_ppo else PPOConfig().gamma
+
+    def _reset(self, keys: jax.Array, params: dict):
+        """Fresh envs [B], one per key, guided (by the concept expert with `params`' dynamic
+        head) and split over the mesh's devices when there is one."""
+        state = distributed.constrain_envs(jax.vmap(self.env.reset)(keys), self.mesh)
+        return rollout.guided(self.guide, params, state)
 
     def _reset_keys(self, key: jax.Array) -> jax.Array:
-        if self.cfg.algo == "grpo":
-            return grpo.group_keys(key, self.cfg.num_envs, self.cfg.grpo.group_size)
+        if not self.is_ppo:
+            return grpo.group_keys(key, self.cfg.num_envs, self.algo_cfg.group_size)
         return jax.random.split(key, self.cfg.num_envs)
 
     def iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
         """One iteration: rollout, advantages, `epochs` × `minibatches` gradient steps."""
         key, k_roll, k_reset, k_update = jax.random.split(runner.key, 4)
         env_state = runner.env_state
-        if self.cfg.algo == "grpo":
+        if not self.is_ppo:
             # Every group restarts together on one fresh object: returns are comparable.
-            env_state = self._reset(self._reset_keys(k_reset))
+            env_state = self._reset(self._reset_keys(k_reset), runner.params)
         with jax.named_scope("rollout"):
-            env_state, traj, last_value = rollout(self.env, self.rl_apply, runner.params,
-                                                  env_state, k_roll, self.rollout_steps,
-                                                  self.guide)
+            env_state, traj, last = rollout.run(self.env, rollout.sampling(self.rl_apply),
+                                                runner.params, env_state, k_roll,
+                                                self.rollout_steps, self.guide)
         with jax.named_scope("advantages"):
-            advantage, target = self._advantages(traj, last_value)
+            advantage, target = self._advantages(traj, last["value"])
         obs = traj.obs
         if self.align:  # frozen, so once per sample rather than once per epoch
             with jax.named_scope("teacher"):
                 obs = {**obs, TEACHER: jax.lax.map(self._teacher_features, obs["depth"])}
-        batch = ppo.Batch(obs=obs, action=traj.action, log_prob=traj.log_prob,
-                          advantage=advantage, target=target, value=traj.value,
-                          v_star=traj.v_star, kcs_mask=traj.kcs_mask)
+        batch = ppo.Batch(obs=obs, action=traj.decision["action"],
+                          log_prob=traj.decision["log_prob"], advantage=advantage,
+                          target=target, value=traj.decision["value"], v_star=traj.v_star,
+                          kcs_mask=traj.kcs_mask)
         batch = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
         with jax.named_scope("update"):
             # The state statistics take in this batch before the update (as brax does).
@@ -305,19 +185,21 @@ class Trainer:
                 loss, self.optimizer, params, runner.opt_state, batch, k_update,
                 self.algo_cfg.epochs, self.algo_cfg.minibatches)
         metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
-        if self.cfg.algo == "ppo":
+        if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
         runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
                                 key=key, iteration=runner.iteration + 1)
         return runner, metrics
 
-    def _advantages(self, traj: Transition, last_value: jax.Array):
-        if self.cfg.algo == "ppo":
-            c = self.cfg.ppo
-            return gae(traj.reward, traj.value, traj.done, traj.truncated, last_value,
-                       c.gamma, c.gae_lambda)
+    def _advantages(self, traj: rollout.Step, last_value: jax.Array):
+        """Advantages and value targets [T, B]: GAE for PPO, group-standardised returns for
+        GRPO (no critic: targets 0)."""
+        c = self.algo_cfg
+        if self.is_ppo:
+            return gae(traj.reward, traj.decision["value"], traj.done, traj.truncated,
+                       last_value, c.gamma, c.gae_lambda)
         returns = jnp.sum(traj.reward, axis=0)  # R_i of each trajectory [B]
-        adv = grpo.group_advantages(returns, self.cfg.grpo.group_size, self.cfg.grpo.eps)
+        adv = grpo.group_advantages(returns, c.group_size, c.eps)
         adv = jnp.broadcast_to(adv, traj.reward.shape)
         return adv, jnp.zeros_like(adv)
 
@@ -326,11 +208,11 @@ class Trainer:
         [N], from one forward pass of the policy; [] and metrics."""
         dist, value, f_vla = self._forward(params, batch.obs)
         dist = dist.with_min_std(self.algo_cfg.min_std)
-        if self.cfg.algo == "ppo":
-            loss, metrics = ppo.ppo_objective(dist, value, batch, self.cfg.ppo, self.lambda_kcs)
+        if self.is_ppo:
+            loss, metrics = ppo.ppo_objective(dist, value, batch, self.algo_cfg, self.lambda_kcs)
         else:
-            ref_dist = grpo.reference_dist(self.rl_apply, reference, batch.obs, self.cfg.grpo)
-            loss, metrics = grpo.grpo_objective(dist, ref_dist, batch, self.cfg.grpo,
+            ref_dist = grpo.reference_dist(self.rl_apply, reference, batch.obs, self.algo_cfg)
+            loss, metrics = grpo.grpo_objective(dist, ref_dist, batch, self.algo_cfg,
                                                 self.lambda_kcs)
         if self.align:
             l_align = self._align_loss(params, f_vla, batch.obs)
@@ -346,7 +228,7 @@ class Trainer:
         with the concept expert, from F_VLA [N, T, D]; as it is without."""
         if not self.concept_expert:
             return loss, metrics
-        fit, abs_err = tracker.tracking_loss(self._track_logits(params, f_vla, obs),
+        fit, abs_err = tracker.tracking_loss(self.guide.track_logits(params, f_vla, obs),
                                              obs["privileged"][:, PK_FRACTION])
         loss = loss + self.cfg.tracker.weight * fit
         return loss, {**metrics, "loss": loss, "loss_track": fit, "tracking_error_fit": abs_err}
@@ -397,14 +279,14 @@ class Trainer:
         mixture's envs' only."""
         c = self.cfg.sft
         key, k_reset, k_roll, k_update = jax.random.split(runner.key, 4)
-        env_state = self._reset(jax.random.split(k_reset, self.cfg.num_envs))
+        env_state = self._reset(jax.random.split(k_reset, self.cfg.num_envs), runner.params)
         beta = sft.expert_share(runner.iteration, c)
         with jax.named_scope("demonstrations"):
             env_state, demo = sft.collect(self.env, self.expert, self.apply, runner.params,
                                           env_state, k_roll, self.env.config.episode_steps,
-                                          beta, c.expert_noise, self.cfg.ppo.gamma, self.guide,
+                                          beta, c.expert_noise, self.warmup_gamma, self.guide,
                                           c.student_action == "mean", self.sft_expert_envs)
-        value_coef = self.cfg.ppo.value_coef if self.cfg.algo == "ppo" else 0.0
+        value_coef = self.algo_cfg.value_coef if self.is_ppo else 0.0
 
         def loss(p, b):
             dist, value, f_vla = self._forward(p, b.obs)

@@ -59,6 +59,13 @@ class Grasps(PyTreeNode):
             quat=jax.vmap(lambda q: tf.quat_mul(quat, q))(self.quat),
         )
 
+    def nearest(self, pos: jax.Array, quat: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The grasp nearest the pose (pos [3], quat [4]) by the pose distance Dist (eq. 7):
+        its position [3] and orientation [4]."""
+        dist = jax.vmap(lambda p, q: tf.pose_distance(pos, quat, p, q))(self.pos, self.quat)
+        k = jnp.argmin(dist)
+        return self.pos[k], self.quat[k]
+
 
 def geom_pose(pos, size, quat=IDENTITY_QUAT) -> GeomPose:
     """A GeomPose from array-likes (size padded to 3 entries)."""

@@ -120,3 +120,19 @@ def yaw_quat(yaw: jax.Array) -> jax.Array:
 def compose(parent_pos, parent_quat, pos, quat):
     """World pose of a child given its parent's world pose and its pose in the parent frame."""
     return parent_pos + quat_rotate(parent_quat, pos), quat_mul(parent_quat, quat)
+
+
+def quat_angle(q1: jax.Array, q2: jax.Array) -> jax.Array:
+    """Angle (rad, in [0, π]) between two orientations; q and −q are the same; [4], [4] -> []."""
+    dot = jnp.abs(jnp.sum(q1 * q2)) / (jnp.linalg.norm(q1) * jnp.linalg.norm(q2))
+    # 2·atan2(‖q1×q2-ish‖, |dot|) is better conditioned than 2·acos near 0.
+    sin_half = jnp.sqrt(jnp.maximum(1.0 - dot * dot, 0.0))
+    return 2.0 * jnp.arctan2(sin_half, dot)
+
+
+def pose_distance(p1: jax.Array, q1: jax.Array, p2: jax.Array, q2: jax.Array,
+                  w_p: float = 1.0, w_q: float = 0.1) -> jax.Array:
+    """Dist = sqrt(w_p‖p1−p2‖² + w_q·θ_err²) (eq. 7); [3], [4], [3], [4] -> []."""
+    theta = quat_angle(q1, q2)
+    sq = w_p * jnp.sum((p1 - p2) ** 2) + w_q * theta * theta
+    return jnp.sqrt(jnp.maximum(sq, 1e-12)) * (sq > 1e-12)

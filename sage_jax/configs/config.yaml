@@ -29,7 +29,15 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   grasp_opening: 0.6
   object_points: 256 # the target part's first-frame points the concept expert reads (camera)
 sage:
-  reward: concept  # or sparse (success only, the baseline)
+  reward:          # guidance.rewards.RewardConfig: r_t = α·I_success + (1−α)·R_AC
+    mode: concept  # or sparse: r_t = I_success (the baseline)
+    alpha: 0.8     # α in [0, 1]
+    w_prog: 2.0    # R_AC = w_prog·φ_prog + w_afford·φ_afford
+    w_afford: 1.0
+    sigma: 1.0     # φ_prog's kernel width σ > 0 (ΔP_k as a fraction of the range)
+    rho: 1.0       # φ_afford's kernel width ρ > 0 (m)
+    w_p: 1.0       # Dist's weights of position (m²) and angle (rad²)
+    w_q: 0.1
   kcs: true        # λ_k·L_kcs on the action mean's translation
   lambda_kcs: 0.5
   align: false     # λ_a(t)·L_align (needs policy.kind=vla env.camera=true)

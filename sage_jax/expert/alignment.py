@@ -1,7 +1,7 @@
 """Representation alignment (paper §3.3): L_align between Adapter(F_VLA) of the image-patch
 tokens and a frozen geometry teacher's features of the same patches.
 
-The teacher is the VGGT stand-in of DESIGN.md: frozen features of each patch's 3-D point map,
+The teacher is the VGGT stand-in (docs/architecture.md): frozen features of each patch's 3-D point map,
 which the ray-cast depth gives exactly. With a pre-trained concept expert, the frozen encoder
 is its structural point encoder, each patch's points one group (`encoder_features`); without
 one, a fixed random two-layer network (random features of the point map), drawn from

@@ -11,9 +11,9 @@ import jax.numpy as jnp
 
 from sage_jax.expert import alignment, fit, tracker
 from sage_jax.expert import structural as st
+from sage_jax.guidance.guide import Guide
 from sage_jax.nn.layers import Params
 from sage_jax.sim.camera import Camera
-from sage_jax.sim.env import EpisodeInfo, Guide
 
 # Where the guidance's concept parameters come from: the expert's P_s, P_k^0 and tracked
 # P_k^t; its P_s with the simulator's P_k; or the simulator's P_s and P_k.
@@ -75,20 +75,19 @@ class ConceptExpert:
         estimate [MAX_PARAMS + 1] and the object tokens [G, D]); []."""
         return tracker.logit(tracker_params, self.tracker_cfg, adapted, tokens, own)
 
-    def guide(self, blueprint, own: jax.Array, fraction: jax.Array, info: EpisodeInfo
-              ) -> Guide:
+    def guide(self, blueprint, own: jax.Array, fraction: jax.Array, true: Guide) -> Guide:
         """One env's guide: the first frame's instance `own` (free parameters, P_s; P_k^0
-        only for `estimated`) unless `gt_all`, and the tracked P_k^t `fraction` (used by
-        `estimated`; carried by all, so its error is logged)."""
+        only for `estimated`) unless `gt_all`, where the `true` instance's, and the tracked
+        P_k^t `fraction` (used by `estimated`; carried by all, so its error is logged)."""
         if self.mode == "gt_all":
-            p, p_s, q0 = info.params, info.p_s, info.q0
+            p, p_s, q0 = true.params, true.p_s, true.q0
         else:
             p = blueprint.unflatten(st.decode(self.cfg, jnp.int32(self.concept_id), own))
             if "target" in p:  # the instruction names the part
-                p = {**p, "target": info.params["target"]}
+                p = {**p, "target": true.params["target"]}
             p_s = blueprint.structural_params(p)
             lo, hi = p_s.joint_range[0], p_s.joint_range[1]
-            q0 = lo + own[-1] * (hi - lo) if self.mode == "estimated" else info.q0
+            q0 = lo + own[-1] * (hi - lo) if self.mode == "estimated" else true.q0
         lo, hi = p_s.joint_range[0], p_s.joint_range[1]
         return Guide(params=p, p_s=p_s, q0=q0, q=lo + fraction * (hi - lo),
                      tracked=jnp.asarray(self.mode == "estimated"))

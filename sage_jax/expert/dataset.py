@@ -12,10 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sage_jax import observation, tasks
 from sage_jax.concepts import classes, library
-from sage_jax.policy import tokenizer
-from sage_jax.sim import tasks
-from sage_jax.sim.env import ArticulationEnv
 
 # The library's concepts in a fixed order: the dataset's concept labels index it, and so does
 # a newly trained head (StructuralConfig.concepts).
@@ -38,7 +36,8 @@ def _padded(vector: jax.Array) -> jax.Array:
     return jnp.zeros(MAX_PARAMS, vector.dtype).at[:vector.shape[0]].set(vector)
 
 
-def _instance(env: ArticulationEnv, cfg: DatasetConfig, key: jax.Array) -> dict[str, jax.Array]:
+def _instance(env: tasks.ArticulationEnv, cfg: DatasetConfig, key: jax.Array
+              ) -> dict[str, jax.Array]:
     """One labelled instance of the env's concept."""
     k_reset, k_q, k_cloud = jax.random.split(key, 3)
     state = env.reset(k_reset)
@@ -48,7 +47,7 @@ def _instance(env: ArticulationEnv, cfg: DatasetConfig, key: jax.Array) -> dict[
     cloud, visible = env.part_point_cloud(env.with_part_position(state, q0), k_cloud,
                                           cfg.num_points, cfg.resolution, cfg.noise_std)
     generic = classes.generic_part(env.blueprint, state.info.params)
-    instructions = jnp.asarray(tokenizer.tokenize_all(env.task.instructions))
+    instructions = jnp.asarray(observation.tokenize_all(env.task.instructions))
     return {"instruction": instructions[state.info.target], "concept_class": classes.class_of(p_s),
             **{f"generic_{f.name}": getattr(generic, f.name)
                for f in dataclasses.fields(generic)},
@@ -66,7 +65,7 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
     CONCEPT_IDS), the free parameters [num, MAX_PARAMS] (`Blueprint.flatten` order, zero
     padded), P_s fields, p_k0 [num], concept_class [num] (index into classes.CLASSES), the
     generic P_s fields (generic_<GenericPart field>), instruction [num, L] (the task's, for the
-    target part: `tokenizer.tokenize`) and visible [num] (pixels of the part in
+    target part: `observation.tokenize`) and visible [num] (pixels of the part in
     view; where 0, the cloud is meaningless and a consumer drops the row)."""
     if category not in library.CATEGORIES:
         raise KeyError(f"unknown category '{category}'; allowed: {sorted(library.CATEGORIES)}")

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from sage_jax import observation
 from sage_jax.concepts import classes, library
 from sage_jax.concepts.classes import GenericPart
 from sage_jax.expert.dataset import CONCEPT_IDS, MAX_PARAMS, DatasetConfig
@@ -30,7 +31,6 @@ from sage_jax.io import checkpoint
 from sage_jax.nn import layers
 from sage_jax.nn import point_encoder as pe
 from sage_jax.nn.layers import Params
-from sage_jax.policy import tokenizer
 from sage_jax.types import PyTreeNode
 
 # What pre-training fits (the training categories' concepts); the others' estimates are
@@ -38,8 +38,8 @@ from sage_jax.types import PyTreeNode
 TRAINED_CONCEPTS = tuple(sorted({library.CATEGORIES[c].concept
                                  for c in library.categories(library.TRAIN)}))
 OUTPUTS = MAX_PARAMS + 1  # the free parameters, then P_k^0
-# The cloud's centroid and bounding box enter the heads in decimetres: in metres they are ~20×
-# smaller than the layer-normed tokens, and the heads hardly learned the object's pose.
+# The cloud's centroid and bounding box enter the heads in decimetres, the scale of the
+# layer-normed tokens they are read beside.
 GEOMETRY_SCALE = 10.0
 NUM_CLASSES = len(classes.CLASSES)
 WORD_DIM = 32  # the instruction's word embeddings, averaged, beside the pooled tokens
@@ -71,7 +71,7 @@ class StructuralConfig:
     hidden width and the concepts they identify and estimate (a concept label is an index
     into `concepts`; a head trained on an earlier library keeps that library's), and whether
     identification (`instruction`) and the class head (`class_instruction`) also read the
-    instruction (heads saved before either could did not)."""
+    instruction (a saved head without these keys reads the points alone)."""
 
     encoder: pe.PointEncoderConfig = dataclasses.field(default_factory=pe.PointEncoderConfig)
     hidden: int = 128
@@ -99,7 +99,7 @@ def init(key: jax.Array, cfg: StructuralConfig) -> Params:
               "estimate_generic": layers.mlp_init(k_gen,
                                                   (d, h, h, NUM_CLASSES * GENERIC_OUTPUTS))}
     if cfg.instruction or cfg.class_instruction:
-        params["words"] = 0.02 * jax.random.normal(k_word, (len(tokenizer.VOCABULARY), WORD_DIM))
+        params["words"] = 0.02 * jax.random.normal(k_word, (len(observation.VOCABULARY), WORD_DIM))
     return params
 
 
@@ -120,7 +120,7 @@ class HeadOutput(PyTreeNode):
 
 def _words_mean(params: Params, instruction: jax.Array) -> jax.Array:
     """The mean embedding [WORD_DIM] of an instruction's words (token ids [L], PAD left out)."""
-    real = (instruction != tokenizer.PAD)[:, None]
+    real = (instruction != observation.PAD)[:, None]
     return jnp.sum(params["words"][instruction] * real, 0) / jnp.maximum(jnp.sum(real), 1)
 
 
@@ -139,7 +139,7 @@ def _logits(params: Params, head: str, pooled: jax.Array, reads: bool,
 def apply(params: Params, cfg: StructuralConfig, points: jax.Array,
           instruction: jax.Array | None = None) -> HeadOutput:
     """The structural head on one cloud [N, 3] (world frame) and the task's instruction (token
-    ids [L], `tokenizer.tokenize`; read only where `cfg.instruction` or
+    ids [L], `observation.tokenize`; read only where `cfg.instruction` or
     `cfg.class_instruction`)."""
     centroid = jnp.mean(points, axis=0)
     tokens, _ = pe.apply(params["encoder"], cfg.encoder, points - centroid)

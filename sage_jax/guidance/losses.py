@@ -2,7 +2,7 @@
 alignment L_align with its decaying weight λ_a(t), and the total-loss combiner.
 
 Reading of the paper: it writes L_align = E[S_cos(·,·)]; minimising a similarity would push the
-features apart, so this is the cosine *discrepancy* 1 − cos, as DESIGN.md says.
+features apart, so this is the cosine *discrepancy* 1 − cos.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def align_weight(step: jax.Array, lambda0: float = 0.5, horizon: float = 1.0) ->
 
 def total_loss(task: jax.Array, kcs: jax.Array, align: jax.Array, lambda_k: float = 0.5,
                lambda_a: jax.Array | float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """L = L_task + λ_k·L_kcs + λ_a(t)·L_align, with every term in the metrics; [] -> []."""
+    """L = L_task + λ_k·L_kcs + λ_a(t)·L_align (eq. 9), with every term in the metrics; [] -> []."""
     loss = task + lambda_k * kcs + lambda_a * align
     return loss, {"loss": loss, "loss_task": task, "loss_kcs": kcs, "loss_align": align,
                   "lambda_align": jnp.asarray(lambda_a, jnp.float32)}

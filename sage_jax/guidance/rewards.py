@@ -1,7 +1,10 @@
-"""Concept-derived rewards (paper §3.4). Every function is for one instance; vmap adds batch.
+"""Concept-derived rewards (paper §3.4): the terms φ_prog, φ_afford, R_AC and r_t, and
+`ConceptReward`, the reward function an env is built with. Every function is for one instance;
+vmap adds the batch.
 
-Reading of the paper: P_k enters φ_prog as a fraction of the joint range (ΔP_k / range), so that
-σ = 1 means the same on a 0.3 m slide and on a 1.6 rad hinge; the paper leaves the unit open.
+P_k enters φ_prog as a fraction of the joint range (ΔP_k / range), so that σ = 1 means the same
+on a 0.3 m slide and on a 1.6 rad hinge (the paper leaves the unit open); ΔP_k^goal is the
+change success requires, half the range toward the goal.
 """
 
 from __future__ import annotations
@@ -10,6 +13,18 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+
+from sage_jax.concepts.blueprints import Blueprint, Params, StructuralParams
+from sage_jax.concepts.transforms import pose_distance
+from sage_jax.guidance.guide import Guide, guided_grasps, guided_q, tracking_error, true_guide
+
+
+REWARD_MODES = ("concept", "sparse")
+# Allowed range of each weight: (low, high, low included).
+REWARD_RANGES = {"alpha": (0.0, 1.0, True), "w_prog": (0.0, float("inf"), True),
+                 "w_afford": (0.0, float("inf"), True), "sigma": (0.0, float("inf"), False),
+                 "rho": (0.0, float("inf"), False), "w_p": (0.0, float("inf"), True),
+                 "w_q": (0.0, float("inf"), True)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,35 +45,21 @@ class RewardConfig:
     w_q: float = 0.1
 
     def __post_init__(self):
-        if self.mode not in ("concept", "sparse"):
-            raise ValueError(f"reward mode '{self.mode}' unknown; allowed: concept, sparse")
-        for name in ("sigma", "rho"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"reward '{name}' must be > 0, got {getattr(self, name)}")
-        if not 0.0 <= self.alpha <= 1.0:
-            raise ValueError(f"reward 'alpha' must be in [0, 1], got {self.alpha}")
+        if self.mode not in REWARD_MODES:
+            raise ValueError(f"reward mode '{self.mode}' unknown; allowed: "
+                             f"{', '.join(REWARD_MODES)}")
+        for name, (lo, hi, closed) in REWARD_RANGES.items():
+            value = getattr(self, name)
+            inside = (lo <= value if closed else lo < value) and value <= hi
+            if not inside:
+                allowed = f"{'[' if closed else '('}{lo}, {hi}]"
+                raise ValueError(f"reward '{name}' must be in {allowed}, got {value}")
 
 
 def phi_prog(dpk: jax.Array, dpk_goal: jax.Array, sigma: float | jax.Array) -> jax.Array:
     """Kinematic progress φ_prog = exp(−‖ΔP_k^t − ΔP_k^goal‖² / σ) (eq. 5); [...], [...] -> []."""
     err = jnp.atleast_1d(dpk - dpk_goal)
     return jnp.exp(-jnp.sum(err * err) / sigma)
-
-
-def quat_angle(q1: jax.Array, q2: jax.Array) -> jax.Array:
-    """Angle (rad, in [0, π]) between two orientations; q and −q are the same; [4], [4] -> []."""
-    dot = jnp.abs(jnp.sum(q1 * q2)) / (jnp.linalg.norm(q1) * jnp.linalg.norm(q2))
-    # 2·atan2(‖q1×q2-ish‖, |dot|) is better conditioned than 2·acos near 0.
-    sin_half = jnp.sqrt(jnp.maximum(1.0 - dot * dot, 0.0))
-    return 2.0 * jnp.arctan2(sin_half, dot)
-
-
-def pose_distance(p1: jax.Array, q1: jax.Array, p2: jax.Array, q2: jax.Array,
-                  w_p: float = 1.0, w_q: float = 0.1) -> jax.Array:
-    """Dist = sqrt(w_p‖p1−p2‖² + w_q·θ_err²) (eq. 7); [3], [4], [3], [4] -> []."""
-    theta = quat_angle(q1, q2)
-    sq = w_p * jnp.sum((p1 - p2) ** 2) + w_q * theta * theta
-    return jnp.sqrt(jnp.maximum(sq, 1e-12)) * (sq > 1e-12)
 
 
 def phi_afford(tcp_pos: jax.Array, tcp_quat: jax.Array, grasp_pos: jax.Array,
@@ -81,13 +82,44 @@ def total_reward(success: jax.Array, r_ac: jax.Array, alpha: float = 0.8) -> jax
     return alpha * success.astype(r_ac.dtype) + (1.0 - alpha) * r_ac
 
 
-def joint_success(dq: jax.Array, goal_sign: float, joint_range: jax.Array,
-                  mode: str = "half_range") -> jax.Array:
-    """Task success (paper appendix): the part moved more than half of its joint range toward
-    the goal; mode "absolute" is the paper's looser alternative (motion > 0.01); [] -> bool []."""
-    toward = goal_sign * dq
-    if mode == "half_range":
-        return toward > 0.5 * (joint_range[1] - joint_range[0])
-    if mode == "absolute":
-        return toward > 0.01
-    raise ValueError(f"success mode '{mode}' unknown; allowed: half_range, absolute")
+def reward_terms(cfg: RewardConfig, blueprint: Blueprint, goal_sign: float, guide: Guide,
+                 tcp_pos: jax.Array, tcp_quat: jax.Array, q_sim: jax.Array,
+                 success: jax.Array) -> dict[str, jax.Array]:
+    """Every reward term of one state and the total r_t: the simulator's success [] and
+    φ_prog, φ_afford from the guide at the simulator's P_k^t `q_sim` and TCP pose."""
+    lo, hi = guide.p_s.joint_range[0], guide.p_s.joint_range[1]
+    dpk = (guided_q(guide, q_sim) - guide.q0) / (hi - lo)
+    prog = phi_prog(dpk, 0.5 * goal_sign, cfg.sigma)
+    grasps = guided_grasps(blueprint, guide, q_sim)
+    afford = phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho, cfg.w_p, cfg.w_q)
+    r_ac = concept_reward(prog, afford, cfg.w_prog, cfg.w_afford)
+    alpha = 1.0 if cfg.mode == "sparse" else cfg.alpha
+    return {"success": success, "phi_prog": prog, "phi_afford": afford, "r_ac": r_ac,
+            "reward": total_reward(success, r_ac, alpha)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ConceptReward:
+    """The reward function of one task (what `ArticulationEnv` is built with): the episode's
+    first guide, and the terms of a state (`reward_terms`); with `log_tracking` also the
+    guide's P_k^t error (`tracking_error`)."""
+
+    blueprint: Blueprint
+    goal_sign: float
+    config: RewardConfig = RewardConfig()
+    log_tracking: bool = False
+
+    def initial_guide(self, params: Params, p_s: StructuralParams, q0: jax.Array) -> Guide:
+        """The guide a new episode starts with: the true instance."""
+        return true_guide(params, p_s, q0)
+
+    def __call__(self, guide: Guide, tcp_pos: jax.Array, tcp_quat: jax.Array,
+                 q_sim: jax.Array, joint_range: jax.Array, success: jax.Array
+                 ) -> dict[str, jax.Array]:
+        """The terms of one state: TCP pose [3], [4], the simulator's P_k^t [], the true joint
+        range [2] and success []; {name: []}."""
+        terms = reward_terms(self.config, self.blueprint, self.goal_sign, guide, tcp_pos,
+                             tcp_quat, q_sim, success)
+        if self.log_tracking:
+            terms["tracking_error"] = tracking_error(guide, q_sim, joint_range)
+        return terms

@@ -13,9 +13,8 @@ import jax.numpy as jnp
 
 from sage_jax.nn import attention, layers
 from sage_jax.nn.distributions import DiagNormal
+from sage_jax.observation import LABEL_NAMES, PAD, VOCABULARY, tokenize_all
 from sage_jax.policy.state_policy import normalized_state
-from sage_jax.policy.tokenizer import PAD, VOCABULARY, tokenize_all
-from sage_jax.sim.camera import LABEL_NAMES
 
 NUM_LABELS = len(LABEL_NAMES)
 

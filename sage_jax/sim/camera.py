@@ -11,10 +11,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-# Segmentation labels.
-BACKGROUND, FLOOR, CARCASS, PART, HANDLE, GRIPPER = range(6)
-LABEL_NAMES = ("background", "floor", "carcass", "part", "handle", "gripper")
-TARGET_LABELS = (PART, HANDLE)
+from sage_jax.observation import BACKGROUND, CARCASS, FLOOR, GRIPPER, HANDLE, PART, TARGET_LABELS
+
 NO_HIT_DEPTH = 0.0  # depth written where a ray hits nothing
 
 

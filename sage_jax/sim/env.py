@@ -11,12 +11,20 @@ Action (7-D, clipped to [-1, 1]): TCP Δposition (× `max_delta_pos` m, world fr
 an axis-angle vector (× `max_delta_rot` rad, world frame), gripper (binary, as VLAs treat it:
 > 0 closes the fingers, otherwise they open).
 Targets are relative to the current measured pose and go to position actuators.
+
+The env owns physics, observations (sage_jax/observation.py), success and autoreset; the reward
+is the function it is built with (guidance/rewards.py's `ConceptReward` for the registered
+tasks), called on the post-step state with the episode's guide. `step` is `advance` (control
+and physics), `conclude` (reward, success, done) and `autoreset`; a trainer whose concept expert
+re-estimates the guide from the post-step observation runs the three itself
+(algos/rollout.py), so the reward and the guide are of the same state.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
+from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -25,22 +33,38 @@ import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts import transforms as tf
-from sage_jax.concepts.blueprints import (
-    Blueprint,
-    KinematicParams,
-    Params,
-    StructuralParams,
-    interaction_direction,
-)
-from sage_jax.guidance import rewards
+from sage_jax.concepts.assets import Grasps
+from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params, StructuralParams
+from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
 from sage_jax.types import PyTreeNode
 
 HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "hand_pitch", "hand_roll")
 FINGER_JOINTS = ("finger_left", "finger_right")
-ACTION_SIZE = 7
-PK_FRACTION = 3  # obs["privileged"][PK_FRACTION]: the simulator's P_k^t as a fraction of the range
+SUCCESS_MODES = ("half_range", "absolute")
+
+
+class RewardFn(Protocol):
+    """What an env is built with: the guide a new episode starts with, and the reward terms of
+    a state from that guide ({name: []}, "reward" the total r_t)."""
+
+    def initial_guide(self, params: Params, p_s: StructuralParams, q0: jax.Array) -> Any: ...
+
+    def __call__(self, guide: Any, tcp_pos: jax.Array, tcp_quat: jax.Array, q_sim: jax.Array,
+                 joint_range: jax.Array, success: jax.Array) -> dict[str, jax.Array]: ...
+
+
+def joint_success(dq: jax.Array, goal_sign: float, joint_range: jax.Array,
+                  mode: str = "half_range") -> jax.Array:
+    """Task success (paper appendix): the part moved more than half of its joint range toward
+    the goal; mode "absolute" is the paper's looser alternative (motion > 0.01); [] -> bool []."""
+    toward = goal_sign * dq
+    if mode == "half_range":
+        return toward > 0.5 * (joint_range[1] - joint_range[0])
+    if mode == "absolute":
+        return toward > 0.01
+    raise ValueError(f"success mode '{mode}' unknown; allowed: {', '.join(SUCCESS_MODES)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,8 +104,6 @@ class EnvConfig:
     engage_distance: float = 0.03
     grasp_opening: float = 0.6
     object_points: int = 256
-    tracking: bool = False  # the guide carries a tracker's P_k^t: log its error (trainer sets it)
-    reward: rewards.RewardConfig = dataclasses.field(default_factory=rewards.RewardConfig)
 
     @property
     def substeps(self) -> int:
@@ -98,31 +120,17 @@ class EnvConfig:
         if self.wrist_camera and not self.camera:
             raise ValueError("wrist_camera needs camera=true (the front camera gives the "
                              "concept expert its first-frame points)")
-        if self.success_mode not in ("half_range", "absolute"):
+        if self.success_mode not in SUCCESS_MODES:
             raise ValueError(f"success_mode '{self.success_mode}' unknown; allowed: "
-                             "half_range, absolute")
-
-
-class Guide(PyTreeNode):
-    """The concept instance the guidance (φ_prog, φ_afford, v*) is computed from: free
-    parameters, P_s, P_k^0 [] and a tracker's P_k^t [], the latter used only where `tracked` []
-    (else the simulator's). Every new episode starts with the true instance; a trainer with a
-    concept expert puts the expert's estimate here before each step (with `EnvConfig.tracking`
-    the step logs |P_k^t estimated − simulated| as a fraction of the range). Success is always
-    the simulator's."""
-
-    params: Params
-    p_s: StructuralParams
-    q0: jax.Array
-    q: jax.Array
-    tracked: jax.Array
+                             f"{', '.join(SUCCESS_MODES)}")
 
 
 class EpisodeInfo(PyTreeNode):
     """Per-env episode bookkeeping: rng [2], step [] int32, the object's free parameters, the
     target part's index [] int32, its model fields, P_s, the initial P_k, the latched success
-    flag [], the guide, and (with the camera) the target part's points in the episode's first
-    frame [N, 3] with their count of visible pixels []."""
+    flag [], the guide (the reward function's: guidance/guide.py), and (with the camera) the
+    target part's points in the episode's first frame [N, 3] with their count of visible
+    pixels []."""
 
     rng: jax.Array
     step: jax.Array
@@ -132,7 +140,7 @@ class EpisodeInfo(PyTreeNode):
     p_s: StructuralParams
     q0: jax.Array
     succeeded: jax.Array
-    guide: Guide
+    guide: Any
     object_points: jax.Array
     object_visible: jax.Array
 
@@ -156,9 +164,10 @@ def _wrap_angle(x: jax.Array) -> jax.Array:
 class ArticulationEnv:
     """One task on one concept topology; names are resolved to ids once, here."""
 
-    def __init__(self, task: Task, config: EnvConfig | None = None,
+    def __init__(self, task: Task, reward: RewardFn, config: EnvConfig | None = None,
                  param_ranges: Mapping | None = None):
         self.task = task
+        self.reward = reward
         self.config = config or EnvConfig()
         self.blueprint = task.blueprint
         self.param_ranges = param_ranges or self.blueprint.param_ranges
@@ -201,7 +210,7 @@ class ArticulationEnv:
         zero = jnp.zeros((), jnp.float32)
         return State(data=data, obs=self._observe(data, info, image), reward=zero,
                      done=jnp.zeros((), bool), truncated=jnp.zeros((), bool),
-                     metrics=self._metric_template(), info=info)
+                     metrics=self._metric_template(data, info), info=info)
 
     def _new_episode(self, rng: jax.Array) -> tuple[EpisodeInfo, jax.Array, jax.Array]:
         """Sample an object and start state: its info, qpos [nq] and ctrl [nu]."""
@@ -220,7 +229,7 @@ class ArticulationEnv:
             qpos = qpos.at[self._hand_qadr[:3]].set(jitter)
             qpos = qpos.at[self._finger_qadr].set(self._finger_open)
             ctrl = jnp.asarray(self._ctrl_home).at[:3].set(jitter)
-            guide = Guide(params=params, p_s=p_s, q0=q0, q=q0, tracked=jnp.zeros((), bool))
+            guide = self.reward.initial_guide(params, p_s, q0)
             n = self.config.object_points if self.camera is not None else 0
             info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
                                target=target, fields=fields, p_s=p_s, q0=q0,
@@ -270,6 +279,12 @@ class ArticulationEnv:
     # ---- step ------------------------------------------------------------------------------
     def step(self, state: State, action: jax.Array) -> State:
         """Apply one 7-D action for `substeps` physics steps, score it, autoreset if done."""
+        return self.autoreset(self.conclude(self.advance(state, action, observe=False)))
+
+    def advance(self, state: State, action: jax.Array, observe: bool = True) -> State:
+        """Control and physics of one action: the post-step state (step count advanced), with
+        its observation when `observe` (what a guide estimated from the observation reads;
+        without, the observation is the previous one); reward and done are `conclude`'s."""
         info = state.info
         model = info.fields.apply(self.mjx_model)
         with jax.named_scope("control"):
@@ -278,31 +293,37 @@ class ArticulationEnv:
             data = state.data.replace(ctrl=ctrl)
             data = jax.lax.fori_loop(0, self.config.substeps,
                                      lambda _, d: mjx.step(model, d), data)
+        info = info.replace(step=info.step + 1)
+        obs = self._observe(data, info, self._render(data, info)) if observe else state.obs
+        return state.replace(data=data, obs=obs, info=info)
+
+    def conclude(self, state: State) -> State:
+        """The reward terms, success and done of a post-step state (`advance`), from the
+        episode's guide; an env whose physics blew up is truncated and scores 0."""
+        data, info = state.data, state.info
         blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         with jax.named_scope("reward"):
             terms = self.reward_terms(data, info)
-            if self.config.tracking:
-                terms["tracking_error"] = self.tracking_error(state.data, info)
-        succeeded = info.succeeded | terms["success"]
-        step = info.step + 1
-        truncated = (step >= self.config.episode_steps) | blowup
+        truncated = (info.step >= self.config.episode_steps) | blowup
         terminated = (self.config.terminate_on_success & terms["success"]) & ~blowup
-        done = terminated | truncated
-        reward = jnp.where(blowup, 0.0, terms["reward"])
+        succeeded = info.succeeded | terms["success"]
         metrics = {k: jnp.where(blowup, 0.0, v.astype(jnp.float32)) for k, v in terms.items()}
-        metrics["reward"] = reward
         metrics["episode_success"] = succeeded.astype(jnp.float32)
         metrics["blowup"] = blowup.astype(jnp.float32)
-        info = info.replace(step=step, succeeded=succeeded)
-        # Autoreset: a finished env starts a new episode with a fresh object.
-        new_info, qpos, ctrl = self._new_episode(info.rng)
-        info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, info)
-        data = self._start(data, info, qpos, ctrl, done)
+        return state.replace(reward=metrics["reward"], done=terminated | truncated,
+                             truncated=truncated, metrics=metrics,
+                             info=info.replace(succeeded=succeeded))
+
+    def autoreset(self, state: State) -> State:
+        """Where done, a new episode with a fresh object (its first observation); else the
+        state with its observation taken now."""
+        done = state.done
+        new_info, qpos, ctrl = self._new_episode(state.info.rng)
+        info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
+        data = self._start(state.data, info, qpos, ctrl, done)
         image = self._render(data, info)
         info = self._first_frame(info, image, done)
-        obs = self._observe(data, info, image)
-        return State(data=data, obs=obs, reward=reward, done=done, truncated=truncated,
-                     metrics=metrics, info=info)
+        return state.replace(data=data, obs=self._observe(data, info, image), info=info)
 
     def _control(self, qpos: jax.Array, action: jax.Array) -> jax.Array:
         """Actuator targets from a 7-D action and the current joint positions; [nu]."""
@@ -332,31 +353,14 @@ class ArticulationEnv:
         """Ground-truth P_k^t of the target part from the simulator."""
         return KinematicParams(q=data.qpos[jnp.asarray(self._part_qadr)[info.target]])
 
-    def guided_params(self, data: mjx.Data, info: EpisodeInfo) -> KinematicParams:
-        """P_k^t as the guidance sees it: the guide's where tracked, else the simulator's."""
-        return KinematicParams(q=jnp.where(info.guide.tracked, info.guide.q,
-                                           self.kinematic_params(data, info).q))
-
-    def grasp_set(self, data: mjx.Data, info: EpisodeInfo):
+    def grasp_set(self, data: mjx.Data, info: EpisodeInfo) -> Grasps:
         """G_set in the world frame at the current P_k (the true instance)."""
         return self.blueprint.grasp_set(info.params, info.p_s,
                                         self.kinematic_params(data, info))
 
-    def guided_grasp_set(self, data: mjx.Data, info: EpisodeInfo):
-        """G_set of the guide's instance at the guide's P_k^t (world frame)."""
-        g = info.guide
-        return self.blueprint.grasp_set(g.params, g.p_s, self.guided_params(data, info))
-
-    def _nearest(self, data: mjx.Data, grasps) -> tuple[jax.Array, jax.Array]:
-        tcp_pos, tcp_quat = self.tcp_pose(data)
-        dist = jax.vmap(lambda p, q: rewards.pose_distance(tcp_pos, tcp_quat, p, q))(
-            grasps.pos, grasps.quat)
-        k = jnp.argmin(dist)
-        return grasps.pos[k], grasps.quat[k]
-
     def nearest_grasp(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
         """The grasp of G_set nearest the TCP by the pose distance Dist: position [3], quat [4]."""
-        return self._nearest(data, self.grasp_set(data, info))
+        return self.grasp_set(data, info).nearest(*self.tcp_pose(data))
 
     def holding(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
         """Whether the gripper holds the part: TCP within `engage_distance` of a grasp of G_set
@@ -367,44 +371,21 @@ class ArticulationEnv:
         return ((near < self.config.engage_distance ** 2)
                 & (self.gripper_opening(data) < self.config.grasp_opening))
 
-    def kcs_target(self, data: mjx.Data, info: EpisodeInfo) -> tuple[jax.Array, jax.Array]:
-        """v*_t of the guide at its grasp nearest the TCP (the point the gripper holds), signed
-        toward the goal [3], and whether the gripper holds the part [] (the simulator's): L_kcs
-        supervises the action only there, where moving along the joint is what the task needs
-        (on approach and insertion the direction to the grasp is)."""
-        grasp = self._nearest(data, self.guided_grasp_set(data, info))[0]
-        v_star = interaction_direction(info.guide.p_s, grasp, self.task.goal_sign)
-        return v_star, self.holding(data, info)
+    def success(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
+        """Whether the target part has moved far enough toward the goal (`success_mode`); []."""
+        dq = self.kinematic_params(data, info).q - info.q0
+        return joint_success(dq, self.task.goal_sign, info.p_s.joint_range,
+                             self.config.success_mode)
 
     def reward_terms(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
-        """Every raw reward term and the total r_t (bounded terms): success from the
-        simulator, φ_prog and φ_afford from the guide."""
-        rc = self.config.reward
-        p_s, guide = info.p_s, info.guide
-        dq = self.kinematic_params(data, info).q - info.q0
-        success = rewards.joint_success(dq, self.task.goal_sign, p_s.joint_range,
-                                        self.config.success_mode)
-        # ΔP_k^goal: the change success requires, as a fraction of the range (module docstring).
-        span = guide.p_s.joint_range[1] - guide.p_s.joint_range[0]
-        guided_dq = self.guided_params(data, info).q - guide.q0
-        prog = rewards.phi_prog(guided_dq / span, 0.5 * self.task.goal_sign, rc.sigma)
+        """The reward function's terms of a state, from the episode's guide; {name: []}."""
         tcp_pos, tcp_quat = self.tcp_pose(data)
-        g = self.guided_grasp_set(data, info)
-        afford = rewards.phi_afford(tcp_pos, tcp_quat, g.pos, g.quat, rc.rho, rc.w_p, rc.w_q)
-        r_ac = rewards.concept_reward(prog, afford, rc.w_prog, rc.w_afford)
-        alpha = 1.0 if rc.mode == "sparse" else rc.alpha
-        reward = rewards.total_reward(success, r_ac, alpha)
-        return {"success": success, "phi_prog": prog, "phi_afford": afford, "r_ac": r_ac,
-                "reward": reward}
+        return self.reward(info.guide, tcp_pos, tcp_quat, self.kinematic_params(data, info).q,
+                           info.p_s.joint_range, self.success(data, info))
 
-    def tracking_error(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
-        """|P_k^t of the guide − the simulator's| as a fraction of the true joint range; []."""
-        span = info.p_s.joint_range[1] - info.p_s.joint_range[0]
-        return jnp.abs(info.guide.q - self.kinematic_params(data, info).q) / span
-
-    def _metric_template(self) -> dict[str, jax.Array]:
-        names = ("success", "phi_prog", "phi_afford", "r_ac", "reward", "episode_success",
-                 "blowup") + (("tracking_error",) if self.config.tracking else ())
+    def _metric_template(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
+        """Zeros of every step metric (the reward's terms and the env's own); {name: []}."""
+        names = (*self.reward_terms(data, info), "episode_success", "blowup")
         return {k: jnp.zeros((), jnp.float32) for k in names}
 
     def _observe(self, data: mjx.Data, info: EpisodeInfo,

@@ -12,20 +12,23 @@ import jax
 import numpy as np
 from jax.sharding import PartitionSpec
 
-from sage_jax.algos import distributed, grpo, loop, ppo, sft
-from sage_jax.algos.trainer import TrainConfig, Trainer
+from sage_jax.algos import distributed, loop
+from sage_jax.algos.config import GRPOConfig, PPOConfig, RunConfig, SFTConfig, TrainConfig
+from sage_jax.algos.trainer import Trainer
 from sage_jax.io import checkpoint
+from sage_jax.sim.env import EnvConfig
 
 jax.config.update("jax_compilation_cache_dir", sys.argv[2])
 KEY = jax.random.PRNGKey(0)
 
 
-def config(algo: str, warmup: str = "none") -> TrainConfig:
-    return TrainConfig(algo=algo, warmup=warmup, num_envs=8, total_steps=4 * 8 * 10,
-                       env={"episode_steps": 10},
-                       ppo=ppo.PPOConfig(rollout_steps=10, epochs=1, minibatches=2),
-                       grpo=grpo.GRPOConfig(group_size=2, epochs=1, minibatches=2),
-                       sft=sft.SFTConfig(iterations=2, epochs=1, minibatches=2))
+def config(algo: str, warmup: str = "none", **run) -> TrainConfig:
+    algos = {"ppo": PPOConfig(rollout_steps=10, epochs=1, minibatches=2),
+             "grpo": GRPOConfig(group_size=2, epochs=1, minibatches=2)}
+    return TrainConfig(algo=algos[algo], warmup=warmup, num_envs=8, total_steps=4 * 8 * 10,
+                       env=EnvConfig(episode_steps=10),
+                       sft=SFTConfig(iterations=2, epochs=1, minibatches=2),
+                       run=RunConfig(checkpoint_every=1, rollout_log_every=0, **run))
 
 
 def steps_on(cfg: TrainConfig, devices: int) -> loop.ShardedSteps:
@@ -77,10 +80,9 @@ out["ppo"] = {"params": max_difference(four.params, one.params),
 # GRPO after its SFT warm-up: iterations 0–1 SFT, 2–3 GRPO. The cut runs 0–2 on 4 devices.
 tmp = pathlib.Path(sys.argv[1])
 cfg = config("grpo", warmup="sft")
-whole = loop.run(cfg, tmp / "whole", {}, checkpoint_every=1, progress=False, plot=False,
-                 devices=1)
-cut = loop.run(cfg, tmp / "cut", {}, checkpoint_every=1, max_iterations=3, progress=False,
-               plot=False, devices=4)
+whole = loop.run(config("grpo", "sft", devices=1), tmp / "whole", progress=False, plot=False)
+cut = loop.run(config("grpo", "sft", devices=4, max_iterations=3), tmp / "cut",
+               progress=False, plot=False)
 template = steps_on(cfg, 4).init(KEY)
 (_, on_one), (_, on_four) = (checkpoint.load(checkpoint.at(tmp / run / "checkpoints", 3),
                                              template) for run in ("whole", "cut"))
@@ -88,14 +90,14 @@ out["cut"] = [r["iteration"] for r in cut]
 out["grpo"] = {"params": max_difference(on_four.params, on_one.params),
                "metrics": rows_difference(whole, cut), **laid_out(template)}
 # Back on one device: the same functions as `whole` (the compilation cache serves them).
-resumed = loop.run(cfg, tmp / "cut", {}, resume=True, checkpoint_every=1, progress=False,
-                   plot=False, devices=1)
+resumed = loop.run(config("grpo", "sft", devices=1, resume=str(tmp / "cut")),
+                   progress=False, plot=False)
 out["resume"] = {"iterations": [r["iteration"] for r in resumed],
                  "max_rel_diff": rows_difference(whole, resumed)}
 for name, (num_envs, group_size) in {"indivisible": (6, 2), "straddling": (8, 4)}.items():
     try:
         bad = dataclasses.replace(config("grpo"), num_envs=num_envs,
-                                  grpo=grpo.GRPOConfig(group_size=group_size))
+                                  algo=GRPOConfig(group_size=group_size))
         Trainer(bad, distributed.make_mesh(4))
         out[name] = "accepted"
     except ValueError as e:

@@ -9,14 +9,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sage_jax.algos import grpo
-from sage_jax.algos.trainer import SageConfig, TrainConfig, Trainer
+from sage_jax.algos import config
+from sage_jax.algos.config import GRPOConfig, SageConfig, TrainConfig
+from sage_jax.algos.trainer import Trainer
 from sage_jax.expert import structural as st
 from sage_jax.expert.dataset import DatasetConfig
 from sage_jax.expert.tracker import TrackerConfig
 from sage_jax.nn.point_encoder import PointEncoderConfig
 from sage_jax.policy.state_policy import StatePolicyConfig
 from sage_jax.policy.vla import VLAConfig
+from sage_jax.sim.env import EnvConfig
 
 HEAD = st.StructuralConfig(PointEncoderConfig(groups=8, group_size=8, dim=24, depth=1, heads=2),
                            hidden=16)
@@ -32,14 +34,14 @@ def expert_dir(tmp_path_factory):
 
 
 def _config(expert, params="auto", **sage):
-    return TrainConfig(algo="grpo", num_envs=4, total_steps=4 * 5 * 2, warmup="none",
-                       env={"episode_steps": 5, "camera": True, "camera_width": 16,
-                            "camera_height": 16, "object_points": 64},
+    return TrainConfig(num_envs=4, total_steps=4 * 5 * 2, warmup="none",
+                       env=EnvConfig(episode_steps=5, camera=True, camera_width=16,
+                                     camera_height=16, object_points=64),
                        sage=SageConfig(expert=expert, params=params, **sage),
                        policy=StatePolicyConfig(kind="vla"),
                        vla=VLAConfig(dim=16, depth=2, heads=2, patch=8),
                        tracker=TrackerConfig(dim=16, depth=1, heads=2),
-                       grpo=grpo.GRPOConfig(group_size=2, epochs=1, minibatches=2))
+                       algo=GRPOConfig(group_size=2, epochs=1, minibatches=2))
 
 
 @functools.cache
@@ -53,7 +55,7 @@ def test_the_trainer_loads_the_pretrained_head(expert_dir):
     loaded = jax.tree.leaves(trainer.concept_expert.structural)
     for a, b in zip(loaded, jax.tree.leaves(saved), strict=True):
         np.testing.assert_array_equal(a, b)
-    assert trainer.cfg.sage.guidance == "estimated" and trainer.env.config.tracking
+    assert trainer.cfg.sage.guidance == "estimated" and trainer.env.reward.log_tracking
 
 
 def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir):
@@ -117,19 +119,19 @@ def test_the_guide_fits_each_episode_once_and_keeps_it(expert_dir):
     trainer = Trainer(_config(expert_dir, "estimated", fit_steps=100, fit_share=0.25))
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     guide = jax.jit(trainer.guide)
-    first = guide(runner.params, runner.env_state)  # every env starts an episode
+    first = runner.env_state  # guided at the reset: every env starts an episode
     expert, points = trainer.concept_expert, first.obs["object_points"]
     own = first.obs["object_estimate"]
     fitted = jax.vmap(expert.fit)(own, points)
-    part_pos = lambda estimates: np.asarray(trainer._expert_guides(  # noqa: E731
+    part_pos = lambda estimates: np.asarray(trainer.guide._guides(  # noqa: E731
         estimates, jnp.zeros(4), first.info).p_s.part_pos)
     np.testing.assert_allclose(first.info.guide.p_s.part_pos, part_pos(fitted), atol=1e-5)
-    # Env 1 is 3 steps into its episode (its guide, the true instance here, stays); the
-    # others start one, and only the first of them is fitted.
+    # Env 1 is 3 steps into its episode (its guide stays); the others start one, and only
+    # the first of them is fitted.
     later = runner.env_state.replace(info=runner.env_state.info.replace(
         step=jnp.array([0, 3, 0, 0], jnp.int32)))
     guides = np.asarray(guide(runner.params, later).info.guide.p_s.part_pos)
-    np.testing.assert_allclose(guides[1], later.info.p_s.part_pos[1], atol=1e-6)
+    np.testing.assert_allclose(guides[1], later.info.guide.p_s.part_pos[1], atol=1e-6)
     np.testing.assert_allclose(guides[0], part_pos(fitted)[0], atol=1e-5)
     np.testing.assert_allclose(guides[2:], part_pos(own)[2:], atol=1e-5)
     # The fitted instance lies closer to the points than the (untrained) head's.
@@ -151,15 +153,13 @@ def test_config_errors_name_what_the_expert_needs(expert_dir):
 
 
 def test_a_config_from_the_cli_reaches_the_expert(expert_dir):
-    from sage_jax.algos import loop
-
-    cfg = loop.train_config({"task": "drawer", "algo": {"name": "grpo"},
+    cfg = config.from_mapping({"task": "drawer", "algo": {"name": "grpo"},
                              "env": {"camera": True},
                              "sage": {"expert": expert_dir, "params": "gt_k"},
                              "policy": {"kind": "vla"}, "tracker": {"depth": 5}})
     assert (cfg.sage.guidance, cfg.tracker.depth) == ("gt_k", 5)
-    with pytest.raises(loop.ConfigError, match="tracker.width"):
-        loop.train_config({"tracker": {"width": 3}})
+    with pytest.raises(config.ConfigError, match="tracker.width"):
+        config.from_mapping({"tracker": {"width": 3}})
 
 
 def test_rollout_logs_carry_the_tracked_p_k_and_its_error(expert_dir, tmp_path):

@@ -5,8 +5,8 @@ import jax
 import numpy as np
 import pytest
 
+from sage_jax import tasks
 from sage_jax.algos import demos
-from sage_jax.sim import tasks
 
 
 def test_without_closing_the_fingers_the_drawer_stays_shut():

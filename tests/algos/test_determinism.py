@@ -8,8 +8,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from benchmarks.learning import resolved_config
-from sage_jax.algos import determinism, loop
+from sage_jax.algos import config, determinism, loop
 
 
 def test_the_flag_is_set_before_xla_starts_and_the_run_goes_on():
@@ -38,8 +37,7 @@ def test_train_refuses_deterministic_in_a_process_already_running_without(tmp_pa
                                                                           monkeypatch):
     jax.devices()
     monkeypatch.setenv("XLA_FLAGS", "")
-    resolved = resolved_config(["task=drawer", "num_envs=8", "deterministic=true"])
+    cfg = config.from_overrides(["task=drawer", "num_envs=8", "deterministic=true"])
     with pytest.raises(loop.ConfigError, match=r"deterministic=true"):
-        loop.run(loop.train_config(resolved), tmp_path / "run", resolved, progress=False,
-                 checkpoint_every=None, plot=False)
+        loop.run(cfg, tmp_path / "run", progress=False, plot=False)
     assert not (tmp_path / "run").exists()

@@ -6,13 +6,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sage_jax.algos import demos, sft
-from sage_jax.algos.trainer import TrainConfig, Trainer
+from sage_jax.algos import config, demos, loop, rollout, sft
+from sage_jax.algos.config import GRPOConfig, PPOConfig, SFTConfig, TrainConfig
+from sage_jax.algos.trainer import Trainer
 from sage_jax.nn.distributions import DiagNormal
 
 
 def test_expert_share_decays_linearly_then_stays_zero():
-    cfg = sft.SFTConfig(iterations=10, expert_fraction=0.5)
+    cfg = SFTConfig(iterations=10, expert_fraction=0.5)
     betas = [float(sft.expert_share(i, cfg)) for i in range(10)]
     np.testing.assert_allclose(betas[:6], [1.0, 0.8, 0.6, 0.4, 0.2, 0.0], atol=1e-6)
     assert betas[6:] == [0.0] * 4
@@ -41,7 +42,7 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
     """β = 1 replays the expert; at β = 0 the student acts except in the envs the expert
     drives alone, and executes its sample (its mean with `student_mean`, key-independent)."""
     env, reset, _ = env_fns("drawer")
-    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=400)
+    cfg = TrainConfig(algo=PPOConfig(), num_envs=4, total_steps=400)
     trainer = Trainer(cfg)
     params = trainer._init_params(jax.random.PRNGKey(0))
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
@@ -84,25 +85,22 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
 def test_imitation_learns_to_open_drawers():
     """The default warm-up's 40 iterations, at half its B (32 of 64): a broken loss, update,
     label or observation leaves the student's mean action far below this (it opens 97 %)."""
-    cfg = TrainConfig(algo="grpo", num_envs=32, total_steps=32 * 100 * 40)
+    cfg = TrainConfig(algo=GRPOConfig(), num_envs=32, total_steps=32 * 100 * 40)
     trainer = Trainer(cfg)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     step = jax.jit(trainer.sft_iteration)
     for _ in range(trainer.sft_iterations):
         runner, _ = step(runner)
-    mean_policy = lambda state, key: trainer.apply(runner.params, state.obs)[0].mean
+    mean_policy = rollout.mean_action(trainer.apply)
     keys = jax.random.split(jax.random.PRNGKey(99), 32)
-    _, m = demos.episode_rollout(trainer.env, mean_policy)(keys)
+    _, m = demos.episode_rollout(trainer.env, mean_policy)(keys, runner.params)
     assert float(np.mean(m["episode_success"][-1])) >= 0.5
 
 
 @pytest.mark.slow
 def test_default_command_reaches_80_percent(tmp_path):
     """`python train.py task=drawer algo=grpo` in full (about 10 minutes on 2 CPU cores)."""
-    from benchmarks.learning import resolved_config
-    from sage_jax.algos import loop
-
-    resolved = resolved_config(["task=drawer", "algo=grpo"])
-    rows = loop.run(loop.train_config(resolved), tmp_path / "run", resolved, progress=False,
-                    checkpoint_every=None, plot=False)
+    cfg = config.from_overrides(["task=drawer", "algo=grpo", "checkpoint_every=0",
+                                 "rollout_log_every=0"])
+    rows = loop.run(cfg, tmp_path / "run", progress=False, plot=False)
     assert np.mean([r["success"] for r in rows[-5:]]) >= 0.8

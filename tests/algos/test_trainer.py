@@ -1,6 +1,7 @@
 """PPO/GRPO losses on hand-made batches, GRPO groups, and tiny end-to-end runs that write
 metrics and checkpoints and resume to identical metrics."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -10,10 +11,19 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sage_jax.algos import grpo, loop, ppo, sft
-from sage_jax.algos.trainer import TrainConfig, Trainer
+from sage_jax.algos import config, grpo, loop, ppo, warm_start
+from sage_jax.algos.config import (
+    GRPOConfig,
+    PPOConfig,
+    RunConfig,
+    SageConfig,
+    SFTConfig,
+    TrainConfig,
+)
+from sage_jax.algos.trainer import Trainer
 from sage_jax.io import checkpoint
 from sage_jax.nn.distributions import DiagNormal
+from sage_jax.sim.env import EnvConfig
 
 
 def _apply(mean, log_std=0.0, value=0.0):
@@ -36,7 +46,7 @@ def _batch(n=4, adv=None, action=None, log_prob=None, v_star=None, mask=None):
 
 
 def test_ppo_loss_hand_values_at_ratio_one():
-    cfg = ppo.PPOConfig(normalize_advantages=False, value_coef=0.5, entropy_coef=0.0)
+    cfg = PPOConfig(normalize_advantages=False, value_coef=0.5, entropy_coef=0.0)
     loss, m = ppo.ppo_loss({"m": jnp.float32(1.0)}, _apply(jnp.zeros(7)), _batch(), cfg)
     # ratio 1 -> surrogate = A = 1 -> policy loss −1; value loss 0.5·(0 − 1)² = 0.5
     assert float(m["policy_loss"]) == pytest.approx(-1.0)
@@ -46,7 +56,7 @@ def test_ppo_loss_hand_values_at_ratio_one():
 
 
 def test_ppo_clips_the_ratio():
-    cfg = ppo.PPOConfig(normalize_advantages=False, clip_eps=0.2)
+    cfg = PPOConfig(normalize_advantages=False, clip_eps=0.2)
     # Old log-prob lower by 1 -> ratio e ≈ 2.718 > 1.2; positive advantage -> clipped to 1.2
     b = _batch()
     b = b.replace(log_prob=b.log_prob - 1.0)
@@ -56,7 +66,7 @@ def test_ppo_clips_the_ratio():
 
 
 def test_kcs_term_only_where_engaged():
-    cfg = ppo.PPOConfig(normalize_advantages=False)
+    cfg = PPOConfig(normalize_advantages=False)
     mean = jnp.array([-1.0, 0, 0, 0, 0, 0, 0])  # opposite to v* = +x: L_kcs = 2
     mask = jnp.array([True, False, False, False])
     _, m = ppo.ppo_loss({"m": jnp.float32(1.0)}, _apply(mean), _batch(mask=mask), cfg, 0.5)
@@ -75,7 +85,7 @@ def test_grpo_advantages_standardised_within_groups():
 
 
 def test_grpo_loss_hand_value_and_reference_kl():
-    cfg = grpo.GRPOConfig(kl_beta=0.1)
+    cfg = GRPOConfig(kl_beta=0.1)
     adv = jnp.array([1.0, -1.0, 2.0, 0.0])
     loss, m = grpo.grpo_loss({"m": jnp.float32(1.0)}, _apply(jnp.ones(7)), _batch(adv=adv),
                              cfg, ref_params={"m": jnp.float32(0.0)})
@@ -92,12 +102,12 @@ def test_group_keys_require_whole_groups():
         grpo.group_keys(jax.random.PRNGKey(0), 6, 4)
 
 
-TINY = dict(num_envs=8, env={"episode_steps": 10}, warmup="none")
+TINY = dict(num_envs=8, env=EnvConfig(episode_steps=10), warmup="none")
 
 
 def test_grpo_groups_share_their_initial_state():
     """Also: `min_std` above the initial std (exp(-0.5)) sets the RL policy's std."""
-    trainer = Trainer(TrainConfig(algo="grpo", total_steps=160, grpo=grpo.GRPOConfig(
+    trainer = Trainer(TrainConfig(total_steps=160, algo=GRPOConfig(
         group_size=4, epochs=1, minibatches=2, min_std=0.7), **TINY))
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     qpos = np.asarray(runner.env_state.data.qpos)
@@ -119,14 +129,14 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, a
     the envs alone) and the cut at 3 resumes across the hand-over; there GRPO's KL to the
     reference (the warm-up's policy) is on, and checkpointed."""
     kl_beta = 0.1 if warmup == "sft" else 0.0
-    cfg = TrainConfig(algo=algo, total_steps=4 * 8 * 10,
-                      ppo=ppo.PPOConfig(rollout_steps=10, epochs=1, minibatches=2),
-                      grpo=grpo.GRPOConfig(group_size=4, epochs=1, minibatches=2,
-                                           kl_beta=kl_beta),
-                      sft=sft.SFTConfig(iterations=2, epochs=1, minibatches=2,
-                                        expert_envs=0.5 if warmup == "sft" else 0.0),
+    algos = {"ppo": PPOConfig(rollout_steps=10, epochs=1, minibatches=2),
+             "grpo": GRPOConfig(group_size=4, epochs=1, minibatches=2, kl_beta=kl_beta)}
+    cfg = TrainConfig(algo=algos[algo], total_steps=4 * 8 * 10,
+                      sft=SFTConfig(iterations=2, epochs=1, minibatches=2,
+                                    expert_envs=0.5 if warmup == "sft" else 0.0),
+                      run=RunConfig(checkpoint_every=2, rollout_log_every=0),
                       **{**TINY, "warmup": warmup})
-    whole = loop.run(cfg, tmp_path / "whole", {}, checkpoint_every=2, progress=False)
+    whole = loop.run(cfg, tmp_path / "whole", progress=False)
     assert len(whole) == 4
     assert len(checkpoint.list_checkpoints(tmp_path / "whole" / "checkpoints")) == 2
     assert (tmp_path / "whole" / "learning_curve.png").is_file()
@@ -139,14 +149,15 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, a
         assert whole[0]["episodes"] == whole[1]["episodes"] == 4
         # The policy leaves the reference within the first RL iteration.
         assert whole[2]["kl_ref"] > 0 and whole[3]["kl_ref"] > 0
-    loop.run(cfg, tmp_path / "cut", {}, checkpoint_every=2, max_iterations=3, progress=False)
-    resumed = loop.run(cfg, tmp_path / "cut", {}, resume=True, checkpoint_every=2,
-                       progress=False)
+    with_run = lambda **run: dataclasses.replace(  # noqa: E731
+        cfg, run=dataclasses.replace(cfg.run, **run))
+    loop.run(with_run(max_iterations=3), tmp_path / "cut", progress=False)
+    resumed = loop.run(with_run(resume=str(tmp_path / "cut")), progress=False)
     runs = [resumed]
     if warmup == "sft":
         # RL from the whole run's warm-up: its rows copied, then the same RL iterations.
-        runs.append(loop.run(cfg, tmp_path / "shared", {}, checkpoint_every=2, progress=False,
-                             plot=False, warmup_from=tmp_path / "whole"))
+        runs.append(loop.run(with_run(warmup_from=str(tmp_path / "whole")),
+                             tmp_path / "shared", progress=False, plot=False))
         assert runs[1][:2] == whole[:2]  # copied, timings too: the warm-up did not run again
         assert checkpoint.list_checkpoints(tmp_path / "shared" / "checkpoints")[0].name == (
             checkpoint.path_of(".", 2).name)
@@ -167,43 +178,60 @@ def test_a_shared_warmup_refuses_what_its_warmup_did_not_run(tmp_path):
     arm = {**source, "total_steps": 5000, "run_dir": "elsewhere",
            "sage": {**source["sage"], "params": "gt_all", "align": False},
            "algo": {**source["algo"], "learning_rate": 3e-5}}
-    assert loop.warmup_mismatch(source, arm) == []
+    assert warm_start.warmup_mismatch(source, arm) == []
     bad = {**arm, "num_envs": 16, "sft": {"epochs": 1},
            "sage": {**arm["sage"], "reward": "sparse"},
            "algo": {**arm["algo"], "name": "grpo", "gamma": 0.9}}
-    assert loop.warmup_mismatch(source, bad) == [
+    assert warm_start.warmup_mismatch(source, bad) == [
         "algo.gamma", "algo.name", "num_envs", "sage.reward", "sft.epochs"]
     # A key the source's config predates counts as its default there.
     newer = {**arm, "sage": {**arm["sage"], "fit_steps": 0}}
-    assert loop.warmup_mismatch(source, newer) == []
-    assert loop.warmup_mismatch(source, {**arm, "sage": {**arm["sage"], "fit_steps": 5}}) == [
+    assert warm_start.warmup_mismatch(source, newer) == []
+    assert warm_start.warmup_mismatch(source, {**arm, "sage": {**arm["sage"], "fit_steps": 5}}) == [
         "sage.fit_steps"]
     run_dir = tmp_path / "source"
     with pytest.raises(loop.ConfigError, match=r"warmup_from=.*source: no config.json"):
-        loop.warmup_of(run_dir, arm, 2, None)
+        warm_start.warmup_of(run_dir, arm, 2, None)
     run_dir.mkdir()
     (run_dir / "config.json").write_text(json.dumps(source))
     with pytest.raises(loop.ConfigError, match=r"other values of \['num_envs'\]"):
-        loop.warmup_of(run_dir, {**arm, "num_envs": 16}, 2, None)
+        warm_start.warmup_of(run_dir, {**arm, "num_envs": 16}, 2, None)
     with pytest.raises(loop.ConfigError, match=r"no checkpoint of iteration 2 .*kept: none"):
-        loop.warmup_of(run_dir, arm, 2, None)
+        warm_start.warmup_of(run_dir, arm, 2, None)
     with pytest.raises(loop.ConfigError, match=r"no warm-up to share"):
-        loop.warmup_of(run_dir, arm, 0, None)
+        warm_start.warmup_of(run_dir, arm, 0, None)
 
 
 def test_config_errors_name_the_key():
-    with pytest.raises(loop.ConfigError, match=r"algo.learning_rat"):
-        loop.train_config({"algo": {"name": "ppo", "learning_rat": 1.0}})
-    with pytest.raises(loop.ConfigError, match=r"'sage.kcs' must be true or false"):
-        loop.train_config({"sage": {"kcs": "yes"}})
-    with pytest.raises(loop.ConfigError, match=r"algo 'sac' unknown"):
-        loop.train_config({"algo": {"name": "sac"}})
-    with pytest.raises(loop.ConfigError, match=r"'algo'.*min_std must be >= 0"):
-        loop.train_config({"algo": {"name": "grpo", "min_std": -0.1}})
-    with pytest.raises(loop.ConfigError, match=r"'sft'.*expert_envs must be in \[0, 1\)"):
-        loop.train_config({"sft": {"expert_envs": 1.0}})
-    with pytest.raises(loop.ConfigError, match=r"'sft'.*student_action 'greedy' unknown"):
-        loop.train_config({"sft": {"student_action": "greedy"}})
+    build = config.from_mapping
+    with pytest.raises(config.ConfigError, match=r"algo.learning_rat"):
+        build({"algo": {"name": "ppo", "learning_rat": 1.0}})
+    with pytest.raises(config.ConfigError, match=r"'sage.kcs' must be true or false"):
+        build({"sage": {"kcs": "yes"}})
+    with pytest.raises(config.ConfigError, match=r"algo 'sac' unknown"):
+        build({"algo": {"name": "sac"}})
+    with pytest.raises(config.ConfigError, match=r"'algo'.*min_std must be >= 0"):
+        build({"algo": {"name": "grpo", "min_std": -0.1}})
+    with pytest.raises(config.ConfigError, match=r"'sft'.*expert_envs must be in \[0, 1\)"):
+        build({"sft": {"expert_envs": 1.0}})
+    with pytest.raises(config.ConfigError, match=r"'sft'.*student_action 'greedy' unknown"):
+        build({"sft": {"student_action": "greedy"}})
+    with pytest.raises(config.ConfigError, match=r"unknown config key\(s\) \['num_envz'\]"):
+        build({"num_envz": 8})
+    with pytest.raises(config.ConfigError, match=r"'env.episode_steps' must be int"):
+        build({"env": {"episode_steps": "long"}})
+    with pytest.raises(config.ConfigError, match=r"'run'.*checkpoint_every must be >= 0"):
+        build({"checkpoint_every": -1})
+
+
+def test_the_config_round_trips_through_its_mapping():
+    """config.json holds what from_mapping reads back; the Hydra defaults are TrainConfig's."""
+    cfg = config.from_overrides(["algo=ppo", "num_envs=16", "env.episode_steps=50",
+                                 "checkpoint_every=5"])
+    assert isinstance(cfg.algo, PPOConfig) and cfg.run.checkpoint_every == 5
+    assert cfg.env.episode_steps == 50
+    assert config.from_mapping(json.loads(json.dumps(config.to_mapping(cfg)))) == cfg
+    assert config.from_overrides([]) == TrainConfig()
 
 
 def test_cli_rejects_an_unknown_key():
@@ -215,9 +243,9 @@ def test_cli_rejects_an_unknown_key():
 
 def test_more_devices_than_available_is_a_config_error(tmp_path):
     with pytest.raises(loop.ConfigError, match=r"devices=\d+, but 1 device\(s\) are available"):
-        loop.run(TrainConfig(), tmp_path / "run", {}, devices=jax.device_count() + 1)
+        loop.run(TrainConfig(run=RunConfig(devices=jax.device_count() + 1)), tmp_path / "run")
     with pytest.raises(loop.ConfigError, match="'auto' or a positive integer"):
-        loop.run(TrainConfig(), tmp_path / "run", {}, devices="many")
+        loop.run(TrainConfig(run=RunConfig(devices="many")), tmp_path / "run")
 
 
 def test_default_run_dirs_are_unique_within_a_second(tmp_path):
@@ -234,13 +262,9 @@ def test_config_yaml_env_section_matches_env_config_defaults():
 
     import yaml
 
-    from sage_jax.sim.env import EnvConfig
-
     cfg = yaml.safe_load((pathlib.Path(__file__).parents[2] / "sage_jax/configs/config.yaml")
                          .read_text())
-    # `tracking` is the trainer's to set (on with the concept expert).
-    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig)
-                if f.name not in ("reward", "tracking")}
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig)}
     assert cfg["env"] == defaults
 
 
@@ -250,7 +274,6 @@ def test_config_yaml_policy_sections_match_their_defaults():
 
     import yaml
 
-    from sage_jax.algos.sft import SFTConfig
     from sage_jax.expert.tracker import TrackerConfig
     from sage_jax.policy.state_policy import StatePolicyConfig
     from sage_jax.policy.vla import VLAConfig
@@ -272,17 +295,16 @@ def test_vla_trains_on_both_cameras_and_its_adapter_against_the_frozen_teacher()
     """The VLA on the front and the wrist camera, with L_align (the random-feature teacher):
     two PPO iterations move both cameras' patch embeddings and the Adapter, with λ_a(t)
     decaying over them."""
-    from sage_jax.algos.trainer import SageConfig
     from sage_jax.policy.state_policy import StatePolicyConfig
     from sage_jax.policy.vla import VLAConfig
 
-    cfg = TrainConfig(algo="ppo", num_envs=4, total_steps=4 * 5 * 2, warmup="none",
-                      env={"episode_steps": 10, "camera": True, "wrist_camera": True,
-                           "camera_width": 16, "camera_height": 16},
+    cfg = TrainConfig(num_envs=4, total_steps=4 * 5 * 2, warmup="none",
+                      env=EnvConfig(episode_steps=10, camera=True, wrist_camera=True,
+                                    camera_width=16, camera_height=16),
                       sage=SageConfig(align=True, lambda_align=0.5),
                       policy=StatePolicyConfig(kind="vla"),
                       vla=VLAConfig(dim=16, depth=2, heads=2, patch=8, feature_layer=1),
-                      ppo=ppo.PPOConfig(rollout_steps=5, epochs=1, minibatches=2))
+                      algo=PPOConfig(rollout_steps=5, epochs=1, minibatches=2))
     trainer = Trainer(cfg)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     step = jax.jit(trainer.iteration)
@@ -299,7 +321,5 @@ def test_vla_trains_on_both_cameras_and_its_adapter_against_the_frozen_teacher()
 
 
 def test_align_needs_the_vla_with_the_camera():
-    from sage_jax.algos.trainer import SageConfig
-
     with pytest.raises(ValueError, match="policy.kind=vla and env.camera=true"):
         TrainConfig(sage=SageConfig(align=True))

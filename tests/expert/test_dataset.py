@@ -43,8 +43,8 @@ def test_noise_free_points_lie_on_the_part_rebuilt_from_the_true_parameters(cate
 
 
 def test_each_instance_carries_its_target_part_s_instruction():
-    from sage_jax.policy.tokenizer import tokenize
-    from sage_jax.sim import tasks
+    from sage_jax import tasks
+    from sage_jax.observation import tokenize
 
     d = dataset.generate("storage_furniture", 6, seed=0, cfg=SMALL)
     asked = {tuple(t) for t in d["instruction"]}

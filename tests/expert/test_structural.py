@@ -10,11 +10,11 @@ import numpy as np
 import optax
 import pytest
 
+from sage_jax import observation
 from sage_jax.concepts import classes
 from sage_jax.expert import dataset, fit
 from sage_jax.expert import structural as st
 from sage_jax.nn.point_encoder import PointEncoderConfig
-from sage_jax.policy import tokenizer
 
 CFG = st.StructuralConfig(PointEncoderConfig(groups=8, group_size=8, dim=32, depth=1, heads=2),
                           hidden=64)
@@ -85,7 +85,7 @@ def test_identification_reads_the_instruction(field, metric):
     batch = {k: jnp.concatenate([v, v]) for k, v in drawers.items()}
     batch["concept"] = batch["concept"].at[4:].set(door)
     batch["concept_class"] = batch["concept_class"].at[4:].set(classes.VERTICAL_HINGE)
-    batch["instruction"] = batch["instruction"].at[4:].set(tokenizer.tokenize("open the door"))
+    batch["instruction"] = batch["instruction"].at[4:].set(observation.tokenize("open the door"))
     accuracy = {}
     for reads in (True, False):
         cfg = dataclasses.replace(CFG, **{"instruction": False, "class_instruction": False,
@@ -182,12 +182,12 @@ def test_a_head_keeps_the_concepts_it_was_trained_on(tmp_path):
 def test_the_committed_experts_load_with_their_own_concepts():
     """Heads saved before the library's window and before identification read the instruction,
     and one saved before the class head could, load as they were trained."""
-    for name in ("expert_h100_32", "expert_cpu32"):
-        params, model, _ = st.load(f"benchmarks/results/{name}")
+    for path in ("pretrained/concept_expert_h100_32", "experiments/results/expert_cpu32"):
+        params, model, _ = st.load(path)
         assert "sliding_window" not in model.concepts and len(model.concepts) == 8
         assert not model.instruction and "words" not in params
     # Saved with the kettle, identifying from the instruction, before the class head could.
-    params, model, _ = st.load("benchmarks/results/expert_cpu32_kettle")
+    params, model, _ = st.load("experiments/results/expert_cpu32_kettle")
     assert "kettle" in model.concepts and len(model.concepts) == 10
     assert model.instruction and not model.class_instruction and "words" in params
 

@@ -9,6 +9,7 @@ import pytest
 
 from sage_jax.expert import tracker
 from sage_jax.expert.metrics import part_surface_distance
+from sage_jax.guidance.guide import kcs_target
 
 CFG = tracker.TrackerConfig(dim=16, depth=2, heads=2)
 
@@ -109,8 +110,9 @@ def test_guidance_follows_the_guide_and_success_the_simulator(env_fns):
         float(true["phi_afford"]))
     flipped = info.replace(guide=info.guide.replace(p_s=info.p_s.replace(
         axis_dir=-info.p_s.axis_dir)))
-    v_true, _ = env.kcs_target(state.data, info)
-    v_flipped, _ = env.kcs_target(state.data, flipped)
+    v_star = lambda i: kcs_target(env.blueprint, env.task.goal_sign, i.guide,
+                                  *env.tcp_pose(state.data), env.kinematic_params(state.data, i).q)
+    v_true, v_flipped = v_star(info), v_star(flipped)
     np.testing.assert_allclose(v_flipped, -v_true, atol=1e-6)
 
 

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from sage_jax.concepts import transforms as tf
 from sage_jax.guidance import rewards as R
+from sage_jax.sim.env import joint_success
 
 floats = st.floats(-2.0, 2.0, allow_nan=False)
 vec3 = st.lists(floats, min_size=3, max_size=3).map(lambda v: jnp.asarray(v, jnp.float32))
@@ -31,7 +32,7 @@ def test_pose_distance_hand_values():
     q1 = jnp.array([1.0, 0, 0, 0])
     q2 = tf.axis_angle_quat(jnp.array([0.0, 0, 1]), jnp.float32(math.pi / 2))  # θ = π/2
     # sqrt(1·0.25 + 0.1·(π/2)²) = sqrt(0.25 + 0.246740) = 0.704798
-    d = R.pose_distance(p1, q1, p2, q2, w_p=1.0, w_q=0.1)
+    d = tf.pose_distance(p1, q1, p2, q2, w_p=1.0, w_q=0.1)
     assert float(d) == pytest.approx(0.704798, abs=1e-5)
 
 
@@ -64,11 +65,11 @@ def test_phi_prog_bounded_one_at_goal_and_decreasing(dpk, goal, sigma):
 @settings(max_examples=60, deadline=None)
 @given(vec3, quat, vec3, quat)
 def test_pose_distance_symmetric_zero_and_double_cover(p1, q1, p2, q2):
-    d = float(R.pose_distance(p1, q1, p2, q2))
+    d = float(tf.pose_distance(p1, q1, p2, q2))
     assert d >= 0
-    assert float(R.pose_distance(p2, q2, p1, q1)) == pytest.approx(d, abs=1e-5)
-    assert float(R.pose_distance(p1, -q1, p2, q2)) == pytest.approx(d, abs=1e-5)
-    assert float(R.pose_distance(p1, q1, p1, q1)) == pytest.approx(0.0, abs=2e-3)
+    assert float(tf.pose_distance(p2, q2, p1, q1)) == pytest.approx(d, abs=1e-5)
+    assert float(tf.pose_distance(p1, -q1, p2, q2)) == pytest.approx(d, abs=1e-5)
+    assert float(tf.pose_distance(p1, q1, p1, q1)) == pytest.approx(0.0, abs=2e-3)
 
 
 @settings(max_examples=40, deadline=None)
@@ -82,12 +83,12 @@ def test_phi_afford_bounded(p, q, grasps, rho):
 
 def test_success_thresholds():
     rng = jnp.array([0.0, 0.3])
-    assert bool(R.joint_success(jnp.float32(0.16), 1.0, rng))
-    assert not bool(R.joint_success(jnp.float32(0.14), 1.0, rng))
-    assert bool(R.joint_success(jnp.float32(-0.16), -1.0, rng))
-    assert bool(R.joint_success(jnp.float32(0.02), 1.0, rng, "absolute"))
+    assert bool(joint_success(jnp.float32(0.16), 1.0, rng))
+    assert not bool(joint_success(jnp.float32(0.14), 1.0, rng))
+    assert bool(joint_success(jnp.float32(-0.16), -1.0, rng))
+    assert bool(joint_success(jnp.float32(0.02), 1.0, rng, "absolute"))
     with pytest.raises(ValueError, match="allowed: half_range, absolute"):
-        R.joint_success(jnp.float32(0.0), 1.0, rng, "bogus")
+        joint_success(jnp.float32(0.0), 1.0, rng, "bogus")
 
 
 def test_reward_config_rejects_bad_values():

@@ -5,10 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sage_jax.policy import tokenizer
+from sage_jax import observation, tasks
+from sage_jax.observation import HANDLE, PART
 from sage_jax.policy.vla import NUM_LABELS, PIXEL_FEATURES, VLA, VLAConfig, _patches
-from sage_jax.sim import tasks
-from sage_jax.sim.camera import HANDLE, PART
 
 SHAPES_VISION = {"proprio": (14,), "privileged": (11,), "depth": (16, 16), "seg": (16, 16)}
 SHAPES_STATE = {"proprio": (14,), "privileged": (11,)}
@@ -41,16 +40,16 @@ def test_patch_features_place_the_handle_pixel_and_its_depth():
 
 
 def test_tokenizer_pads_and_marks_unknown_words():
-    ids = tokenizer.tokenize("Open the lower drawer, please", 8)
-    words = [tokenizer.VOCABULARY[i] for i in ids]
+    ids = observation.tokenize("Open the lower drawer, please", 8)
+    words = [observation.VOCABULARY[i] for i in ids]
     assert words[:5] == ["open", "the", "lower", "drawer", "<unk>"]
-    assert list(ids[5:]) == [tokenizer.PAD] * 3
+    assert list(ids[5:]) == [observation.PAD] * 3
 
 
 def test_every_task_instruction_is_in_the_vocabulary():
     for task in tasks.TASKS.values():
         for text in task.instructions:
-            assert tokenizer.UNK not in tokenizer.tokenize(text), (task.name, text)
+            assert observation.UNK not in observation.tokenize(text), (task.name, text)
 
 
 @pytest.mark.parametrize("shapes", [SHAPES_VISION, SHAPES_WRIST, SHAPES_STATE],

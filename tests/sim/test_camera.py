@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
+from sage_jax import tasks
 from sage_jax.concepts import transforms as tf
 from sage_jax.sim import camera as cam
-from sage_jax.sim import tasks
 
 
 @pytest.mark.parametrize("name", ["drawer", "door"])
@@ -131,8 +131,8 @@ def test_env_part_point_cloud_lies_on_the_part():
 
 def test_patch_point_maps_rebuild_the_render_point_map():
     """The teacher's input: per-patch points from depth equal the ray-cast point map."""
+    from sage_jax import tasks
     from sage_jax.expert.alignment import patch_point_maps
-    from sage_jax.sim import tasks
 
     env = tasks.make("drawer", camera=True, camera_width=16, camera_height=16)
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))

@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from sage_jax import tasks
 from sage_jax.concepts.blueprints import ParameterError
-from sage_jax.sim import tasks
 from tests.sim.rollouts import trajectory
 
 TASKS = tasks.names()

@@ -13,10 +13,11 @@ import pytest
 import trimesh
 from mujoco import mjx
 
+from sage_jax import tasks
 from sage_jax.algos import demos
 from sage_jax.concepts import blueprints as bp
 from sage_jax.concepts import transforms as tf
-from sage_jax.sim import tasks, urdf
+from sage_jax.sim import urdf
 from tests.sim import partnet_folders as pf
 from tests.sim.rollouts import trajectory
 

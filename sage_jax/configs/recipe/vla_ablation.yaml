@@ -1,5 +1,5 @@
 # @package _global_
-# The recipe of the paper's ablation on one accelerator (benchmarks/RESULTS.md, "The ablation
+# The recipe of the paper's ablation on one accelerator (experiments/RESULTS.md, "The ablation
 # over three seeds"): the VLA student on the front camera, the H100 concept expert, a warm-up of
 # 4 iterations (β falling over all of them, a quarter of the envs expert-driven), then RL at a
 # small learning rate with a std floor. PPO's runs add algo.rollout_steps=100.
@@ -21,5 +21,5 @@ algo:
   learning_rate: 3.0e-5
   min_std: 0.1
 sage:
-  expert: benchmarks/results/expert_h100_32
+  expert: pretrained/concept_expert_h100_32
 rollout_log_every: 0

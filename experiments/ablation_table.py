@@ -1,0 +1,167 @@
+"""The paper's ablation table from learning-benchmark sweeps: final success per (algo, arm),
+mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone),
+the learning curve's mean (every student row's success: where the finals saturate, the arms
+still differ in how fast they got there) and the env steps to 90 % success; then each arm
+against `sage` paired by seed (the same warm-up), since the seed moves every arm of it together.
+
+    python -m experiments.ablation_table experiments/results/ablation_shared/grpo \
+        experiments/results/ablation_shared/ppo
+
+Each argument is a `experiments.learning --out` folder (its summary.json and run dirs). A run
+given twice, or arms of one (algo, seed) whose rows name different warm-ups, are refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+import numpy as np
+
+from benchmarks import report
+from experiments.learning import student_rows
+from sage_jax.io.metrics import MetricsLog
+
+ARMS = ("sage", "no_align", "gt_k", "gt_all")
+# SAGE's ablation on drawer (paper, Table "ablation"): success rate of each arm.
+PAPER = {"ppo": {"sage": 0.91, "no_align": 0.86, "gt_k": 0.94, "gt_all": 0.93},
+         "grpo": {"sage": 0.79, "no_align": 0.75, "gt_k": 0.82, "gt_all": 0.84}}
+
+
+def runs_of(folders: list[pathlib.Path]) -> list[dict]:
+    """The summary rows of these sweeps, each with `handover` (its first student row's success)
+    and `curve_mean` (the mean of its student rows' success)."""
+    runs = []
+    for folder in folders:
+        for row in json.loads((folder / "summary.json").read_text()):
+            metrics = folder / row["run"] / "metrics.jsonl"
+            if not metrics.is_file():
+                raise SystemExit(f"{folder}/summary.json names run {row['run']}, which has no "
+                                 "metrics.jsonl")
+            alone = [r["success"] for r in student_rows(MetricsLog(metrics).read())]
+            runs.append({**row, "folder": str(folder), "handover": alone[0] if alone else None,
+                         "curve_mean": float(np.mean(alone)) if alone else None})
+    return runs
+
+
+def check_comparable(runs: list[dict]) -> None:
+    """Exit naming the runs where an (algo, arm, seed) is given twice, or where the arms of one
+    (algo, seed) started from different warm-ups (their `warmup_digest`s differ)."""
+    seen, digests = {}, {}
+    for r in runs:
+        key = (r["algo"], r["variant"], r["seed"])
+        if key in seen:
+            raise SystemExit(f"{r['run']} is given twice ({seen[key]} and {r['folder']}); "
+                             "each (algo, arm, seed) may appear once")
+        seen[key] = r["folder"]
+        if r.get("warmup_digest"):
+            digests.setdefault((r["algo"], r["seed"]), {}).setdefault(
+                r["warmup_digest"], []).append(r["run"])
+    for (algo, seed), by_digest in digests.items():
+        if len(by_digest) > 1:
+            apart = "; ".join(f"{', '.join(names)} from {d}" for d, names in by_digest.items())
+            raise SystemExit(f"{algo} seed {seed}: the arms started from different warm-ups "
+                             f"({apart}); they differ in more than RL")
+
+
+def table(runs: list[dict]) -> list[dict]:
+    """One line per (algo, arm) present: its seeds, final success per seed and its mean ± std;
+    the means of the hand-over and of the curve (None where a run has no student row) and of
+    the steps to 90 % (None where a seed never got there)."""
+    lines = []
+    for algo in PAPER:
+        for arm in ARMS:
+            mine = sorted((r for r in runs if r["algo"] == algo and r["variant"] == arm),
+                          key=lambda r: r["seed"])
+            if not mine:
+                continue
+            final = np.array([r["final_success"] for r in mine])
+            lines.append({"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine],
+                          "final": final.tolist(), "final_mean": float(final.mean()),
+                          "final_std": float(final.std()),
+                          **{f"{key}_mean": mean_of([r.get(key) for r in mine])
+                             for key in ("handover", "curve_mean", "steps_to_90")},
+                          "paper": PAPER[algo][arm]})
+    return lines
+
+
+def paired(runs: list[dict]) -> list[dict]:
+    """One line per (algo, arm other than `sage`) with a `sage` run of the same seed: those
+    seeds, and the arm's final success and curve mean minus `sage`'s, per seed and mean ± std."""
+    lines = []
+    for algo in PAPER:
+        sage = {r["seed"]: r for r in runs if r["algo"] == algo and r["variant"] == "sage"}
+        for arm in ARMS[1:]:
+            mine = sorted((r for r in runs if r["algo"] == algo and r["variant"] == arm
+                           and r["seed"] in sage), key=lambda r: r["seed"])
+            if not mine:
+                continue
+            line = {"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine]}
+            for key in ("final_success", "curve_mean"):
+                delta = np.array([r[key] - sage[r["seed"]][key] for r in mine], dtype=float)
+                line |= {f"{key}_delta": delta.tolist(), f"{key}_delta_mean": float(delta.mean()),
+                         f"{key}_delta_std": float(delta.std())}
+            line["paper_delta"] = PAPER[algo][arm] - PAPER[algo]["sage"]
+            lines.append(line)
+    return lines
+
+
+def mean_of(values: list) -> float | None:
+    """The mean of `values`, None where one of them is None."""
+    return None if not values or None in values else float(np.mean(values))
+
+
+def markdown(lines: list[dict]) -> str:
+    """The table as Markdown (final success to 3 decimals: converged arms differ in the third)."""
+    out = ["| algo | arm | seeds | hand-over, student alone | final success, per seed | "
+           "final, mean ± std | curve mean | steps to 90 % | paper |",
+           "| --- | --- | --- | ---: | --- | ---: | ---: | ---: | ---: |"]
+    for x in lines:
+        per_seed = " / ".join(f"{v:.3f}" for v in x["final"])
+        handover = "—" if x["handover_mean"] is None else f"{100 * x['handover_mean']:.1f} %"
+        curve = "—" if x["curve_mean_mean"] is None else f"{x['curve_mean_mean']:.3f}"
+        to_90 = "—" if x["steps_to_90_mean"] is None else f"{x['steps_to_90_mean'] / 1e6:.2f} M"
+        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {handover} | {per_seed} | "
+                   f"{x['final_mean']:.3f} ± {x['final_std']:.3f} | {curve} | {to_90} | "
+                   f"{x['paper']:.2f} |")
+    return "\n".join(out)
+
+
+def points(delta: float, sign: str = "+") -> str:
+    """A success difference in points to one decimal, signed (never "-0.0")."""
+    return f"{round(100 * delta, 1) + 0.0:{sign}.1f}"
+
+
+def paired_markdown(lines: list[dict]) -> str:
+    """The paired differences as Markdown, in points of success (signed, one decimal)."""
+    out = ["| algo | arm − sage | seeds | final, per seed | final, mean ± std | "
+           "curve mean, mean ± std | paper |",
+           "| --- | --- | --- | --- | ---: | ---: | ---: |"]
+    for x in lines:
+        per_seed = " / ".join(points(v) for v in x["final_success_delta"])
+        spread = {key: f"{points(x[f'{key}_delta_mean'])} ± {points(x[f'{key}_delta_std'], '')}"
+                  for key in ("final_success", "curve_mean")}
+        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {per_seed} | "
+                   f"{spread['final_success']} | {spread['curve_mean']} | "
+                   f"{100 * x['paper_delta']:+.0f} |")
+    return "\n".join(out)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="+", type=pathlib.Path)
+    parser.add_argument("--json", help="also write the lines here")
+    args = parser.parse_args()
+    runs = runs_of(args.folders)
+    check_comparable(runs)
+    lines, pairs = table(runs), paired(runs)
+    print(markdown(lines))
+    if pairs:
+        print("\nEach arm minus `sage` of the same seed, in points of success:\n")
+        print(paired_markdown(pairs))
+    report.save({"arms": lines, "paired": pairs}, args.json)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,331 @@
+"""The training configuration, typed and checked: `TrainConfig` (task, batch, budget, the env,
+the algorithm, SAGE's switches, the warm-up, the policy, the tracker and the run's own keys),
+built from the Hydra config's plain mapping by `from_mapping` (an unknown key or a bad value is
+named) and written back to `config.json` by `to_mapping`."""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+from sage_jax.expert.concept_expert import GUIDANCE
+from sage_jax.expert.tracker import TrackerConfig
+from sage_jax.guidance.rewards import RewardConfig
+from sage_jax.policy.state_policy import StatePolicyConfig
+from sage_jax.policy.vla import VLAConfig
+from sage_jax.sim.env import EnvConfig
+
+CONFIG_DIR = pathlib.Path(__file__).parents[1] / "configs"  # train.py's Hydra config
+WARMUPS = ("none", "sft")
+STUDENT_ACTIONS = ("sample", "mean")
+
+
+class ConfigError(ValueError):
+    """A config key or value the trainer does not accept."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RLConfig:
+    """What PPO and GRPO share: Adam's learning rate (annealed linearly to 0 with
+    `anneal_lr`), `epochs` × `minibatches` gradient steps per iteration, the ratio's clip range,
+    the entropy bonus, gradient clipping, and `min_std`, a floor on the policy's std in
+    rollouts and losses (0: no floor)."""
+
+    name: ClassVar[str]
+    learning_rate: float = 3e-4
+    anneal_lr: bool = True
+    epochs: int = 4
+    minibatches: int = 4
+    clip_eps: float = 0.2
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    min_std: float = 0.0
+
+    def __post_init__(self):
+        if not self.min_std >= 0.0:
+            raise ValueError(f"min_std must be >= 0 (0: no floor), got {self.min_std}")
+        if self.epochs < 1 or self.minibatches < 1:
+            raise ValueError("epochs and minibatches must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig(RLConfig):
+    """PPO (CleanRL/brax-style defaults): `rollout_steps` per env per iteration, GAE's γ and
+    λ, the value loss weight, normalised advantages."""
+
+    name: ClassVar[str] = "ppo"
+    rollout_steps: int = 20
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    value_coef: float = 0.5
+    normalize_advantages: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class GRPOConfig(RLConfig):
+    """GRPO: one fixed-horizon episode per env per iteration, in groups of `group_size` envs
+    on one object; `kl_beta` weighs the KL to the policy RL started from; `eps` guards the
+    group's standard deviation."""
+
+    name: ClassVar[str] = "grpo"
+    group_size: int = 8
+    kl_beta: float = 0.0
+    eps: float = 1e-6
+
+
+ALGOS: dict[str, type[RLConfig]] = {"ppo": PPOConfig, "grpo": GRPOConfig}
+
+
+def check_groups(num_envs: int, group_size: int) -> None:
+    """Raise unless the envs split into whole GRPO groups."""
+    if num_envs % group_size:
+        raise ValueError(f"num_envs ({num_envs}) must be a multiple of grpo group_size "
+                         f"({group_size})")
+
+
+@dataclasses.dataclass(frozen=True)
+class SFTConfig:
+    """The DAgger-style warm-up: `iterations` of one episode per env each; β (the expert's
+    share of executed actions) decays linearly to 0 over the first `expert_fraction` of them;
+    Gaussian `expert_noise` on the expert's executed actions widens the states it visits; the
+    student executes a sample of its Gaussian or (`student_action=mean`) its mean; the expert
+    drives `expert_envs` (a fraction) of the envs throughout, so its own states stay in every
+    iteration's data as DAgger's aggregate dataset keeps them."""
+
+    iterations: int = 40
+    epochs: int = 8
+    minibatches: int = 4
+    learning_rate: float = 1e-3
+    max_grad_norm: float = 1.0
+    expert_noise: float = 0.1
+    expert_fraction: float = 0.5
+    student_action: str = "sample"
+    expert_envs: float = 0.0
+
+    def __post_init__(self):
+        if self.iterations < 0 or self.epochs < 1 or self.minibatches < 1:
+            raise ValueError("sft iterations must be >= 0, epochs and minibatches >= 1")
+        if not 0.0 < self.expert_fraction <= 1.0:
+            raise ValueError(f"sft expert_fraction must be in (0, 1], got {self.expert_fraction}")
+        if not 0.0 <= self.expert_envs < 1.0:
+            raise ValueError(f"sft expert_envs must be in [0, 1), got {self.expert_envs}")
+        if self.student_action not in STUDENT_ACTIONS:
+            raise ValueError(f"sft student_action '{self.student_action}' unknown; allowed: "
+                             f"{STUDENT_ACTIONS}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SageConfig:
+    """SAGE switches: the reward and its weights (`reward`: RewardConfig; `reward.mode=sparse`
+    is success only), λ_k·L_kcs, λ_a(t)·L_align (VLA with the camera only), λ_a decaying from
+    `lambda_align` to 0 over `align_horizon` of the RL iterations; `expert`, a pre-trained structural head (python -m sage_jax.expert.pretrain),
+    turns on the concept expert (structural head + Adapter + dynamic head), and `params` says
+    which parameters guide (GUIDANCE; `auto`: estimated with an expert, else gt_all).
+    `fit_steps` > 0 fits the expert's instance to the first frame's points (expert/fit.py)
+    once per episode, at its first step: there all envs when all start together, else at most
+    `fit_share` of the batch (those beyond it keep the head's estimate for that episode)."""
+
+    reward: RewardConfig = RewardConfig()
+    kcs: bool = True
+    lambda_kcs: float = 0.5
+    align: bool = False
+    lambda_align: float = 0.5
+    align_horizon: float = 1.0
+    expert: str | None = None
+    params: str = "auto"
+    fit_steps: int = 0
+    fit_share: float = 0.125
+
+    def __post_init__(self):
+        if self.lambda_kcs < 0 or self.lambda_align < 0:
+            raise ValueError(f"sage.lambda_kcs and sage.lambda_align must be in [0, inf), got "
+                             f"{self.lambda_kcs} and {self.lambda_align}")
+        if not self.align_horizon > 0:
+            raise ValueError(f"sage.align_horizon must be in (0, inf), got "
+                             f"{self.align_horizon}")
+        if self.params not in ("auto",) + GUIDANCE:
+            raise ValueError(f"sage.params '{self.params}' unknown; allowed: auto, "
+                             f"{', '.join(GUIDANCE)}")
+        if self.fit_steps < 0 or not 0.0 < self.fit_share <= 1.0:
+            raise ValueError("sage.fit_steps must be >= 0 (0: no fit) and sage.fit_share in "
+                             f"(0, 1]; got {self.fit_steps} and {self.fit_share}")
+
+    @property
+    def guidance(self) -> str:
+        """`params` with `auto` resolved."""
+        if self.params == "auto":
+            return "estimated" if self.expert else "gt_all"
+        return self.params
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """How a run is kept, not what it trains: its directory (default runs/<task>-<algo>-<time>),
+    `resume` (a run directory to continue from its last checkpoint), `warmup_from` (a run
+    directory whose warm-up RL starts from), checkpoints every `checkpoint_every` iterations
+    (0: none) keeping the last `keep_checkpoints`, an MCAP rollout log of `rollout_log_envs` envs
+    every `rollout_log_every` iterations (0: none), an early stop after `max_iterations`, the
+    data-parallel `devices` ("auto" or N), the compilation cache, and XLA's deterministic ops."""
+
+    run_dir: str | None = None
+    resume: str | None = None
+    warmup_from: str | None = None
+    checkpoint_every: int = 10
+    keep_checkpoints: int = 3
+    rollout_log_every: int = 50
+    rollout_log_envs: int = 2
+    max_iterations: int | None = None
+    devices: str | int = "auto"
+    cache_dir: str | None = ".jax_cache"
+    deterministic: bool = False
+
+    def __post_init__(self):
+        if self.checkpoint_every < 0 or self.keep_checkpoints < 1:
+            raise ValueError("checkpoint_every must be >= 0 (0: never) and keep_checkpoints "
+                             ">= 1")
+        if self.rollout_log_every < 0 or self.rollout_log_envs < 1:
+            raise ValueError("rollout_log_every must be >= 0 (0: never) and rollout_log_envs "
+                             ">= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Everything one training run needs (typed, frozen; `from_mapping` builds it from the
+    Hydra config)."""
+
+    task: str = "drawer"
+    warmup: str = "sft"
+    seed: int = 0
+    num_envs: int = 64
+    total_steps: int = 2_000_000
+    env: EnvConfig = EnvConfig()
+    algo: PPOConfig | GRPOConfig = GRPOConfig()
+    sage: SageConfig = SageConfig()
+    sft: SFTConfig = SFTConfig()
+    policy: StatePolicyConfig = StatePolicyConfig()
+    vla: VLAConfig = VLAConfig()
+    tracker: TrackerConfig = TrackerConfig()
+    run: RunConfig = RunConfig()
+
+    def __post_init__(self):
+        if self.warmup not in WARMUPS:
+            raise ValueError(f"warmup '{self.warmup}' unknown; allowed: {WARMUPS}")
+        if self.num_envs < 1 or self.total_steps < 1:
+            raise ValueError("num_envs and total_steps must be >= 1")
+        if isinstance(self.algo, GRPOConfig):
+            check_groups(self.num_envs, self.algo.group_size)
+        vision = self.policy.kind == "vla" and self.env.camera
+        if self.sage.align and not vision:
+            raise ValueError("sage.align=true aligns the VLA's image-patch tokens: it needs "
+                             "policy.kind=vla and env.camera=true")
+        if self.sage.guidance != "gt_all" and not self.sage.expert:
+            raise ValueError(f"sage.params={self.sage.guidance} needs the concept expert: "
+                             "sage.expert=<dir> (python -m sage_jax.expert.pretrain --out <dir>)")
+        if self.sage.expert and not vision:
+            raise ValueError("sage.expert (the concept expert) reads the first frame's part "
+                             "points and F_VLA: it needs policy.kind=vla and env.camera=true")
+
+
+SECTIONS: dict[str, type] = {"env": EnvConfig, "sage": SageConfig, "sft": SFTConfig,
+                             "policy": StatePolicyConfig, "vla": VLAConfig,
+                             "tracker": TrackerConfig}
+TOP_KEYS = ("task", "warmup", "seed", "num_envs", "total_steps")
+RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig))
+
+
+def _value(hint: Any, value: Any, key: str) -> Any:
+    """`value` as the annotated type `hint` (None where the hint allows it)."""
+    if isinstance(hint, types.UnionType):
+        options = typing.get_args(hint)
+        if value is None and type(None) in options:
+            return None
+        if isinstance(value, tuple(t for t in options if t is not type(None))):
+            return value
+        hint = next(t for t in options if t is not type(None))
+    if typing.get_origin(hint) is tuple:
+        try:
+            return tuple(int(v) for v in value)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"'{key}' must be a list of integers, got {value!r}") from e
+    if dataclasses.is_dataclass(hint) and isinstance(value, Mapping):
+        return build(hint, value, key)
+    if hint is bool and not isinstance(value, bool):
+        raise ConfigError(f"'{key}' must be true or false, got {value!r}")
+    if hint in (int, float, str):
+        try:
+            return hint(value)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"'{key}' must be {hint.__name__}, got {value!r}") from e
+    return value
+
+
+def build(cls: type, values: Mapping, path: str) -> Any:
+    """A frozen config dataclass from a mapping; unknown keys and bad values are named."""
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - fields)
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {[f'{path}.{k}' for k in unknown]}; "
+                          f"allowed under '{path}': {sorted(fields)}")
+    hints = typing.get_type_hints(cls)
+    kwargs = {k: _value(hints[k], v, f"{path}.{k}") for k, v in values.items()}
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"bad value under '{path}': {e}") from e
+
+
+def from_mapping(cfg: Mapping) -> TrainConfig:
+    """TrainConfig from the Hydra config as a plain mapping (or a run's config.json): the
+    top-level keys, a section per config, `algo` with its `name`, and the run's keys."""
+    cfg = dict(cfg)
+    cfg.pop("hydra", None)
+    cfg.pop("recipe", None)  # a recipe is applied by Hydra before this
+    unknown = sorted(set(cfg) - set(TOP_KEYS) - set(SECTIONS) - set(RUN_KEYS) - {"algo"})
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {unknown}; allowed: "
+                          f"{sorted((*TOP_KEYS, *SECTIONS, *RUN_KEYS, 'algo'))}")
+    algo = dict(cfg.get("algo") or {})
+    name = algo.pop("name", TrainConfig.algo.name)
+    if name not in ALGOS:
+        raise ConfigError(f"algo '{name}' unknown; allowed: {tuple(ALGOS)}")
+    top = {k: _value(typing.get_type_hints(TrainConfig)[k], cfg[k], k)
+           for k in TOP_KEYS if k in cfg}
+    if isinstance((cfg.get("sage") or {}).get("reward"), str):  # a config.json of before
+        cfg["sage"] = {**cfg["sage"], "reward": {"mode": cfg["sage"]["reward"]}}
+    sections = {key: build(cls, cfg[key] or {}, key) for key, cls in SECTIONS.items()
+                if key in cfg}
+    run = build(RunConfig, {k: cfg[k] for k in RUN_KEYS if k in cfg}, "run")
+    try:
+        return TrainConfig(**top, **sections, algo=build(ALGOS[name], algo, "algo"), run=run)
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
+
+
+def to_mapping(cfg: TrainConfig) -> dict:
+    """The plain mapping `from_mapping` reads back (what config.json holds)."""
+    out = {k: getattr(cfg, k) for k in TOP_KEYS}
+    out["algo"] = {"name": cfg.algo.name, **dataclasses.asdict(cfg.algo)}
+    out.update({k: dataclasses.asdict(getattr(cfg, k)) for k in SECTIONS})
+    out.update(dataclasses.asdict(cfg.run))
+    return out
+
+
+def resolved(overrides: Sequence[str] = ()) -> dict:
+    """The Hydra config train.py would run with these overrides, as a plain mapping."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    out = OmegaConf.to_container(cfg, resolve=True)
+    out.pop("hydra", None)
+    return out
+
+
+def from_overrides(overrides: Sequence[str] = ()) -> TrainConfig:
+    """The TrainConfig train.py would run with these overrides (`key=value` strings)."""
+    return from_mapping(resolved(overrides))

@@ -1,0 +1,87 @@
+"""The task registry: `make(name, **overrides)` builds a task's env with its concept reward,
+`names()` lists them."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from sage_jax.concepts import library
+from sage_jax.guidance.rewards import ConceptReward, RewardConfig
+from sage_jax.sim import urdf
+from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
+
+
+def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sign: float = 1.0,
+          init_fraction: tuple[float, float] = (0.0, 0.05)) -> Task:
+    instructions = (instructions,) if isinstance(instructions, str) else instructions
+    return Task(name, library.get(concept), instructions, goal_sign, init_fraction)
+
+
+TASKS: dict[str, Task] = {t.name: t for t in (
+    _task("drawer", "prismatic_drawer", "open the drawer"),
+    _task("drawer_close", "prismatic_drawer", "close the drawer", goal_sign=-1.0,
+          init_fraction=(0.8, 1.0)),
+    _task("door", "revolute_door", "open the door"),
+    _task("microwave", "microwave", "open the microwave"),
+    _task("laptop", "laptop", "open the laptop lid"),
+    _task("faucet", "faucet", "turn the faucet lever"),
+    _task("kitchen_pot", "kitchen_pot", "lift the pot lid"),
+    _task("bucket", "bucket", "swing up the bucket handle"),
+    _task("window", "sliding_window", "raise the window sash"),
+    _task("kettle", "kettle", "lift the kettle lid"),
+    _task("storage_furniture", "storage_furniture",
+          ("open the upper drawer", "open the lower drawer", "open the cabinet door")),
+)}
+
+
+class TaskError(ValueError):
+    """An unknown task or override."""
+
+
+def names() -> list[str]:
+    """Registered task names."""
+    return sorted(TASKS)
+
+
+def make(name: str, params: dict | None = None, reward: dict | RewardConfig | None = None,
+         tracking: bool = False, **overrides: Any) -> ArticulationEnv:
+    """The env of task `name`.
+
+    `params`: group -> name -> value or (lo, hi), narrowing the object's free-parameter ranges;
+    `reward`: RewardConfig fields; `tracking`: log the guide's P_k^t error (a concept expert
+    tracks it); other keyword arguments: EnvConfig fields.
+    """
+    if name not in TASKS:
+        raise TaskError(f"unknown task '{name}'; allowed: {names()}")
+    return _env(TASKS[name], params, reward, tracking, overrides)
+
+
+def make_urdf(folder: str, instruction: str = "open the part", goal_sign: float = 1.0,
+              options: urdf.ImportOptions | None = None, params: dict | None = None,
+              reward: dict | RewardConfig | None = None, tracking: bool = False,
+              **overrides: Any) -> ArticulationEnv:
+    """The env of an imported PartNet-Mobility style folder (see `sage_jax.sim.urdf`); the
+    other arguments are as for `make`."""
+    blueprint = urdf.load(folder, options)
+    task = Task(blueprint.name, blueprint, (instruction,), goal_sign, (0.0, 0.05))
+    return _env(task, params, reward, tracking, overrides)
+
+
+def _env(task: Task, params: dict | None, reward: dict | RewardConfig | None, tracking: bool,
+         overrides: dict[str, Any]) -> ArticulationEnv:
+    """The env of `task` with its settings checked (unknown names raise TaskError)."""
+    allowed = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = sorted(set(overrides) - allowed)
+    if unknown:
+        raise TaskError(f"unknown env setting(s) {unknown} for task '{task.name}'; allowed: "
+                        f"{sorted(allowed)}")
+    if isinstance(reward, dict):
+        reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}
+        bad = sorted(set(reward) - reward_fields)
+        if bad:
+            raise TaskError(f"unknown reward setting(s) {bad}; allowed: {sorted(reward_fields)}")
+        reward = RewardConfig(**reward)
+    reward_fn = ConceptReward(task.blueprint, task.goal_sign, reward or RewardConfig(), tracking)
+    ranges = task.blueprint.narrow(params or {})
+    return ArticulationEnv(task, reward_fn, EnvConfig(**overrides), ranges)

@@ -1,0 +1,89 @@
+"""The ablation table: each (algo, arm)'s seeds averaged, its hand-over the first student row."""
+
+import json
+
+import pytest
+
+from experiments import ablation_table
+
+
+def _sweep(folder, algo, arm, finals, digest=None):
+    """A learning-benchmark folder: one run per seed, a warm-up row (β = 0.5) then RL rows."""
+    summary = []
+    for seed, final in enumerate(finals):
+        run = f"drawer-{algo}-{arm}-s{seed}"
+        (folder / run).mkdir(parents=True)
+        rows = [{"iteration": 0, "warmup": 1.0, "sft_beta": 0.5, "success": 0.99},
+                {"iteration": 1, "warmup": 0.0, "success": 0.1 * (seed + 1)},
+                {"iteration": 2, "warmup": 0.0, "success": final}]
+        (folder / run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        summary.append({"run": run, "algo": algo, "variant": arm, "seed": seed,
+                        "final_success": final, "warmup_digest": digest,
+                        "steps_to_90": 1e6 * (seed + 1) if final >= 0.9 else None})
+    (folder / "summary.json").write_text(json.dumps(summary))
+
+
+def test_the_table_averages_each_arms_seeds(tmp_path):
+    _sweep(tmp_path / "grpo", "grpo", "sage", [0.6, 0.8, 1.0])
+    _sweep(tmp_path / "ppo", "ppo", "gt_all", [0.5])
+    lines = ablation_table.table(ablation_table.runs_of([tmp_path / "grpo", tmp_path / "ppo"]))
+    by_arm = {(x["algo"], x["arm"]): x for x in lines}
+    assert set(by_arm) == {("grpo", "sage"), ("ppo", "gt_all")}
+    grpo = by_arm["grpo", "sage"]
+    assert grpo["seeds"] == [0, 1, 2]
+    assert grpo["final_mean"] == pytest.approx(0.8)
+    assert grpo["final_std"] == pytest.approx(0.1633, abs=1e-4)
+    assert grpo["handover_mean"] == pytest.approx(0.2)  # the first RL rows: 0.1, 0.2, 0.3
+    assert grpo["curve_mean_mean"] == pytest.approx(0.5)  # (0.1 + 0.6 + 0.2 + 0.8 + ...) / 6
+    assert grpo["steps_to_90_mean"] is None  # two seeds never reach 90 %
+    assert grpo["paper"] == 0.79
+    table = ablation_table.markdown(lines)
+    assert ("| grpo | sage | 3 | 20.0 % | 0.600 / 0.800 / 1.000 | 0.800 ± 0.163 | 0.500 | — "
+            "| 0.79 |") in table
+    _sweep(tmp_path / "fast", "grpo", "gt_k", [0.9, 0.95])
+    fast = ablation_table.table(ablation_table.runs_of([tmp_path / "fast"]))[0]
+    assert fast["steps_to_90_mean"] == pytest.approx(1.5e6)
+    assert "| 1.50 M | 0.82 |" in ablation_table.markdown([fast])
+
+
+def test_each_arm_is_set_against_sage_of_the_same_seed(tmp_path):
+    _sweep(tmp_path / "sage", "ppo", "sage", [0.9, 0.7, 0.8])
+    _sweep(tmp_path / "gt_k", "ppo", "gt_k", [0.96, 0.4])  # seeds 0 and 1 only
+    _sweep(tmp_path / "grpo", "grpo", "gt_all", [0.5])  # no grpo sage: no pair
+    runs = ablation_table.runs_of([tmp_path / "sage", tmp_path / "gt_k", tmp_path / "grpo"])
+    [line] = ablation_table.paired(runs)
+    assert (line["algo"], line["arm"], line["seeds"]) == ("ppo", "gt_k", [0, 1])
+    assert line["final_success_delta"] == pytest.approx([0.06, -0.3])
+    assert line["final_success_delta_mean"] == pytest.approx(-0.12)
+    assert line["final_success_delta_std"] == pytest.approx(0.18)
+    assert line["curve_mean_delta"] == pytest.approx([0.03, -0.15])  # (0.1 + final) / 2
+    assert line["paper_delta"] == pytest.approx(0.03)
+    assert ("| ppo | gt_k | 2 | +6.0 / -30.0 | -12.0 ± 18.0 | -6.0 ± 9.0 | +3 |"
+            in ablation_table.paired_markdown([line]))
+    assert ablation_table.points(-0.0004) == "+0.0"
+
+
+def test_a_run_without_its_metrics_is_named(tmp_path):
+    _sweep(tmp_path / "grpo", "grpo", "sage", [0.6])
+    (tmp_path / "grpo" / "drawer-grpo-sage-s0" / "metrics.jsonl").unlink()
+    with pytest.raises(SystemExit, match="names run drawer-grpo-sage-s0, which has no"):
+        ablation_table.runs_of([tmp_path / "grpo"])
+
+
+def test_arms_of_one_seed_from_different_warm_ups_are_refused(tmp_path):
+    _sweep(tmp_path / "a", "grpo", "sage", [0.6], digest="aaaa")
+    _sweep(tmp_path / "b", "grpo", "gt_all", [0.7], digest="bbbb")
+    runs = ablation_table.runs_of([tmp_path / "a", tmp_path / "b"])
+    with pytest.raises(SystemExit, match=r"grpo seed 0: the arms started from different "
+                                         r"warm-ups \(drawer-grpo-sage-s0 from aaaa; "
+                                         r"drawer-grpo-gt_all-s0 from bbbb\)"):
+        ablation_table.check_comparable(runs)
+    _sweep(tmp_path / "c", "grpo", "no_align", [0.7], digest="aaaa")
+    ablation_table.check_comparable(ablation_table.runs_of([tmp_path / "a", tmp_path / "c"]))
+
+
+def test_a_run_given_twice_is_refused(tmp_path):
+    _sweep(tmp_path / "a", "grpo", "sage", [0.6])
+    _sweep(tmp_path / "b", "grpo", "sage", [0.6])
+    with pytest.raises(SystemExit, match=r"drawer-grpo-sage-s0 is given twice"):
+        ablation_table.check_comparable(ablation_table.runs_of([tmp_path / "a", tmp_path / "b"]))
