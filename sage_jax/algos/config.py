@@ -120,14 +120,15 @@ class SFTConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SageConfig:
-    """SAGE switches: the reward and its weights (`reward`: RewardConfig; `reward.mode=sparse`
-    is success only), λ_k·L_kcs, λ_a(t)·L_align (VLA with the camera only), λ_a decaying from
-    `lambda_align` to 0 over `align_horizon` of the RL iterations; `expert`, a pre-trained structural head (python -m sage_jax.expert.pretrain),
-    turns on the concept expert (structural head + Adapter + dynamic head), and `params` says
-    which parameters guide (GUIDANCE; `auto`: estimated with an expert, else gt_all).
-    `fit_steps` > 0 fits the expert's instance to the first frame's points (expert/fit.py)
-    once per episode, at its first step: there all envs when all start together, else at most
-    `fit_share` of the batch (those beyond it keep the head's estimate for that episode)."""
+    """SAGE switches: the reward and its weights (`reward`: RewardConfig; `reward.mode=sparse` is
+    success only), λ_k·L_kcs, λ_a(t)·L_align (VLA with the camera only), λ_a decaying from
+    `lambda_align` to 0 over `align_horizon` of the RL iterations; `expert`, a pre-trained
+    structural head (python -m sage_jax.expert.pretrain), turns on the concept expert (structural
+    head + Adapter + dynamic head), and `params` says which parameters guide (GUIDANCE; `auto`:
+    estimated with an expert, else gt_all). `fit_steps` > 0 fits the expert's instance to the first
+    frame's points (expert/fit.py) once per episode, at its first step: there all envs when all
+    start together, else at most `fit_share` of the batch (those beyond it keep the head's estimate
+    for that episode)."""
 
     reward: RewardConfig = RewardConfig()
     kcs: bool = True

@@ -1,7 +1,7 @@
 """SFT warm-up on the scripted expert (docs/architecture.md, "Training protocol": SFT on
-demonstrations, then PPO/GRPO), DAgger-style: the executed action comes from the (noisy) expert with probability β
-and from the student otherwise, β decaying from 1 to 0; every visited state is labelled with the
-expert's clean action, so the student learns to recover from its own mistakes."""
+demonstrations, then PPO/GRPO), DAgger-style: the executed action comes from the (noisy) expert with
+probability β and from the student otherwise, β decaying from 1 to 0; every visited state is
+labelled with the expert's clean action, so the student learns to recover from its own mistakes."""
 
 from __future__ import annotations
 

@@ -1,11 +1,11 @@
 """Representation alignment (paper §3.3): L_align between Adapter(F_VLA) of the image-patch
 tokens and a frozen geometry teacher's features of the same patches.
 
-The teacher is the VGGT stand-in (docs/architecture.md): frozen features of each patch's 3-D point map,
-which the ray-cast depth gives exactly. With a pre-trained concept expert, the frozen encoder
-is its structural point encoder, each patch's points one group (`encoder_features`); without
-one, a fixed random two-layer network (random features of the point map), drawn from
-`TEACHER_SEED` so every run aligns to the same teacher.
+The teacher is the VGGT stand-in (docs/architecture.md): frozen features of each patch's 3-D
+point map, which the ray-cast depth gives exactly. With a pre-trained concept expert, the
+frozen encoder is its structural point encoder, each patch's points one group
+(`encoder_features`); without one, a fixed random two-layer network (random features of the
+point map), drawn from `TEACHER_SEED` so every run aligns to the same teacher.
 """
 
 from __future__ import annotations

@@ -18,7 +18,6 @@ from sage_jax.concepts.blueprints import Blueprint, Params, StructuralParams
 from sage_jax.concepts.transforms import pose_distance
 from sage_jax.guidance.guide import Guide, guided_grasps, guided_q, tracking_error, true_guide
 
-
 REWARD_MODES = ("concept", "sparse")
 # Allowed range of each weight: (low, high, low included).
 REWARD_RANGES = {"alpha": (0.0, 1.0, True), "w_prog": (0.0, float("inf"), True),
