@@ -62,7 +62,7 @@ def policy_under_test(args: dict[str, str]):
         except (loop.ConfigError, CheckpointError) as e:
             raise SystemExit(f"eval.py: {e}") from None
         return (trainer.env, rollout.mean_action(trainer.apply), params,
-                f"{trainer.cfg.algo} iteration {step}", trainer.guide)
+                f"{trainer.cfg.algo.name} iteration {step}", trainer.guide)
     env = tasks.make(args["task"])
     policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
               else demos.random_policy(env))

@@ -6,6 +6,7 @@ named) and written back to `config.json` by `to_mapping`."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import pathlib
 import types
 import typing
@@ -307,12 +308,12 @@ def from_mapping(cfg: Mapping) -> TrainConfig:
 
 
 def to_mapping(cfg: TrainConfig) -> dict:
-    """The plain mapping `from_mapping` reads back (what config.json holds)."""
+    """The plain mapping `from_mapping` reads back, as JSON holds it (config.json)."""
     out = {k: getattr(cfg, k) for k in TOP_KEYS}
     out["algo"] = {"name": cfg.algo.name, **dataclasses.asdict(cfg.algo)}
     out.update({k: dataclasses.asdict(getattr(cfg, k)) for k in SECTIONS})
     out.update(dataclasses.asdict(cfg.run))
-    return out
+    return json.loads(json.dumps(out))  # tuples as lists
 
 
 def resolved(overrides: Sequence[str] = ()) -> dict:

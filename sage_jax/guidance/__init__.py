@@ -1,1 +1,2 @@
-"""SAGE guidance: concept-derived rewards and the kinematic-constraint / alignment losses."""
+"""SAGE guidance: the Guide (the concept instance guidance follows), G_set, v*, the
+concept reward, and the kinematic-constraint and alignment losses."""

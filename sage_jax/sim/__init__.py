@@ -1,1 +1,2 @@
-"""Everything that touches MuJoCo: MJCF generation, the env, the camera, the task registry."""
+"""Everything that touches MuJoCo: MJCF from blueprints, the env (physics, observations,
+success, autoreset), the camera, URDF import."""
