@@ -4,10 +4,10 @@ the learning curve's mean (every student row's success: where the finals saturat
 still differ in how fast they got there) and the env steps to 90 % success; then each arm
 against `sage` paired by seed (the same warm-up), since the seed moves every arm of it together.
 
-    python -m experiments.ablation_table experiments/results/ablation_shared/grpo \
-        experiments/results/ablation_shared/ppo
+    python -m experiments.ablation_table experiments/results/ablation_long/s0 \
+        experiments/results/ablation_long/s1
 
-Each argument is a `experiments.learning --out` folder (its summary.json and run dirs). A run
+Each argument is an `experiments.learning --out` folder (its summary.json and run dirs). A run
 given twice, or arms of one (algo, seed) whose rows name different warm-ups, are refused.
 """
 
