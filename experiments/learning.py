@@ -138,12 +138,19 @@ def finished(summary: list[dict], name: str, overrides: list[str]) -> bool:
                for s in summary)
 
 
+def _current(override: str) -> str:
+    """An override as today's config spells it (`sage.reward=MODE`, of rows recorded before the
+    reward had its own section, is `sage.reward.mode=MODE`)."""
+    key, _, value = override.partition("=")
+    return f"sage.reward.mode={value}" if key == "sage.reward" else override
+
+
 @functools.cache
 def _config_text(overrides: tuple[str, ...]) -> str | None:
     """The resolved config of these overrides as sorted JSON; None where they do not compose
     (a row of a key since removed)."""
     try:
-        return json.dumps(resolved_config(list(overrides)), sort_keys=True)
+        return json.dumps(resolved_config([_current(o) for o in overrides]), sort_keys=True)
     except (HydraException, OmegaConfBaseException):
         return None
 

@@ -48,3 +48,13 @@ def test_eval_of_a_trained_run_and_clear_errors(tmp_path):
     np.savez(ckpt, **arrays)
     with pytest.raises(SystemExit, match="does not match this run's configuration"):
         evaluate.main([f"run={tmp_path / 'run'}", f"checkpoint={ckpt}"])
+
+
+def test_importing_the_env_prints_nothing():
+    """MJX's messages about its optional warp backend stay out of every command's output."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", "import sage_jax.sim.env"], capture_output=True,
+                         text=True, check=True, timeout=120)
+    assert out.stdout == ""

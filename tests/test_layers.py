@@ -74,3 +74,4 @@ def test_the_check_sees_an_upward_import(tmp_path):
     bad.write_text("from sage_jax.algos import trainer\nimport sage_jax.nn.layers\n")
     assert _imports(bad) == {"sage_jax.algos", "sage_jax.nn.layers"}
     assert LAYERS[_unit("sage_jax.algos")] > LAYERS["sim"]
+

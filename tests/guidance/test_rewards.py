@@ -92,7 +92,7 @@ def test_success_thresholds():
 
 
 def test_reward_config_rejects_bad_values():
-    with pytest.raises(ValueError, match="'sigma' must be > 0"):
+    with pytest.raises(ValueError, match=r"'sigma' must be in \(0.0, inf\]"):
         R.RewardConfig(sigma=0.0)
     with pytest.raises(ValueError, match="allowed: concept, sparse"):
         R.RewardConfig(mode="dense")
