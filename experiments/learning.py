@@ -63,9 +63,6 @@ VARIANTS = {"concept": _CONCEPT,
             "gt_all": [*_CONCEPT, "sage.params=gt_all", "sage.align=true"]}
 
 
-resolved_config = config.resolved
-
-
 def student_rows(rows: list[dict]) -> list[dict]:
     """Rows whose success is the policy's own (not the expert's during the warm-up)."""
     return [r for r in rows if acted_alone(r)]
@@ -150,7 +147,7 @@ def _config_text(overrides: tuple[str, ...]) -> str | None:
     """The resolved config of these overrides as sorted JSON; None where they do not compose
     (a row of a key since removed)."""
     try:
-        return json.dumps(resolved_config([_current(o) for o in overrides]), sort_keys=True)
+        return json.dumps(config.resolved([_current(o) for o in overrides]), sort_keys=True)
     except (HydraException, OmegaConfBaseException):
         return None
 
@@ -168,7 +165,7 @@ def shared_warmup(run_dir: pathlib.Path, overrides: list[str], started: list[str
     that checkpoint. Refused where the arms `started` began from an earlier warm-up there whose
     checkpoint is gone, unless the run is `deterministic`: a GPU warm-up run again is otherwise
     not the same one, and they would no longer differ in RL alone."""
-    resolved = resolved_config(overrides)
+    resolved = config.resolved(overrides)
     cfg = config.from_mapping(resolved)
     final = checkpoint.path_of(run_dir / "checkpoints", cfg.sft.iterations)
     if final.is_file():
@@ -238,7 +235,7 @@ def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
     started again. Its device and summary (launch seconds: this process's, and wall-clock from
     there counts only the iterations run in it)."""
     run_dir = out / name
-    resolved = resolved_config(overrides)
+    resolved = config.resolved(overrides)
     resume = resumable(run_dir, resolved, warmup_digest)
     if not resume:
         shutil.rmtree(run_dir, ignore_errors=True)  # a cut run's rows would be appended to

@@ -12,6 +12,7 @@ import sys
 import pytest
 
 from experiments import learning
+from sage_jax.algos import config
 
 
 def _sweep(monkeypatch, out, trained: list, variants=("sage",)) -> None:
@@ -128,7 +129,7 @@ def _cut_run(run_dir: pathlib.Path, overrides: list[str], digest: str, iteration
     """A run dir as a benchmark run of `overrides` leaves it when cut after `iteration`."""
     (run_dir / "checkpoints").mkdir(parents=True)
     (run_dir / "checkpoints" / f"ckpt_{iteration:08d}.npz").write_bytes(b"state")
-    (run_dir / "config.json").write_text(json.dumps(learning.resolved_config(overrides)))
+    (run_dir / "config.json").write_text(json.dumps(config.resolved(overrides)))
     (run_dir / "warmup_digest").write_text(digest)
     (run_dir / "metrics.jsonl").write_text('{"iteration": 0}\n')
 
