@@ -6,6 +6,7 @@ named) and written back to `config.json` by `to_mapping`."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import pathlib
 import types
@@ -81,10 +82,10 @@ class GRPOConfig(RLConfig):
 ALGOS: dict[str, type[RLConfig]] = {"ppo": PPOConfig, "grpo": GRPOConfig}
 
 
-def check_groups(num_envs: int, group_size: int) -> None:
-    """Raise unless the envs split into whole GRPO groups."""
+def check_groups(num_envs: int, group_size: int, what: str = "num_envs") -> None:
+    """Raise unless the envs (`what`: which count they are) split into whole GRPO groups."""
     if num_envs % group_size:
-        raise ValueError(f"num_envs ({num_envs}) must be a multiple of grpo group_size "
+        raise ValueError(f"{what} ({num_envs}) must be a multiple of grpo group_size "
                          f"({group_size})")
 
 
@@ -194,6 +195,56 @@ class RunConfig:
                              ">= 1")
 
 
+# The keys a sweep may vary inside one compiled program (population.py): each is read from the
+# runner state's `hyper`, never baked into the program. Section -> field names.
+SWEEPABLE: dict[str, tuple[str, ...]] = {
+    "reward": ("alpha", "w_prog", "w_afford", "sigma", "rho", "w_p", "w_q"),
+    "sage": ("lambda_kcs", "lambda_align", "align_horizon"),
+    "algo": ("learning_rate", "entropy_coef", "clip_eps"),
+}
+SWEEP_KEYS = tuple(f"{section}.{name}" for section, names in SWEEPABLE.items() for name in names)
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """A population trained side by side in one program: every combination of the swept
+    `values` (("reward.sigma", (1.0, 0.1)), ...; SWEEP_KEYS only) × `seeds` seeds (the run's
+    seed, seed + 1, ...). One member and no values: an ordinary run."""
+
+    seeds: int = 1
+    values: tuple[tuple[str, tuple[float, ...]], ...] = ()
+
+    def __post_init__(self):
+        if self.seeds < 1:
+            raise ValueError(f"sweep.seeds must be >= 1, got {self.seeds}")
+        for key, options in self.values:
+            if key not in SWEEP_KEYS:
+                raise ValueError(f"sweep.{key} cannot be swept; sweepable: "
+                                 f"{', '.join(f'sweep.{k}' for k in SWEEP_KEYS)}")
+            if not options:
+                raise ValueError(f"sweep.{key} is an empty list")
+
+    @property
+    def active(self) -> bool:
+        """Whether this is a sweep (values or more than one seed), not an ordinary run."""
+        return bool(self.values) or self.seeds > 1
+
+    @property
+    def size(self) -> int:
+        """The number of members."""
+        n = self.seeds
+        for _, options in self.values:
+            n *= len(options)
+        return n
+
+    def members(self, seed: int) -> list[tuple[int, dict[str, float]]]:
+        """(seed, {key: value}) of every member: the grid in key order, seeds innermost."""
+        keys = [k for k, _ in self.values]
+        grid = itertools.product(*(options for _, options in self.values))
+        return [(seed + s, dict(zip(keys, point, strict=True)))
+                for point in grid for s in range(self.seeds)]
+
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Everything one training run needs (typed, frozen; `from_mapping` builds it from the
@@ -212,14 +263,22 @@ class TrainConfig:
     vla: VLAConfig = VLAConfig()
     tracker: TrackerConfig = TrackerConfig()
     run: RunConfig = RunConfig()
+    sweep: SweepConfig = SweepConfig()
 
     def __post_init__(self):
         if self.warmup not in WARMUPS:
             raise ValueError(f"warmup '{self.warmup}' unknown; allowed: {WARMUPS}")
         if self.num_envs < 1 or self.total_steps < 1:
             raise ValueError("num_envs and total_steps must be >= 1")
+        if self.num_envs % self.sweep.size:
+            raise ValueError(f"num_envs ({self.num_envs}) must be a multiple of the sweep's "
+                             f"{self.sweep.size} members (each gets num_envs / members envs)")
         if isinstance(self.algo, GRPOConfig):
-            check_groups(self.num_envs, self.algo.group_size)
+            check_groups(self.num_envs // self.sweep.size, self.algo.group_size,
+                         "num_envs / sweep members" if self.sweep.active else "num_envs")
+        if self.sweep.active and self.run.warmup_from:
+            raise ValueError("warmup_from starts one run from another's warm-up; a sweep "
+                             "trains its own (leave warmup_from unset)")
         vision = self.policy.kind == "vla" and self.env.camera
         if self.sage.align and not vision:
             raise ValueError("sage.align=true aligns the VLA's image-patch tokens: it needs "
@@ -230,6 +289,74 @@ class TrainConfig:
         if self.sage.expert and not vision:
             raise ValueError("sage.expert (the concept expert) reads the first frame's part "
                              "points and F_VLA: it needs policy.kind=vla and env.camera=true")
+
+
+def hyper_of(cfg: TrainConfig) -> dict[str, float]:
+    """The value of every sweepable key (SWEEP_KEYS) in a config; {key: value}."""
+    sections = {"reward": cfg.sage.reward, "sage": cfg.sage, "algo": cfg.algo}
+    return {f"{section}.{name}": float(getattr(sections[section], name))
+            for section, names in SWEEPABLE.items() for name in names}
+
+
+def with_values(cfg: TrainConfig, values: Mapping[str, float]) -> TrainConfig:
+    """`cfg` with sweepable keys ({"reward.sigma": 0.1, ...}) set, each checked."""
+    by_section = {section: {k.split(".", 1)[1]: v for k, v in values.items()
+                            if k.startswith(section + ".")} for section in SWEEPABLE}
+    try:
+        reward = dataclasses.replace(cfg.sage.reward, **by_section["reward"])
+        sage = dataclasses.replace(cfg.sage, reward=reward, **by_section["sage"])
+        algo = dataclasses.replace(cfg.algo, **by_section["algo"])
+    except ValueError as e:
+        raise ConfigError(f"sweep: {e}") from e
+    return dataclasses.replace(cfg, sage=sage, algo=algo)
+
+
+def member_config(cfg: TrainConfig, member: int) -> TrainConfig:
+    """The ordinary run a sweep's member `member` equals: its seed and values, its share of
+    the envs, no sweep."""
+    seed, values = cfg.sweep.members(cfg.seed)[member]
+    single = dataclasses.replace(cfg, seed=seed, num_envs=cfg.num_envs // cfg.sweep.size,
+                                 sweep=SweepConfig())
+    return with_values(single, values)
+
+
+def _sweep(values: Mapping, path: str = "sweep") -> SweepConfig:
+    """SweepConfig from its mapping: `seeds` and a list (or one value) per swept key, by
+    section (unset keys: null)."""
+    values = dict(values)
+    seeds = values.pop("seeds", 1)
+    unknown = sorted(set(values) - set(SWEEPABLE))
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {[f'{path}.{k}' for k in unknown]}; allowed "
+                          f"under '{path}': {['seeds', *SWEEPABLE]}")
+    swept = []
+    for section, names in SWEEPABLE.items():
+        given = dict(values.get(section) or {})
+        bad = sorted(set(given) - set(names))
+        if bad:
+            raise ConfigError(f"{[f'{path}.{section}.{k}' for k in bad]} cannot be swept; "
+                              f"sweepable: {', '.join(f'{path}.{k}' for k in SWEEP_KEYS)}")
+        for name in names:
+            options = given.get(name)
+            if options is None:
+                continue
+            options = options if isinstance(options, (list, tuple)) else [options]
+            key = f"{path}.{section}.{name}"
+            swept.append((f"{section}.{name}",
+                          tuple(_value(float, v, key) for v in options)))
+    try:
+        return SweepConfig(seeds=_value(int, seeds, f"{path}.seeds"), values=tuple(swept))
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
+
+
+def _sweep_mapping(sweep: SweepConfig) -> dict:
+    """The mapping `_sweep` reads back."""
+    out: dict = {"seeds": sweep.seeds}
+    for key, options in sweep.values:
+        section, name = key.split(".", 1)
+        out.setdefault(section, {})[name] = list(options)
+    return out
 
 
 SECTIONS: dict[str, type] = {"env": EnvConfig, "sage": SageConfig, "sft": SFTConfig,
@@ -286,10 +413,11 @@ def from_mapping(cfg: Mapping) -> TrainConfig:
     cfg = dict(cfg)
     cfg.pop("hydra", None)
     cfg.pop("recipe", None)  # a recipe is applied by Hydra before this
-    unknown = sorted(set(cfg) - set(TOP_KEYS) - set(SECTIONS) - set(RUN_KEYS) - {"algo"})
+    unknown = sorted(set(cfg) - set(TOP_KEYS) - set(SECTIONS) - set(RUN_KEYS)
+                     - {"algo", "sweep"})
     if unknown:
         raise ConfigError(f"unknown config key(s) {unknown}; allowed: "
-                          f"{sorted((*TOP_KEYS, *SECTIONS, *RUN_KEYS, 'algo'))}")
+                          f"{sorted((*TOP_KEYS, *SECTIONS, *RUN_KEYS, 'algo', 'sweep'))}")
     algo = dict(cfg.get("algo") or {})
     name = algo.pop("name", TrainConfig.algo.name)
     if name not in ALGOS:
@@ -301,10 +429,15 @@ def from_mapping(cfg: Mapping) -> TrainConfig:
     sections = {key: build(cls, cfg[key] or {}, key) for key, cls in SECTIONS.items()
                 if key in cfg}
     run = build(RunConfig, {k: cfg[k] for k in RUN_KEYS if k in cfg}, "run")
+    sweep = _sweep(cfg.get("sweep") or {})
     try:
-        return TrainConfig(**top, **sections, algo=build(ALGOS[name], algo, "algo"), run=run)
+        out = TrainConfig(**top, **sections, algo=build(ALGOS[name], algo, "algo"), run=run,
+                          sweep=sweep)
     except ValueError as e:
         raise ConfigError(str(e)) from e
+    for _, values in sweep.members(out.seed)[:: sweep.seeds]:  # every value checked, by key
+        with_values(out, values)
+    return out
 
 
 def to_mapping(cfg: TrainConfig) -> dict:
@@ -313,6 +446,7 @@ def to_mapping(cfg: TrainConfig) -> dict:
     out["algo"] = {"name": cfg.algo.name, **dataclasses.asdict(cfg.algo)}
     out.update({k: dataclasses.asdict(getattr(cfg, k)) for k in SECTIONS})
     out.update(dataclasses.asdict(cfg.run))
+    out["sweep"] = _sweep_mapping(cfg.sweep)
     return json.loads(json.dumps(out))  # tuples as lists
 
 

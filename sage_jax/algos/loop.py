@@ -1,7 +1,9 @@
-"""The outer training loop (Python): a TrainConfig → a Trainer, its jitted steps on the mesh,
-then per iteration: one jitted step, its row into metrics.jsonl and TensorBoard, checkpoints
+"""The outer training loop (Python): a TrainConfig → a Trainer (or, with a sweep, a Population
+of members sharing one), its jitted steps on the mesh, then per iteration: one jitted step, its
+rows into metrics.jsonl and TensorBoard (one row and one TensorBoard run per member), checkpoints
 every N iterations and MCAP rollout logs; resume from a run directory, RL from another run's
-warm-up, a learning-curve PNG at the end. `cli(mapping)` is train.py's whole body."""
+warm-up, a learning-curve PNG (a sweep: its summary, sweep.json and figures) at the end.
+`cli(mapping)` is train.py's whole body."""
 
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from sage_jax.algos import determinism, distributed, rollout, warm_start
+from sage_jax.algos import determinism, distributed, population, rollout, warm_start
 from sage_jax.algos import record as rec
 from sage_jax.algos.config import (
     ConfigError,
@@ -51,9 +53,10 @@ def run_dir_of(cfg: TrainConfig) -> pathlib.Path:
 
 @dataclasses.dataclass(frozen=True)
 class ShardedSteps:
-    """The trainer's jitted functions with the runner laid out on the mesh (env state split
-    along `data`, the rest replicated): init(key), iteration / sft_iteration(runner) ->
-    (runner, metrics), start_rl(runner)."""
+    """The jitted functions of a Trainer or a Population with the runner laid out on the mesh
+    (a trainer's env state split along `data` and the rest replicated; a population's member
+    axis split): init(key), iteration / sft_iteration(runner) -> (runner, metrics),
+    start_rl(runner)."""
 
     shardings: object
     init: Callable
@@ -62,20 +65,24 @@ class ShardedSteps:
     start_rl: Callable
 
     @staticmethod
-    def build(trainer: Trainer, mesh, key: jax.Array) -> ShardedSteps:
-        shardings = distributed.runner_shardings(jax.eval_shape(trainer.init, key), mesh)
+    def build(model: Trainer | population.Population, mesh, key: jax.Array) -> ShardedSteps:
+        """`key`: a trainer's PRNGKey, or a population's keys [M, 2]."""
+        shape = jax.eval_shape(model.init, key)
+        shardings = (model.shardings(shape) if isinstance(model, population.Population)
+                     else distributed.runner_shardings(shape, mesh))
         jit = lambda f: jax.jit(f, out_shardings=(shardings, distributed.replicated(mesh)))
         return ShardedSteps(shardings=shardings,
-                            init=jax.jit(trainer.init, out_shardings=shardings),
-                            iteration=jit(trainer.iteration),
-                            sft_iteration=jit(trainer.sft_iteration),
-                            start_rl=jax.jit(trainer.start_rl, out_shardings=shardings))
+                            init=jax.jit(model.init, out_shardings=shardings),
+                            iteration=jit(model.iteration),
+                            sft_iteration=jit(model.sft_iteration),
+                            start_rl=jax.jit(model.start_rl, out_shardings=shardings))
 
 
 @dataclasses.dataclass
 class Session:
-    """One training run in progress: its config, trainer, jitted steps, the runner state, the
-    iteration it is at, and (process 0 only) its metric writers."""
+    """One training run in progress: its config, trainer (a sweep's: the one its members
+    share, and the population), jitted steps, the runner state, the iteration it is at, and
+    (process 0 only) its metric writers (a TensorBoard run per member)."""
 
     cfg: TrainConfig
     run_dir: pathlib.Path
@@ -84,7 +91,8 @@ class Session:
     runner: RunnerState
     iteration: int
     log: MetricsLog | None
-    board: ScalarWriter | None
+    boards: list[ScalarWriter]
+    population: population.Population | None = None
     record: Callable | None = None
 
     @property
@@ -99,16 +107,21 @@ def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
     try:
         determinism.use_deterministic_ops(cfg.run.deterministic)
         mesh = distributed.make_mesh(cfg.run.devices)
-        trainer = Trainer(cfg, mesh)
+        members = population.Population(cfg, mesh) if cfg.sweep.active else None
+        trainer = members.trainer if members else Trainer(cfg, mesh)
     except ValueError as e:  # devices, or a batch that does not split over them
         raise ConfigError(str(e)) from e
     main = distributed.is_main_process()
-    key = jax.random.PRNGKey(cfg.seed)
-    steps = ShardedSteps.build(trainer, mesh, key)
+    key = members.keys if members else jax.random.PRNGKey(cfg.seed)
+    steps = ShardedSteps.build(members or trainer, mesh, key)
+    boards = [run_dir / "tensorboard"]
+    if members:
+        boards = [run_dir / "tensorboard" / members.label(m) for m in range(members.size)]
     session = Session(cfg=cfg, run_dir=run_dir, trainer=trainer, steps=steps,
                       runner=steps.init(key), iteration=0,
                       log=MetricsLog(run_dir / "metrics.jsonl") if main else None,
-                      board=ScalarWriter(run_dir / "tensorboard") if main else None)
+                      boards=[ScalarWriter(b) for b in boards] if main else [],
+                      population=members)
     if cfg.run.resume:
         return _resumed(session)
     rows = []
@@ -138,9 +151,9 @@ def _resumed(session: Session) -> Session:
     return session
 
 
-def iterate(session: Session) -> dict:
+def iterate(session: Session) -> list[dict]:
     """One iteration (the warm-up's or RL's, handing over between them): the runner advanced
-    and the iteration's metric row."""
+    and the iteration's metric rows (one per member; env steps and steps/s are a member's)."""
     trainer, it = session.trainer, session.iteration
     warm = it < trainer.sft_iterations
     if it == trainer.sft_iterations > 0:
@@ -151,17 +164,22 @@ def iterate(session: Session) -> dict:
     metrics = distributed.gather_to_host(metrics)
     seconds = time.perf_counter() - tick
     session.iteration = it + 1
-    return {"iteration": it, "env_steps": trainer.env_steps(it + 1),
-            "steps_per_s": (trainer.env_steps(it + 1) - trainer.env_steps(it)) / seconds,
-            **{k: float(np.asarray(v)) for k, v in metrics.items()}}
+    base = {"iteration": it, "env_steps": trainer.env_steps(it + 1),
+            "steps_per_s": (trainer.env_steps(it + 1) - trainer.env_steps(it)) / seconds}
+    if session.population is None:
+        return [{**base, **{k: float(np.asarray(v)) for k, v in metrics.items()}}]
+    return [{**base, **session.population.member_fields(m),
+             **{k: float(np.asarray(v)[m]) for k, v in metrics.items()}}
+            for m in range(session.population.size)]
 
 
 def _write(session: Session, row: dict) -> None:
-    """One iteration's metric row into metrics.jsonl and TensorBoard (process 0)."""
+    """One metric row into metrics.jsonl and its member's TensorBoard run (process 0)."""
     if session.main:
         session.log.write(row)
-        session.board.write(int(row["iteration"]),
-                            {k: v for k, v in row.items() if k != "iteration"})
+        scalars = {k: v for k, v in row.items()
+                   if k not in ("iteration", "member", "seed") and not k.startswith("sweep.")}
+        session.boards[row.get("member", 0)].write(int(row["iteration"]), scalars)
 
 
 def save_checkpoint(session: Session) -> None:
@@ -195,15 +213,19 @@ def run(cfg: TrainConfig, run_dir: str | os.PathLike | None = None, progress: bo
     bar = tqdm(range(session.iteration, stop), initial=session.iteration, total=total,
                disable=not (progress and session.main), desc=f"{cfg.task}/{cfg.algo.name}")
     for _ in bar:
-        row = iterate(session)
-        _write(session, row)
+        rows = iterate(session)
+        for row in rows:
+            _write(session, row)
+        row = rows[0]
         phase = f"sft β={row['sft_beta']:.2f}" if row["warmup"] else cfg.algo.name
-        bar.set_postfix(phase=phase, sps=f"{row['steps_per_s']:.0f}",
-                        success=f"{row['success']:.2f}", reward=f"{row['reward/reward']:.3f}")
+        bar.set_postfix(phase=phase, sps=f"{len(rows) * row['steps_per_s']:.0f}",
+                        success=f"{_mean(rows, 'success'):.2f}",
+                        reward=f"{_mean(rows, 'reward/reward'):.3f}")
         done = session.iteration
         if _due(run_cfg.checkpoint_every, done, (trainer.sft_iterations, total)):
             save_checkpoint(session)
-        if session.main and _due(run_cfg.rollout_log_every, done, (total,)):
+        if (session.main and session.population is None
+                and _due(run_cfg.rollout_log_every, done, (total,))):
             session.record = session.record or recorder_of(trainer)
             log_rollouts(session.record, session.runner.params,
                          run_dir / "rollouts" / f"iteration_{done:06d}.mcap",
@@ -212,12 +234,32 @@ def run(cfg: TrainConfig, run_dir: str | os.PathLike | None = None, progress: bo
     if not session.main:
         return []
     rows = session.log.read()
-    if plot and rows and stop == total:
+    if session.population is not None and rows:
+        finish_sweep(session.population, rows, run_dir, plot and stop == total)
+    elif plot and rows and stop == total:
         from sage_jax.io import plots  # matplotlib only where a figure is drawn
 
         plots.learning_curve(rows, run_dir / "learning_curve.png",
                              f"{cfg.task} / {cfg.algo.name}")
     return rows
+
+
+def _mean(rows: list[dict], key: str) -> float:
+    """The mean of `key` over rows (the members of one iteration) where it is a number."""
+    values = [r[key] for r in rows if r[key] is not None and np.isfinite(r[key])]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def finish_sweep(members: population.Population, rows: list[dict], run_dir: pathlib.Path,
+                 plot: bool) -> None:
+    """A sweep's summary: sweep.json, the table printed, and (with `plot`) its figures."""
+    summary = population.summary(rows, members.cfg)
+    (run_dir / "sweep.json").write_text(json.dumps(summary, indent=1))
+    print(population.table(summary))
+    if plot:
+        from sage_jax.io import plots
+
+        plots.sweep_figures(run_dir)
 
 
 def cli(mapping: Mapping) -> str:
@@ -242,6 +284,12 @@ def cli(mapping: Mapping) -> str:
         raise SystemExit(f"config error: {e}") from None
     except checkpoint.CheckpointError as e:
         raise SystemExit(f"resume={resume}: {e}") from None
+    if cfg.sweep.active:
+        last = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
+        best = max(last, key=lambda r: r.get("success") or 0.0, default={})
+        return (f"run: {run_dir} | sweep of {cfg.sweep.size} members | iterations "
+                f"{last[0]['iteration'] + 1 if last else 0} | best member {best.get('member')} "
+                f"success {best.get('success')}")
     last = rows[-1] if rows else {}
     return (f"run: {run_dir} | iterations {len(rows)} | success {last.get('success')} | "
             f"reward {last.get('reward/reward')}")

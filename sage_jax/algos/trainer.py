@@ -12,7 +12,7 @@ import optax
 
 from sage_jax import tasks
 from sage_jax.algos import distributed, grpo, ppo, rollout, sft
-from sage_jax.algos.config import PPOConfig, TrainConfig
+from sage_jax.algos.config import PPOConfig, TrainConfig, hyper_of
 from sage_jax.algos.demos import ScriptedExpert
 from sage_jax.algos.gae import gae
 from sage_jax.expert import alignment, tracker
@@ -30,14 +30,17 @@ TEACHER = "align_teacher"
 
 
 class RunnerState(PyTreeNode):
-    """The whole training state carried from one iteration to the next; `reference` is GRPO's
-    frozen reference policy (with `algo.kl_beta` > 0: the policy RL started from), else None."""
+    """The whole training state carried from one iteration to the next; `hyper` holds the
+    value of every sweepable key ({"reward.sigma": [], ...}: config.SWEEP_KEYS), read as data
+    so that one compiled iteration serves every member of a sweep; `reference` is GRPO's frozen
+    reference policy (with `algo.kl_beta` > 0: the policy RL started from), else None."""
 
     params: dict
     opt_state: tuple
     env_state: object
     key: jax.Array
     iteration: jax.Array
+    hyper: dict
     reference: dict | None = None
 
 
@@ -64,15 +67,12 @@ class Trainer:
         if self.sft_iterations + self.num_iterations == 0:
             raise ValueError(f"total_steps ({cfg.total_steps}) is less than one iteration "
                              f"({self.steps_per_iteration} env steps)")
+        self.hyper = hyper_of(cfg)
         updates = max(1, self.num_iterations * a.epochs * a.minibatches)
-        lr = (optax.linear_schedule(a.learning_rate, 0.0, updates) if a.anneal_lr
-              else optax.constant_schedule(a.learning_rate))
-        self.optimizer = _adam(lr, a.max_grad_norm)
-        # Same optimiser structure (a schedule either way), so one RunnerState fits both phases.
-        self.sft_optimizer = _adam(optax.constant_schedule(cfg.sft.learning_rate),
-                                   cfg.sft.max_grad_norm)
+        self.optimizer = _adam(a.learning_rate, a.max_grad_norm, updates if a.anneal_lr else None)
+        # Same optimiser structure, so one RunnerState fits both phases.
+        self.sft_optimizer = _adam(cfg.sft.learning_rate, cfg.sft.max_grad_norm)
         self.expert = ScriptedExpert(self.env)
-        self.lambda_kcs = cfg.sage.lambda_kcs if cfg.sage.kcs else 0.0
         sizes = self.env.observation_size
         self.obs_dim = obs_dim = sum(sizes[k][0] for k in state_policy.STATE_KEYS)
         if cfg.policy.kind == "vla":
@@ -122,15 +122,38 @@ class Trainer:
         """The policy on a batch of observations [N, ...]: (distribution [N, A], value [N])."""
         return self._forward(params, obs)[:2]
 
-    def init(self, key: jax.Array) -> RunnerState:
-        """Fresh parameters, optimiser state and envs."""
+    def init(self, key: jax.Array, hyper: dict | None = None) -> RunnerState:
+        """Fresh parameters, optimiser state and envs; `hyper` (default: the config's) sets
+        the sweepable keys ({key: []})."""
+        hyper = {k: jnp.asarray(v, jnp.float32) for k, v in (hyper or self.hyper).items()}
         k_params, k_env, key = jax.random.split(key, 3)
         params = self._init_params(k_params)
-        env_state = self._reset(self._reset_keys(k_env), params)
-        optimizer = self.sft_optimizer if self.sft_iterations else self.optimizer
-        return RunnerState(params=params, opt_state=optimizer.init(params),
-                           env_state=env_state, key=key, iteration=jnp.zeros((), jnp.int32),
+        env_state = self._reset(self.env_for(hyper), self._reset_keys(k_env), params)
+        opt_state = (self.sft_optimizer.init(params) if self.sft_iterations
+                     else self._rl_opt_state(params, hyper))
+        return RunnerState(params=params, opt_state=opt_state, env_state=env_state, key=key,
+                           iteration=jnp.zeros((), jnp.int32), hyper=hyper,
                            reference=params if self.uses_reference else None)
+
+    def env_for(self, hyper: dict):
+        """The env with the reward weights of `hyper` (traced values inside a jit)."""
+        names = [k.split(".", 1)[1] for k in hyper if k.startswith("reward.")]
+        config = dataclasses.replace(self.env.reward.config,
+                                     **{n: hyper[f"reward.{n}"] for n in names})
+        return self.env.with_reward(dataclasses.replace(self.env.reward, config=config))
+
+    def _rl_opt_state(self, params: dict, hyper: dict) -> tuple:
+        """A fresh RL optimiser state whose learning rate is `hyper`'s."""
+        return _with_learning_rate(self.optimizer.init(params), hyper["algo.learning_rate"])
+
+    def _algo(self, hyper: dict):
+        """The algorithm's config with `hyper`'s clip range and entropy coefficient."""
+        return dataclasses.replace(self.algo_cfg, clip_eps=hyper["algo.clip_eps"],
+                                   entropy_coef=hyper["algo.entropy_coef"])
+
+    def _lambda_kcs(self, hyper: dict) -> jax.Array | float:
+        """λ_k of L_kcs (0 with sage.kcs off)."""
+        return hyper["sage.lambda_kcs"] if self.cfg.sage.kcs else 0.0
 
     @property
     def uses_reference(self) -> bool:
@@ -143,10 +166,10 @@ class Trainer:
         (GRPO has no critic: the default γ, weighted 0)."""
         return self.algo_cfg.gamma if self.is_ppo else PPOConfig().gamma
 
-    def _reset(self, keys: jax.Array, params: dict):
+    def _reset(self, env, keys: jax.Array, params: dict):
         """Fresh envs [B], one per key, guided (by the concept expert with `params`' dynamic
         head) and split over the mesh's devices when there is one."""
-        state = distributed.constrain_envs(jax.vmap(self.env.reset)(keys), self.mesh)
+        state = distributed.constrain_envs(jax.vmap(env.reset)(keys), self.mesh)
         return rollout.guided(self.guide, params, state)
 
     def _reset_keys(self, key: jax.Array) -> jax.Array:
@@ -157,12 +180,12 @@ class Trainer:
     def iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
         """One iteration: rollout, advantages, `epochs` × `minibatches` gradient steps."""
         key, k_roll, k_reset, k_update = jax.random.split(runner.key, 4)
-        env_state = runner.env_state
+        env, env_state = self.env_for(runner.hyper), runner.env_state
         if not self.is_ppo:
             # Every group restarts together on one fresh object: returns are comparable.
-            env_state = self._reset(self._reset_keys(k_reset), runner.params)
+            env_state = self._reset(env, self._reset_keys(k_reset), runner.params)
         with jax.named_scope("rollout"):
-            env_state, traj, last = rollout.run(self.env, rollout.sampling(self.rl_apply),
+            env_state, traj, last = rollout.run(env, rollout.sampling(self.rl_apply),
                                                 runner.params, env_state, k_roll,
                                                 self.rollout_steps, self.guide)
         with jax.named_scope("advantages"):
@@ -179,8 +202,8 @@ class Trainer:
         with jax.named_scope("update"):
             # The state statistics take in this batch before the update (as brax does).
             params = state_policy.update_obs_norm(runner.params, traj.obs)
-            lambda_align = self.align_weight(runner.iteration)
-            loss = lambda p, b: self._loss(p, b, lambda_align, runner.reference)
+            lambda_align = self.align_weight(runner.iteration, runner.hyper)
+            loss = lambda p, b: self._loss(p, b, runner.hyper, lambda_align, runner.reference)
             params, opt_state, loss_metrics = minibatch_epochs(
                 loss, self.optimizer, params, runner.opt_state, batch, k_update,
                 self.algo_cfg.epochs, self.algo_cfg.minibatches)
@@ -203,17 +226,18 @@ class Trainer:
         adv = jnp.broadcast_to(adv, traj.reward.shape)
         return adv, jnp.zeros_like(adv)
 
-    def _loss(self, params, batch, lambda_align: jax.Array, reference: dict | None = None):
+    def _loss(self, params, batch, hyper: dict, lambda_align: jax.Array,
+              reference: dict | None = None):
         """The RL loss (+ λ_a(t)·L_align, + the dynamic head's supervision) on a minibatch
         [N], from one forward pass of the policy; [] and metrics."""
         dist, value, f_vla = self._forward(params, batch.obs)
         dist = dist.with_min_std(self.algo_cfg.min_std)
+        algo, lambda_kcs = self._algo(hyper), self._lambda_kcs(hyper)
         if self.is_ppo:
-            loss, metrics = ppo.ppo_objective(dist, value, batch, self.algo_cfg, self.lambda_kcs)
+            loss, metrics = ppo.ppo_objective(dist, value, batch, algo, lambda_kcs)
         else:
-            ref_dist = grpo.reference_dist(self.rl_apply, reference, batch.obs, self.algo_cfg)
-            loss, metrics = grpo.grpo_objective(dist, ref_dist, batch, self.algo_cfg,
-                                                self.lambda_kcs)
+            ref_dist = grpo.reference_dist(self.rl_apply, reference, batch.obs, algo)
+            loss, metrics = grpo.grpo_objective(dist, ref_dist, batch, algo, lambda_kcs)
         if self.align:
             l_align = self._align_loss(params, f_vla, batch.obs)
             loss = loss + lambda_align * l_align
@@ -253,13 +277,15 @@ class Trainer:
         return align_loss(adapted.reshape(-1, adapted.shape[-1]),
                           teacher.reshape(-1, teacher.shape[-1]))
 
-    def align_weight(self, iteration: jax.Array) -> jax.Array:
-        """λ_a(t) at a (global) iteration, t counted from the start of RL; []."""
-        c = self.cfg.sage
+    def align_weight(self, iteration: jax.Array, hyper: dict | None = None) -> jax.Array:
+        """λ_a(t) at a (global) iteration, t counted from the start of RL, with `hyper`'s λ_a0
+        and horizon (default: the config's); []."""
+        hyper = hyper or self.hyper
         if not self.align:
             return jnp.zeros((), jnp.float32)
-        horizon = max(1.0, c.align_horizon * self.num_iterations)
-        return align_weight(iteration - self.sft_iterations, c.lambda_align, horizon)
+        horizon = jnp.maximum(1.0, hyper["sage.align_horizon"] * self.num_iterations)
+        return align_weight(iteration - self.sft_iterations, hyper["sage.lambda_align"],
+                            horizon)
 
     @property
     def total_iterations(self) -> int:
@@ -279,10 +305,12 @@ class Trainer:
         mixture's envs' only."""
         c = self.cfg.sft
         key, k_reset, k_roll, k_update = jax.random.split(runner.key, 4)
-        env_state = self._reset(jax.random.split(k_reset, self.cfg.num_envs), runner.params)
+        env = self.env_for(runner.hyper)
+        env_state = self._reset(env, jax.random.split(k_reset, self.cfg.num_envs),
+                                runner.params)
         beta = sft.expert_share(runner.iteration, c)
         with jax.named_scope("demonstrations"):
-            env_state, demo = sft.collect(self.env, self.expert, self.apply, runner.params,
+            env_state, demo = sft.collect(env, self.expert, self.apply, runner.params,
                                           env_state, k_roll, self.env.config.episode_steps,
                                           beta, c.expert_noise, self.warmup_gamma, self.guide,
                                           c.student_action == "mean", self.sft_expert_envs)
@@ -291,7 +319,7 @@ class Trainer:
         def loss(p, b):
             dist, value, f_vla = self._forward(p, b.obs)
             return self._with_tracking(p, f_vla, b.obs, *sft.sft_objective(
-                dist, value, b, value_coef, self.lambda_kcs))
+                dist, value, b, value_coef, self._lambda_kcs(runner.hyper)))
         flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), demo)
         with jax.named_scope("update"):
             params = state_policy.update_obs_norm(runner.params, demo.obs)
@@ -310,7 +338,7 @@ class Trainer:
     def start_rl(self, runner: RunnerState) -> RunnerState:
         """Hand over from the warm-up to RL: a fresh RL optimiser state, same parameters, which
         become the reference policy where the loss has one."""
-        return runner.replace(opt_state=self.optimizer.init(runner.params),
+        return runner.replace(opt_state=self._rl_opt_state(runner.params, runner.hyper),
                               reference=runner.params if self.uses_reference else None)
 
 
@@ -323,8 +351,24 @@ def _with_min_std(apply, min_std: float):
     return floored
 
 
-def _adam(schedule: optax.Schedule, max_grad_norm: float) -> optax.GradientTransformation:
-    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(schedule, eps=1e-5))
+def _adam(learning_rate: float, max_grad_norm: float, anneal_updates: int | None = None
+          ) -> optax.GradientTransformation:
+    """Adam after global-norm clipping, its learning rate an injectable hyper-parameter (kept in
+    the optimiser state, so each member of a sweep has its own), annealed linearly to 0 over
+    `anneal_updates` updates when given."""
+    anneal = (optax.linear_schedule(1.0, 0.0, anneal_updates) if anneal_updates
+              else optax.constant_schedule(1.0))
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm),
+                       optax.inject_hyperparams(optax.adam)(learning_rate=learning_rate,
+                                                            eps=1e-5),
+                       optax.scale_by_schedule(anneal))
+
+
+def _with_learning_rate(opt_state: tuple, learning_rate: jax.Array) -> tuple:
+    """An `_adam` state with its learning rate set."""
+    clip, adam, anneal = opt_state
+    hyperparams = {**adam.hyperparams, "learning_rate": jnp.asarray(learning_rate, jnp.float32)}
+    return clip, adam._replace(hyperparams=hyperparams), anneal
 
 
 def minibatch_epochs(loss_fn, optimizer: optax.GradientTransformation, params: dict,

@@ -77,6 +77,24 @@ tracker:           # sage_jax.expert.tracker.TrackerConfig (the dynamic head; wi
   depth: 2         # the paper's: 5
   heads: 4
   weight: 1.0      # of its supervision by the simulator's P_k^t
+sweep:             # a population trained side by side in one program (docs/sweeps.md)
+  seeds: 1         # seeds per setting: seed, seed + 1, ...
+  reward:          # a list per swept key, e.g. sweep.reward.sigma=[1,0.1,0.05]
+    alpha: null
+    w_prog: null
+    w_afford: null
+    sigma: null
+    rho: null
+    w_p: null
+    w_q: null
+  sage:
+    lambda_kcs: null
+    lambda_align: null
+    align_horizon: null
+  algo:
+    learning_rate: null
+    entropy_coef: null
+    clip_eps: null
 
 run_dir: null      # default runs/<task>-<algo>-<time>
 resume: null       # a run directory to continue from its last checkpoint

@@ -49,6 +49,8 @@ class RewardConfig:
                              f"{', '.join(REWARD_MODES)}")
         for name, (lo, hi, closed) in REWARD_RANGES.items():
             value = getattr(self, name)
+            if not isinstance(value, (int, float)):
+                continue  # a sweep's traced value, checked as a number when it was configured
             inside = (lo <= value if closed else lo < value) and value <= hi
             if not inside:
                 allowed = f"{'[' if closed else '('}{lo}, {hi}]"

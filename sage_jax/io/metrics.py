@@ -1,4 +1,5 @@
-"""Per-iteration metrics as JSON lines (one object a line), resumable."""
+"""Per-iteration metrics as JSON lines (one object a line), resumable; what a run reached (steps
+to a success level, a mean with its 95 % interval)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import json
 import math
 import os
 import pathlib
+
+import numpy as np
 
 
 def _clean(value):
@@ -51,3 +54,26 @@ def acted_alone(row: dict) -> bool:
     """Whether a row's success is the policy's own: it has one, and the expert did not drive
     (RL rows, or warm-up rows with β = 0)."""
     return row.get("success") is not None and row.get("sft_beta", 0.0) == 0.0
+
+
+def steps_to(rows: list[dict], threshold: float, key: str = "env_steps") -> float | None:
+    """`key` of the first row whose success is the policy's own and >= threshold, or None."""
+    for r in rows:
+        if acted_alone(r) and r["success"] >= threshold:
+            return r[key]
+    return None
+
+
+# Student's t, two-sided 95 %, by degrees of freedom (1–30); beyond 30 the normal 1.96.
+_T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+        2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def mean_ci95(values: list[float]) -> tuple[float, float | None]:
+    """The mean of `values` and the half-width of its 95 % t-interval (None for one value)."""
+    x = np.asarray(values, dtype=float)
+    if x.size < 2:
+        return float(x.mean()), None
+    t = _T95[x.size - 2] if x.size - 1 <= len(_T95) else 1.96
+    return float(x.mean()), float(t * x.std(ddof=1) / np.sqrt(x.size))

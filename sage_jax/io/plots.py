@@ -4,6 +4,9 @@
 
 draws success against env steps and against training seconds for every group of runs that
 differ only in their seed: the mean over seeds and a min–max band, SAGE beside the baseline.
+Given a sweep's run directory (one with sweep.json), it draws that sweep's figures instead
+(`sweep_figures`): a curve per setting with a band over its seeds, and heat maps of the steps
+to 80 % success over the first two swept keys.
 """
 
 from __future__ import annotations
@@ -42,8 +45,10 @@ def learning_curve(rows: list[dict], path: str | os.PathLike, title: str = "") -
 def run_label(config: dict) -> str:
     """What a run is, without its seed: task, algo, reward (SAGE or sparse), warm-up."""
     sage = config.get("sage", {})
-    reward = "SAGE" if sage.get("reward", "concept") == "concept" else "sparse"
-    if sage.get("reward", "concept") == "concept" and not sage.get("kcs", True):
+    mode = sage.get("reward", "concept")
+    mode = mode.get("mode", "concept") if isinstance(mode, dict) else mode
+    reward = "SAGE" if mode == "concept" else "sparse"
+    if mode == "concept" and not sage.get("kcs", True):
         reward += " w/o L_kcs"
     return (f"{config.get('task')} {config.get('algo', {}).get('name')} {reward}"
             f" (warm-up {config.get('warmup', 'none')})")
@@ -95,12 +100,75 @@ def compare_runs(groups: dict[str, list[list[dict]]], path: str | os.PathLike,
     plt.close(fig)
 
 
+def _setting_label(values: dict) -> str:
+    return ", ".join(f"{k.split('.', 1)[1]}={v:g}" for k, v in values.items()) or "base"
+
+
+def sweep_figures(run_dir: str | os.PathLike) -> list[pathlib.Path]:
+    """A sweep's figures from its sweep.json and metrics.jsonl: sweep_curves.png (success vs
+    env steps, one curve per setting: the mean over its seeds and a min–max band) and, with
+    two or more swept keys, sweep_heatmap.png (mean steps to 80 % over the first two keys, a
+    panel per combination of the others; blank where no seed reached 80 %)."""
+    run_dir = pathlib.Path(run_dir)
+    summary = json.loads((run_dir / "sweep.json").read_text())
+    rows = MetricsLog(run_dir / "metrics.jsonl").read()
+    by_member = defaultdict(list)
+    for r in rows:
+        by_member[r["member"]].append(r)
+    groups = defaultdict(list)
+    for m in summary["members"]:
+        groups[_setting_label(m["values"])].append(by_member[m["member"]])
+    curves = run_dir / "sweep_curves.png"
+    compare_runs(groups, curves, run_dir.name)
+    out = [curves]
+    settings = summary["settings"]
+    keys = list(settings[0]["values"]) if settings else []
+    if len(keys) >= 2:
+        out.append(_heatmaps(settings, keys, run_dir / "sweep_heatmap.png"))
+    return out
+
+
+def _heatmaps(settings: list[dict], keys: list[str], path: pathlib.Path) -> pathlib.Path:
+    """Mean steps to 80 % over keys[0] × keys[1], a panel per value of the other keys."""
+    axes_values = [sorted({s["values"][k] for s in settings}) for k in keys[:2]]
+    panels = sorted({tuple(s["values"][k] for k in keys[2:]) for s in settings})
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False)
+    for ax, rest in zip(axes[0], panels, strict=True):
+        grid = np.full([len(v) for v in axes_values], np.nan)
+        for s in settings:
+            if tuple(s["values"][k] for k in keys[2:]) != rest:
+                continue
+            i, j = (axes_values[n].index(s["values"][keys[n]]) for n in range(2))
+            mean = s["steps_to_80"]["mean"]
+            grid[i, j] = np.nan if mean is None else mean / 1e6
+        image = ax.imshow(grid, cmap="viridis_r", origin="lower", aspect="auto")
+        for (i, j), v in np.ndenumerate(grid):
+            ax.text(j, i, "—" if np.isnan(v) else f"{v:.2f}", ha="center", va="center",
+                    color="w", fontsize=8)
+        ax.set_xticks(range(len(axes_values[1])), [f"{v:g}" for v in axes_values[1]])
+        ax.set_yticks(range(len(axes_values[0])), [f"{v:g}" for v in axes_values[0]])
+        ax.set(xlabel=keys[1].split(".", 1)[1], ylabel=keys[0].split(".", 1)[1],
+               title=", ".join(f"{k.split('.', 1)[1]}={v:g}" for k, v in
+                               zip(keys[2:], rest, strict=True)) or "steps to 80 % (M)")
+        fig.colorbar(image, ax=ax, label="env steps to 80 % (M)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="learning curves across runs (mean, band)")
     parser.add_argument("runs", nargs="+", type=pathlib.Path, help="run directories")
     parser.add_argument("--out", default="curves.png")
     parser.add_argument("--title", default="")
     args = parser.parse_args(argv)
+    sweeps = [r for r in args.runs if (r / "sweep.json").is_file()]
+    for run_dir in sweeps:
+        print(f"wrote {', '.join(map(str, sweep_figures(run_dir)))}")
+    args.runs = [r for r in args.runs if r not in sweeps]
+    if not args.runs:
+        return
     groups: dict[str, list[list[dict]]] = defaultdict(list)
     for run_dir in args.runs:
         try:

@@ -22,6 +22,7 @@ re-estimates the guide from the post-step observation runs the three itself
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Mapping
 from typing import Any, Protocol
@@ -199,6 +200,12 @@ class ArticulationEnv:
                                                     self.blueprint.part_names)
         self.camera = camera("front") if self.config.camera else None
         self.wrist_camera = camera("wrist") if self.config.wrist_camera else None
+
+    def with_reward(self, reward: RewardFn) -> ArticulationEnv:
+        """The same env (model, camera, ids shared) with another reward function."""
+        env = copy.copy(self)
+        env.reward = reward
+        return env
 
     # ---- reset -----------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:

@@ -1,0 +1,134 @@
+"""A sweep trained as one population (the PureJaxRL pattern): member m of `cfg.sweep` is the
+ordinary run `config.member_config(cfg, m)` (its seed, its swept values, num_envs / members
+envs), with its own parameters, optimiser state, state statistics, RNG and envs. Every member
+shares one `Trainer`; the population's iteration is that trainer's iteration `vmap`ped over a
+leading member axis [M, ...] of the runner state, and the swept values are data in each
+member's `RunnerState.hyper`, so one compiled program serves the whole grid. With a mesh the
+member axis is split over its devices."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sage_jax.algos import distributed
+from sage_jax.algos.config import TrainConfig, hyper_of, member_config
+from sage_jax.algos.trainer import RunnerState, Trainer
+from sage_jax.io.metrics import mean_ci95, steps_to
+
+
+class Population:
+    """The members of `cfg.sweep` side by side: `keys` [M, 2] (PRNGKey of each member's
+    seed), `hyper` {key: [M]}, and the trainer's init / iteration / sft_iteration / start_rl
+    over the member axis."""
+
+    def __init__(self, cfg: TrainConfig, mesh=None):
+        self.cfg = cfg
+        self.members = cfg.sweep.members(cfg.seed)
+        self.size = len(self.members)
+        self.mesh = mesh
+        if mesh is not None and self.size % mesh.devices.size:
+            raise ValueError(f"the sweep's {self.size} members must split evenly over the "
+                             f"{mesh.devices.size} devices")
+        self.trainer = Trainer(member_config(cfg, 0))  # shapes and programs shared by all
+        base = hyper_of(cfg)
+        self.hyper = {k: jnp.asarray([values.get(k, base[k]) for _, values in self.members],
+                                     jnp.float32) for k in base}
+        self.keys = jnp.stack([jax.random.PRNGKey(seed) for seed, _ in self.members])
+
+    def init(self, keys: jax.Array) -> RunnerState:
+        """Every member's fresh runner, one per key [M, 2], with its swept values."""
+        return jax.vmap(self.trainer.init)(keys, self.hyper)
+
+    def iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
+        """One RL iteration of every member; metrics {name: [M]}."""
+        return jax.vmap(self.trainer.iteration)(runner)
+
+    def sft_iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
+        """One warm-up iteration of every member; metrics {name: [M]}."""
+        return jax.vmap(self.trainer.sft_iteration)(runner)
+
+    def start_rl(self, runner: RunnerState) -> RunnerState:
+        return jax.vmap(self.trainer.start_rl)(runner)
+
+    def shardings(self, runner_shape: RunnerState):
+        """Every leaf's member axis split over the mesh's `data` axis."""
+        return jax.tree.map(lambda _: distributed.batch_sharded(self.mesh), runner_shape)
+
+    def label(self, member: int) -> str:
+        """A member's name: its swept values and seed (`sigma=0.1,rho=0.2,seed=1`)."""
+        seed, values = self.members[member]
+        parts = [f"{k.split('.', 1)[1]}={v:g}" for k, v in values.items()]
+        return ",".join([*parts, f"seed={seed}"])
+
+    def member_fields(self, member: int) -> dict:
+        """What a member's metric rows carry besides its metrics: its index, seed and values."""
+        seed, values = self.members[member]
+        return {"member": member, "seed": seed, **{f"sweep.{k}": v for k, v in values.items()}}
+
+
+def member_rows(rows: list[dict], member: int) -> list[dict]:
+    """The metric rows of one member, in iteration order."""
+    return [r for r in rows if r.get("member") == member]
+
+
+def summary(rows: list[dict], cfg: TrainConfig, thresholds=(0.8, 0.9)) -> dict:
+    """Per member: env steps to each success threshold (None: not reached) and final success
+    (its last 3 rows); per setting (members equal but for the seed): the mean and 95 %
+    interval over seeds of the final success, and of the steps to each threshold over the
+    seeds that reached it, with how many did."""
+    members = []
+    for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
+        mine = [r for r in member_rows(rows, m) if r.get("success") is not None]
+        tail = [r["success"] for r in mine[-3:]]
+        members.append({"member": m, "seed": seed, "values": values,
+                        **{_to(t): steps_to(mine, t) for t in thresholds},
+                        "final_success": float(np.mean(tail)) if tail else None})
+    settings = []
+    seeds = cfg.sweep.seeds
+    for start in range(0, len(members), seeds):
+        group = members[start: start + seeds]
+        finals = [m["final_success"] for m in group if m["final_success"] is not None]
+        line = {"values": group[0]["values"], "seeds": [m["seed"] for m in group],
+                "final_success": _interval(finals)}
+        for t in thresholds:
+            reached = [m[_to(t)] for m in group if m[_to(t)] is not None]
+            line[_to(t)] = {**_interval(reached), "reached": len(reached)}
+        settings.append(line)
+    return {"members": members, "settings": settings}
+
+
+def _to(threshold: float) -> str:
+    return f"steps_to_{round(100 * threshold)}"
+
+
+def _interval(values: list[float]) -> dict:
+    if not values:
+        return {"mean": None, "ci95": None}
+    mean, half = mean_ci95(values)
+    return {"mean": mean, "ci95": half}
+
+
+def table(summary_: dict) -> str:
+    """The per-setting summary as a Markdown table."""
+    keys = list(summary_["settings"][0]["values"]) if summary_["settings"] else []
+    head = [*(k.split(".", 1)[1] for k in keys), "seeds", "final success",
+            "steps to 80 %", "reached 80 %", "steps to 90 %", "reached 90 %"]
+    out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for s in summary_["settings"]:
+        cells = [f"{s['values'][k]:g}" for k in keys] + [str(len(s["seeds"])),
+                                                       _fmt(s["final_success"], 1.0, 3)]
+        for t in ("steps_to_80", "steps_to_90"):
+            cells += [_fmt(s[t], 1e6, 2, " M"), f"{s[t]['reached']}/{len(s['seeds'])}"]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def _fmt(x: dict, scale: float, digits: int, unit: str = "") -> str:
+    if x["mean"] is None:
+        return "—"
+    text = f"{x['mean'] / scale:.{digits}f}"
+    if x["ci95"] is not None:
+        text += f" ± {x['ci95'] / scale:.{digits}f}"
+    return text + unit

@@ -1,0 +1,110 @@
+"""A sweep as one population: its config (grid, sweepable keys, checks), a 2-member population
+that equals the single runs of its members and resumes to identical rows, and its summary."""
+
+import dataclasses
+import json
+
+import pytest
+
+from sage_jax.algos import config, loop, population
+from sage_jax.algos.config import ConfigError, SweepConfig
+from sage_jax.io import checkpoint
+
+TINY = ["num_envs=4", "algo=ppo", "algo.rollout_steps=4", "env.episode_steps=8", "warmup=none",
+        "algo.epochs=1", "algo.minibatches=1", "total_steps=24", "checkpoint_every=1",
+        "rollout_log_every=0", "policy.hidden=[16]"]
+
+
+def test_the_grid_is_every_combination_times_the_seeds():
+    cfg = config.from_overrides(["num_envs=96", "sweep.reward.sigma=[1,0.1]",
+                                 "sweep.algo.learning_rate=[3e-4,1e-3]", "sweep.seeds=3",
+                                 "seed=5"])
+    assert cfg.sweep.size == 12 and cfg.sweep.active
+    members = cfg.sweep.members(cfg.seed)
+    assert members[0] == (5, {"reward.sigma": 1.0, "algo.learning_rate": 3e-4})
+    assert members[2] == (7, {"reward.sigma": 1.0, "algo.learning_rate": 3e-4})
+    assert members[3] == (5, {"reward.sigma": 1.0, "algo.learning_rate": 1e-3})
+    assert members[11] == (7, {"reward.sigma": 0.1, "algo.learning_rate": 1e-3})
+    single = config.member_config(cfg, 4)
+    assert (single.seed, single.num_envs, single.sweep) == (6, 8, SweepConfig())
+    assert single.algo.learning_rate == 1e-3 and single.sage.reward.sigma == 1.0
+    assert config.from_mapping(config.to_mapping(cfg)) == cfg
+    assert not config.from_overrides([]).sweep.active
+
+
+@pytest.mark.parametrize("mapping,message", [
+    ({"sweep": {"env": {"episode_steps": [10]}}}, r"unknown config key\(s\) \['sweep.env'\]"),
+    ({"sweep": {"algo": {"gamma": [0.9]}}}, r"\['sweep.algo.gamma'\] cannot be swept; "
+                                            r"sweepable: .*sweep.reward.sigma"),
+    ({"sweep": {"reward": {"sigma": [1, 0]}}}, r"reward 'sigma' must be in \(0.0, inf\], got 0"),
+    ({"sweep": {"reward": {"alpha": [0.5, "x"]}}}, r"'sweep.reward.alpha' must be float"),
+    ({"sweep": {"seeds": 3}, "num_envs": 64}, r"num_envs \(64\) must be a multiple of the "
+                                              r"sweep's 3"),
+    ({"sweep": {"seeds": 2}, "num_envs": 16, "algo": {"group_size": 16}},
+     r"num_envs / sweep members \(8\) must be a multiple of grpo group_size \(16\)"),
+    ({"sweep": {"seeds": 2}, "warmup_from": "runs/x"}, r"warmup_from"),
+])
+def test_a_bad_sweep_is_refused_by_name(mapping, message):
+    with pytest.raises(ConfigError, match=message):
+        config.from_mapping(mapping)
+
+
+def test_a_population_equals_its_members_single_runs_and_resumes(tmp_path):
+    """Two members (σ = 1 and 0.1) trained side by side: each member's rows equal the
+    ordinary run with its σ and seed, σ reaches φ_prog, a cut run resumes to the same rows, and
+    the run keeps a TensorBoard run per member and its sweep.json."""
+    cfg = config.from_overrides([*TINY, "sweep.reward.sigma=[1,0.1]"])
+    rows = loop.run(cfg, tmp_path / "pop", progress=False)
+    assert [r["member"] for r in rows] == [0, 1] * 3
+    by_member = [population.member_rows(rows, m) for m in range(2)]
+    assert by_member[1][0]["sweep.reward.sigma"] == 0.1
+    # φ_prog = exp(−0.5² / σ) with the drawer still closed: the member's own σ.
+    assert by_member[0][0]["reward/phi_prog"] == pytest.approx(0.7788, abs=1e-3)
+    assert by_member[1][0]["reward/phi_prog"] == pytest.approx(0.0821, abs=1e-3)
+
+    single = loop.run(config.member_config(cfg, 1), tmp_path / "single", progress=False,
+                      plot=False)
+    _assert_same_rows(by_member[1], single)
+
+    with_run = lambda **run: dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **run))  # noqa: E731
+    loop.run(with_run(max_iterations=2), tmp_path / "cut", progress=False, plot=False)
+    assert checkpoint.latest(tmp_path / "cut" / "checkpoints").name == (
+        checkpoint.path_of(".", 2).name)
+    resumed = loop.run(with_run(resume=str(tmp_path / "cut")), progress=False, plot=False)
+    _assert_same_rows(rows, resumed)
+
+    boards = sorted(p.name for p in (tmp_path / "pop" / "tensorboard").iterdir())
+    assert boards == ["sigma=0.1,seed=0", "sigma=1,seed=0"]
+    summary = json.loads((tmp_path / "pop" / "sweep.json").read_text())
+    assert [s["values"] for s in summary["settings"]] == [{"reward.sigma": 1.0},
+                                                          {"reward.sigma": 0.1}]
+    assert (tmp_path / "pop" / "sweep_curves.png").is_file()
+
+
+def _assert_same_rows(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        for k, v in y.items():
+            if k != "steps_per_s" and v is not None:
+                assert x[k] == pytest.approx(v, rel=1e-5, abs=1e-6), k
+
+
+def test_the_summary_reports_steps_to_success_with_intervals_over_seeds():
+    cfg = config.from_overrides(["num_envs=64", "sweep.reward.rho=[1,0.2]", "sweep.seeds=2"])
+    curves = {0: [0.1, 0.85, 0.95], 1: [0.5, 0.9, 0.92], 2: [0.0, 0.1, 0.2], 3: [0.0, 0.0, 0.1]}
+    rows = [{"member": m, "iteration": i, "env_steps": 100 * (i + 1), "success": s,
+             "warmup": 0.0} for m, curve in curves.items() for i, s in enumerate(curve)]
+    summary = population.summary(rows, cfg)
+    assert summary["members"][0]["steps_to_80"] == 200
+    assert summary["members"][1]["steps_to_90"] == 200
+    assert summary["members"][2]["steps_to_80"] is None
+    first, second = summary["settings"]
+    assert first["values"] == {"reward.rho": 1.0} and first["seeds"] == [0, 1]
+    assert first["steps_to_80"] == {"mean": 200.0, "ci95": 0.0, "reached": 2}
+    # Final success: the mean of the last 3 rows of each seed (0.633, 0.773), t(1) = 12.706.
+    assert first["final_success"]["mean"] == pytest.approx((1.9 + 2.32) / 6)
+    assert first["final_success"]["ci95"] == pytest.approx(12.706 * (2.32 - 1.9) / 3 / 2,
+                                                           rel=1e-3)
+    assert second["steps_to_80"] == {"mean": None, "ci95": None, "reached": 0}
+    table = population.table(summary)
+    assert "| 0.2 | 2 | 0.067 ± 0.424 | — | 0/2 |" in table
