@@ -287,8 +287,9 @@ def cli(mapping: Mapping) -> str:
     if cfg.sweep.active:
         last = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
         best = max(last, key=lambda r: r.get("success") or 0.0, default={})
+        member = "—" if not best else int(best["member"])
         return (f"run: {run_dir} | sweep of {cfg.sweep.size} members | iterations "
-                f"{last[0]['iteration'] + 1 if last else 0} | best member {best.get('member')} "
+                f"{int(last[0]['iteration']) + 1 if last else 0} | best member {member} "
                 f"success {best.get('success')}")
     last = rows[-1] if rows else {}
     return (f"run: {run_dir} | iterations {len(rows)} | success {last.get('success')} | "
