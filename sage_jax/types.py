@@ -1,4 +1,5 @@
-"""The PyTreeNode dataclass base: array fields are pytree leaves, the rest is static."""
+"""The PyTreeNode dataclass base (array fields are pytree leaves, the rest is static), and the
+episode context the env hands its reward function."""
 
 from __future__ import annotations
 
@@ -46,3 +47,13 @@ class PyTreeNode:
     def replace(self, **changes: Any) -> Self:
         """A copy with the given fields replaced."""
         return dataclasses.replace(self, **changes)
+
+
+class EpisodeContext(PyTreeNode):
+    """What a reward function reads of its episode besides the state (sim/env.py builds it):
+    Φ of the state before this step [] (potential shaping; 0 where unused), whether the episode
+    had succeeded before this step [] and whether this step ends it []."""
+
+    potential: jax.Array
+    succeeded: jax.Array
+    final: jax.Array

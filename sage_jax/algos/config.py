@@ -71,15 +71,24 @@ class PPOConfig(RLConfig):
 class GRPOConfig(RLConfig):
     """GRPO: one fixed-horizon episode per env per iteration, in groups of `group_size` envs
     on one object; `kl_beta` weighs the KL to the policy RL started from; `eps` guards the
-    group's standard deviation."""
+    group's standard deviation; `advantage`: the whole return standardised within its group
+    ("group") or its success part so and its dense part over the batch ("split")."""
 
     name: ClassVar[str] = "grpo"
     group_size: int = 8
     kl_beta: float = 0.0
     eps: float = 1e-6
+    advantage: str = "group"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.advantage not in GRPO_ADVANTAGES:
+            raise ValueError(f"algo.advantage '{self.advantage}' unknown; allowed: "
+                             f"{', '.join(GRPO_ADVANTAGES)}")
 
 
 ALGOS: dict[str, type[RLConfig]] = {"ppo": PPOConfig, "grpo": GRPOConfig}
+GRPO_ADVANTAGES = ("group", "split")
 
 
 def check_groups(num_envs: int, group_size: int, what: str = "num_envs") -> None:
@@ -198,7 +207,7 @@ class RunConfig:
 # The keys a sweep may vary inside one compiled program (population.py): each is read from the
 # runner state's `hyper`, never baked into the program. Section -> field names.
 SWEEPABLE: dict[str, tuple[str, ...]] = {
-    "reward": ("alpha", "w_prog", "w_afford", "sigma", "rho", "w_p", "w_q"),
+    "reward": ("alpha", "w_prog", "w_afford", "sigma", "rho", "w_p", "w_q", "lambda_shape"),
     "sage": ("lambda_kcs", "lambda_align", "align_horizon"),
     "algo": ("learning_rate", "entropy_coef", "clip_eps"),
 }

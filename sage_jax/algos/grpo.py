@@ -1,5 +1,6 @@
 """GRPO: groups of G envs start from the identical object and state; each trajectory's
-advantage is its return standardised within its group, broadcast over its steps; a clipped
+advantage is its return standardised within its group, broadcast over its steps (or, with
+`algo.advantage=split`, the success part so and the dense part over the whole batch); a clipped
 ratio objective, an optional KL to a frozen reference policy (β, default 0), no critic."""
 
 from __future__ import annotations
@@ -25,6 +26,27 @@ def group_advantages(returns: jax.Array, group_size: int, eps: float = 1e-6) -> 
     r = returns.reshape(-1, group_size)
     adv = (r - r.mean(axis=1, keepdims=True)) / (r.std(axis=1, keepdims=True) + eps)
     return adv.reshape(-1)
+
+
+def split_advantages(success_returns: jax.Array, dense_returns: jax.Array, group_size: int,
+                     eps: float = 1e-6) -> jax.Array:
+    """The success part of the returns standardised within its group plus the dense part
+    standardised over the whole batch, so that a group where no one succeeds is ranked by the
+    guidance at the batch's scale, not blown up to unit advantages; [B], [B] -> [B]."""
+    dense = (dense_returns - dense_returns.mean()) / (dense_returns.std() + eps)
+    return group_advantages(success_returns, group_size, eps) + dense
+
+
+def all_fail_diagnostics(episode_success: jax.Array, advantage: jax.Array, group_size: int
+                         ) -> dict[str, jax.Array]:
+    """The fraction of groups where no episode succeeded, and the mean |advantage| inside them
+    (NaN where there are none); [B], [B] -> {name: []}."""
+    failed = jnp.all(episode_success.reshape(-1, group_size) == 0, axis=1)
+    scale = jnp.mean(jnp.abs(advantage.reshape(-1, group_size)), axis=1)
+    count = jnp.sum(failed)
+    return {"all_fail_groups": jnp.mean(failed.astype(jnp.float32)),
+            "all_fail_advantage": jnp.where(count > 0, jnp.sum(jnp.where(failed, scale, 0.0))
+                                            / jnp.maximum(count, 1), jnp.nan)}
 
 
 def grpo_loss(params: dict, apply: PolicyApply, batch: Batch, cfg: GRPOConfig,

@@ -53,10 +53,13 @@ class Trainer:
         self.mesh = mesh
         if mesh is not None:
             distributed.check_batch(cfg.num_envs, mesh, getattr(cfg.algo, "group_size", None))
-        self.env = tasks.make(cfg.task, reward=cfg.sage.reward, tracking=bool(cfg.sage.expert),
-                              **dataclasses.asdict(cfg.env))
         self.algo_cfg = a = cfg.algo
         self.is_ppo = isinstance(a, PPOConfig)
+        env = tasks.make(cfg.task, reward=cfg.sage.reward, tracking=bool(cfg.sage.expert),
+                         **dataclasses.asdict(cfg.env))
+        # Potential shaping discounts Φ(s') by the algorithm's γ (GRPO's return: undiscounted).
+        self.env = env.with_reward(dataclasses.replace(env.reward,
+                                                       gamma=a.gamma if self.is_ppo else 1.0))
         self.rollout_steps = a.rollout_steps if self.is_ppo else self.env.config.episode_steps
         self.steps_per_iteration = cfg.num_envs * self.rollout_steps
         self.sft_iterations = cfg.sft.iterations if cfg.warmup == "sft" else 0
@@ -210,6 +213,9 @@ class Trainer:
         metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
         if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
+        else:
+            metrics |= grpo.all_fail_diagnostics(traj.metrics["episode_success"][-1],
+                                                 advantage[0], self.algo_cfg.group_size)
         runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
                                 key=key, iteration=runner.iteration + 1)
         return runner, metrics
@@ -221,8 +227,13 @@ class Trainer:
         if self.is_ppo:
             return gae(traj.reward, traj.decision["value"], traj.done, traj.truncated,
                        last_value, c.gamma, c.gae_lambda)
-        returns = jnp.sum(traj.reward, axis=0)  # R_i of each trajectory [B]
-        adv = grpo.group_advantages(returns, c.group_size, c.eps)
+        if c.advantage == "split":
+            adv = grpo.split_advantages(jnp.sum(traj.metrics["reward_success"], axis=0),
+                                        jnp.sum(traj.metrics["reward_dense"], axis=0),
+                                        c.group_size, c.eps)
+        else:
+            returns = jnp.sum(traj.reward, axis=0)  # R_i of each trajectory [B]
+            adv = grpo.group_advantages(returns, c.group_size, c.eps)
         adv = jnp.broadcast_to(adv, traj.reward.shape)
         return adv, jnp.zeros_like(adv)
 

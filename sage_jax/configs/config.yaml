@@ -38,6 +38,10 @@ sage:
     rho: 1.0       # φ_afford's kernel width ρ > 0 (m)
     w_p: 1.0       # Dist's weights of position (m²) and angle (rad²)
     w_q: 0.1
+    progress: paper    # or one_sided: φ_prog stays 1 past the goal
+    shaping: none      # or potential: dense part λ_shape·(γ·Φ(s') − Φ(s)), Φ = R_AC
+    lambda_shape: 1.0
+    success: step      # or terminal: I_success once, at the episode's end (latched)
   kcs: true        # λ_k·L_kcs on the action mean's translation
   lambda_kcs: 0.5
   align: false     # λ_a(t)·L_align (needs policy.kind=vla env.camera=true)
@@ -87,6 +91,7 @@ sweep:             # a population trained side by side in one program (docs/swee
     rho: null
     w_p: null
     w_q: null
+    lambda_shape: null
   sage:
     lambda_kcs: null
     lambda_align: null

@@ -5,6 +5,12 @@ vmap adds the batch.
 P_k enters φ_prog as a fraction of the joint range (ΔP_k / range), so that σ = 1 means the same
 on a 0.3 m slide and on a 1.6 rad hinge (the paper leaves the unit open); ΔP_k^goal is the
 change success requires, half the range toward the goal.
+
+Beside the paper's forms, three switches (RewardConfig): `progress=one_sided` (φ_prog stops
+falling once the part is past the goal), `shaping=potential` (the dense part as a potential
+difference λ·(γ·Φ(s') − Φ(s)) with Φ = R_AC, Ng, Harada & Russell 1999) and
+`success=terminal` (the success indicator paid once, at the episode's last step, from the
+latched flag: the paper's binary success instead of a per-step indicator).
 """
 
 from __future__ import annotations
@@ -17,13 +23,17 @@ import jax.numpy as jnp
 from sage_jax.concepts.blueprints import Blueprint, Params, StructuralParams
 from sage_jax.concepts.transforms import pose_distance
 from sage_jax.guidance.guide import Guide, guided_grasps, guided_q, tracking_error, true_guide
+from sage_jax.types import EpisodeContext
 
 REWARD_MODES = ("concept", "sparse")
+PROGRESS_FORMS = ("paper", "one_sided")
+SHAPINGS = ("none", "potential")
+SUCCESS_SIGNALS = ("step", "terminal")
 # Allowed range of each weight: (low, high, low included).
 REWARD_RANGES = {"alpha": (0.0, 1.0, True), "w_prog": (0.0, float("inf"), True),
                  "w_afford": (0.0, float("inf"), True), "sigma": (0.0, float("inf"), False),
                  "rho": (0.0, float("inf"), False), "w_p": (0.0, float("inf"), True),
-                 "w_q": (0.0, float("inf"), True)}
+                 "w_q": (0.0, float("inf"), True), "lambda_shape": (0.0, float("inf"), True)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +42,9 @@ class RewardConfig:
 
     `mode`: "concept" gives r_t = α·I_success + (1−α)·R_AC; "sparse" gives r_t = I_success
     (α = 1, the success-only baseline). w_p, w_q weigh position (m²) and angle (rad²) in Dist.
+    `progress`: φ_prog as the paper's ("paper") or "one_sided"; `shaping`: the dense part as
+    (1−α)·R_AC ("none") or "potential", λ_shape·(γ·Φ(s') − Φ(s)); `success`: I_success each
+    step ("step") or once at the episode's end ("terminal").
     """
 
     mode: str = "concept"
@@ -42,11 +55,17 @@ class RewardConfig:
     rho: float = 1.0
     w_p: float = 1.0
     w_q: float = 0.1
+    progress: str = "paper"
+    shaping: str = "none"
+    lambda_shape: float = 1.0
+    success: str = "step"
 
     def __post_init__(self):
-        if self.mode not in REWARD_MODES:
-            raise ValueError(f"reward mode '{self.mode}' unknown; allowed: "
-                             f"{', '.join(REWARD_MODES)}")
+        for name, allowed in (("mode", REWARD_MODES), ("progress", PROGRESS_FORMS),
+                              ("shaping", SHAPINGS), ("success", SUCCESS_SIGNALS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"reward {name} '{getattr(self, name)}' unknown; allowed: "
+                                 f"{', '.join(allowed)}")
         for name, (lo, hi, closed) in REWARD_RANGES.items():
             value = getattr(self, name)
             if not isinstance(value, (int, float)):
@@ -61,6 +80,14 @@ def phi_prog(dpk: jax.Array, dpk_goal: jax.Array, sigma: float | jax.Array) -> j
     """Kinematic progress φ_prog = exp(−‖ΔP_k^t − ΔP_k^goal‖² / σ) (eq. 5); [...], [...] -> []."""
     err = jnp.atleast_1d(dpk - dpk_goal)
     return jnp.exp(-jnp.sum(err * err) / sigma)
+
+
+def phi_prog_one_sided(dpk: jax.Array, dpk_goal: jax.Array,
+                       sigma: float | jax.Array) -> jax.Array:
+    """One-sided progress: exp(−max(0, |ΔP_k^goal| − ΔP_k^t·sign(ΔP_k^goal))² / σ), 1 at and
+    past the goal, non-decreasing toward it; [], [] -> []."""
+    err = jnp.maximum(0.0, jnp.abs(dpk_goal) - dpk * jnp.sign(dpk_goal))
+    return jnp.exp(-err * err / sigma)
 
 
 def phi_afford(tcp_pos: jax.Array, tcp_quat: jax.Array, grasp_pos: jax.Array,
@@ -83,44 +110,71 @@ def total_reward(success: jax.Array, r_ac: jax.Array, alpha: float = 0.8) -> jax
     return alpha * success.astype(r_ac.dtype) + (1.0 - alpha) * r_ac
 
 
+def shaped_dense(potential: jax.Array, previous: jax.Array, weight: float | jax.Array,
+                 gamma: float) -> jax.Array:
+    """The potential-based dense reward λ·(γ·Φ(s') − Φ(s)); [], [] -> []."""
+    return weight * (gamma * potential - previous)
+
+
 def reward_terms(cfg: RewardConfig, blueprint: Blueprint, goal_sign: float, guide: Guide,
                  tcp_pos: jax.Array, tcp_quat: jax.Array, q_sim: jax.Array,
-                 success: jax.Array) -> dict[str, jax.Array]:
-    """Every reward term of one state and the total r_t: the simulator's success [] and
-    φ_prog, φ_afford from the guide at the simulator's P_k^t `q_sim` and TCP pose."""
+                 success: jax.Array, episode: EpisodeContext, gamma: float = 1.0
+                 ) -> dict[str, jax.Array]:
+    """Every reward term of one state and the total r_t = reward_success + reward_dense: the
+    simulator's success [] and φ_prog, φ_afford from the guide at the simulator's P_k^t `q_sim`
+    and TCP pose; with shaping, also Φ(s') ("potential") for the next step."""
     lo, hi = guide.p_s.joint_range[0], guide.p_s.joint_range[1]
     dpk = (guided_q(guide, q_sim) - guide.q0) / (hi - lo)
-    prog = phi_prog(dpk, 0.5 * goal_sign, cfg.sigma)
+    progress = phi_prog_one_sided if cfg.progress == "one_sided" else phi_prog
+    prog = progress(dpk, 0.5 * goal_sign, cfg.sigma)
     grasps = guided_grasps(blueprint, guide, q_sim)
     afford = phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho, cfg.w_p, cfg.w_q)
     r_ac = concept_reward(prog, afford, cfg.w_prog, cfg.w_afford)
     alpha = 1.0 if cfg.mode == "sparse" else cfg.alpha
-    return {"success": success, "phi_prog": prog, "phi_afford": afford, "r_ac": r_ac,
-            "reward": total_reward(success, r_ac, alpha)}
+    indicator = success if cfg.success == "step" else (
+        episode.final & (episode.succeeded | success))
+    terms = {"success": success, "phi_prog": prog, "phi_afford": afford, "r_ac": r_ac,
+             "reward_success": alpha * indicator.astype(r_ac.dtype)}
+    if cfg.mode == "sparse":
+        terms["reward_dense"] = jnp.zeros_like(r_ac)
+    elif cfg.shaping == "potential":
+        terms["reward_dense"] = shaped_dense(r_ac, episode.potential, cfg.lambda_shape, gamma)
+        terms["potential"] = r_ac
+    else:  # r_t = α·I_success + (1−α)·R_AC, eq. 1
+        terms["reward_dense"] = total_reward(jnp.zeros((), bool), r_ac, alpha)
+    terms["reward"] = terms["reward_success"] + terms["reward_dense"]
+    return terms
 
 
 @dataclasses.dataclass(frozen=True)
 class ConceptReward:
     """The reward function of one task (what `ArticulationEnv` is built with): the episode's
     first guide, and the terms of a state (`reward_terms`); with `log_tracking` also the
-    guide's P_k^t error (`tracking_error`)."""
+    guide's P_k^t error (`tracking_error`). `gamma` is the shaping's γ (the algorithm's
+    discount; 1 for GRPO's undiscounted return)."""
 
     blueprint: Blueprint
     goal_sign: float
     config: RewardConfig = RewardConfig()
     log_tracking: bool = False
+    gamma: float = 1.0
+
+    @property
+    def uses_potential(self) -> bool:
+        """Whether the env must carry Φ of the last state (potential shaping)."""
+        return self.config.mode == "concept" and self.config.shaping == "potential"
 
     def initial_guide(self, params: Params, p_s: StructuralParams, q0: jax.Array) -> Guide:
         """The guide a new episode starts with: the true instance."""
         return true_guide(params, p_s, q0)
 
     def __call__(self, guide: Guide, tcp_pos: jax.Array, tcp_quat: jax.Array,
-                 q_sim: jax.Array, joint_range: jax.Array, success: jax.Array
-                 ) -> dict[str, jax.Array]:
+                 q_sim: jax.Array, joint_range: jax.Array, success: jax.Array,
+                 episode: EpisodeContext) -> dict[str, jax.Array]:
         """The terms of one state: TCP pose [3], [4], the simulator's P_k^t [], the true joint
-        range [2] and success []; {name: []}."""
+        range [2], success [] and the episode's context; {name: []}."""
         terms = reward_terms(self.config, self.blueprint, self.goal_sign, guide, tcp_pos,
-                             tcp_quat, q_sim, success)
+                             tcp_quat, q_sim, success, episode, self.gamma)
         if self.log_tracking:
             terms["tracking_error"] = tracking_error(guide, q_sim, joint_range)
         return terms

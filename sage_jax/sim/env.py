@@ -39,7 +39,7 @@ from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params, Str
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
-from sage_jax.types import PyTreeNode
+from sage_jax.types import EpisodeContext, PyTreeNode
 
 HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "hand_pitch", "hand_roll")
 FINGER_JOINTS = ("finger_left", "finger_right")
@@ -48,12 +48,17 @@ SUCCESS_MODES = ("half_range", "absolute")
 
 class RewardFn(Protocol):
     """What an env is built with: the guide a new episode starts with, and the reward terms of
-    a state from that guide ({name: []}, "reward" the total r_t)."""
+    a state from that guide and the episode's context ({name: []}, "reward" the total r_t);
+    with `uses_potential`, the terms hold Φ of the state as "potential", which the env keeps
+    for the next step's context (and sets afresh at each episode's first state)."""
+
+    uses_potential: bool
 
     def initial_guide(self, params: Params, p_s: StructuralParams, q0: jax.Array) -> Any: ...
 
     def __call__(self, guide: Any, tcp_pos: jax.Array, tcp_quat: jax.Array, q_sim: jax.Array,
-                 joint_range: jax.Array, success: jax.Array) -> dict[str, jax.Array]: ...
+                 joint_range: jax.Array, success: jax.Array, episode: EpisodeContext
+                 ) -> dict[str, jax.Array]: ...
 
 
 def joint_success(dq: jax.Array, goal_sign: float, joint_range: jax.Array,
@@ -129,9 +134,9 @@ class EnvConfig:
 class EpisodeInfo(PyTreeNode):
     """Per-env episode bookkeeping: rng [2], step [] int32, the object's free parameters, the
     target part's index [] int32, its model fields, P_s, the initial P_k, the latched success
-    flag [], the guide (the reward function's: guidance/guide.py), and (with the camera) the
-    target part's points in the episode's first frame [N, 3] with their count of visible
-    pixels []."""
+    flag [], the guide (the reward function's: guidance/guide.py), Φ of the current state []
+    (with a potential-shaped reward, else 0), and (with the camera) the target part's points in
+    the episode's first frame [N, 3] with their count of visible pixels []."""
 
     rng: jax.Array
     step: jax.Array
@@ -142,6 +147,7 @@ class EpisodeInfo(PyTreeNode):
     q0: jax.Array
     succeeded: jax.Array
     guide: Any
+    potential: jax.Array
     object_points: jax.Array
     object_visible: jax.Array
 
@@ -212,6 +218,7 @@ class ArticulationEnv:
         """A new random object, initial joint state and gripper pose."""
         info, qpos, ctrl = self._new_episode(rng)
         data = self._start(self._data0, info, qpos, ctrl, jnp.ones((), bool))
+        info = self._first_potential(data, info, jnp.ones((), bool))
         image = self._render(data, info)
         info = self._first_frame(info, image, jnp.ones((), bool))
         zero = jnp.zeros((), jnp.float32)
@@ -241,6 +248,7 @@ class ArticulationEnv:
             info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
                                target=target, fields=fields, p_s=p_s, q0=q0,
                                succeeded=jnp.zeros((), bool), guide=guide,
+                               potential=jnp.zeros((), jnp.float32),
                                object_points=jnp.zeros((n, 3), jnp.float32),
                                object_visible=jnp.zeros((), jnp.int32))
             return info, qpos, ctrl
@@ -309,11 +317,14 @@ class ArticulationEnv:
         episode's guide; an env whose physics blew up is truncated and scores 0."""
         data, info = state.data, state.info
         blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
-        with jax.named_scope("reward"):
-            terms = self.reward_terms(data, info)
+        success = self.success(data, info)
         truncated = (info.step >= self.config.episode_steps) | blowup
-        terminated = (self.config.terminate_on_success & terms["success"]) & ~blowup
-        succeeded = info.succeeded | terms["success"]
+        terminated = (self.config.terminate_on_success & success) & ~blowup
+        with jax.named_scope("reward"):
+            terms = self.reward_terms(data, info, terminated | truncated)
+        succeeded = info.succeeded | success
+        if self.reward.uses_potential:
+            info = info.replace(potential=jnp.where(blowup, info.potential, terms["potential"]))
         metrics = {k: jnp.where(blowup, 0.0, v.astype(jnp.float32)) for k, v in terms.items()}
         metrics["episode_success"] = succeeded.astype(jnp.float32)
         metrics["blowup"] = blowup.astype(jnp.float32)
@@ -328,9 +339,19 @@ class ArticulationEnv:
         new_info, qpos, ctrl = self._new_episode(state.info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
         data = self._start(state.data, info, qpos, ctrl, done)
+        info = self._first_potential(data, info, done)
         image = self._render(data, info)
         info = self._first_frame(info, image, done)
         return state.replace(data=data, obs=self._observe(data, info, image), info=info)
+
+    def _first_potential(self, data: mjx.Data, info: EpisodeInfo, new: jax.Array
+                         ) -> EpisodeInfo:
+        """Where `new`, Φ of the episode's first state (a potential-shaped reward only), so no
+        potential difference spans two episodes."""
+        if not self.reward.uses_potential:
+            return info
+        first = self.reward_terms(data, info)["potential"]
+        return info.replace(potential=jnp.where(new, first, info.potential))
 
     def _control(self, qpos: jax.Array, action: jax.Array) -> jax.Array:
         """Actuator targets from a 7-D action and the current joint positions; [nu]."""
@@ -384,11 +405,15 @@ class ArticulationEnv:
         return joint_success(dq, self.task.goal_sign, info.p_s.joint_range,
                              self.config.success_mode)
 
-    def reward_terms(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
-        """The reward function's terms of a state, from the episode's guide; {name: []}."""
+    def reward_terms(self, data: mjx.Data, info: EpisodeInfo,
+                     final: jax.Array | bool = False) -> dict[str, jax.Array]:
+        """The reward function's terms of a state, from the episode's guide and context (`final`:
+        whether this step ends the episode); {name: []}."""
         tcp_pos, tcp_quat = self.tcp_pose(data)
+        episode = EpisodeContext(potential=info.potential, succeeded=info.succeeded,
+                                 final=jnp.asarray(final))
         return self.reward(info.guide, tcp_pos, tcp_quat, self.kinematic_params(data, info).q,
-                           info.p_s.joint_range, self.success(data, info))
+                           info.p_s.joint_range, self.success(data, info), episode)
 
     def _metric_template(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
         """Zeros of every step metric (the reward's terms and the env's own); {name: []}."""

@@ -1,7 +1,7 @@
 """Run by test_distributed.py in a fresh process with 4 forced host devices (XLA_FLAGS must be
 set before JAX starts): one PPO iteration on 4 devices against 1, the batch shardings, and a
-GRPO run after its warm-up cut on 4 devices and resumed on 1 against the same run on 1. Prints
-one JSON object."""
+GRPO run after its warm-up cut on 4 devices and resumed on 1 against the same run on 1, and a
+sweep's population of 4 members split over 4 devices against 1. Prints one JSON object."""
 
 import dataclasses
 import json
@@ -13,7 +13,15 @@ import numpy as np
 from jax.sharding import PartitionSpec
 
 from sage_jax.algos import distributed, loop
-from sage_jax.algos.config import GRPOConfig, PPOConfig, RunConfig, SFTConfig, TrainConfig
+from sage_jax.algos.config import (
+    GRPOConfig,
+    PPOConfig,
+    RunConfig,
+    SFTConfig,
+    SweepConfig,
+    TrainConfig,
+)
+from sage_jax.algos.population import Population
 from sage_jax.algos.trainer import Trainer
 from sage_jax.io import checkpoint
 from sage_jax.sim.env import EnvConfig
@@ -94,6 +102,22 @@ resumed = loop.run(config("grpo", "sft", devices=1, resume=str(tmp / "cut")),
                    progress=False, plot=False)
 out["resume"] = {"iterations": [r["iteration"] for r in resumed],
                  "max_rel_diff": rows_difference(whole, resumed)}
+# A population of 4 members (2 envs each), one member per device, against all on one.
+sweep = dataclasses.replace(config("ppo"), sweep=SweepConfig(values=(
+    ("reward.sigma", (1.0, 0.1)), ("algo.learning_rate", (3e-4, 1e-3)))))
+members = []
+for devices in (1, 4):
+    mesh = distributed.make_mesh(devices)
+    population = Population(sweep, mesh)
+    steps = loop.ShardedSteps.build(population, mesh, population.keys)
+    members.append(steps.iteration(steps.init(population.keys)))
+(one, m1), (four, m4) = members
+out["population"] = {
+    "params": max_difference(four.params, one.params),
+    "metrics": max_difference({k: m4[k] for k in m1}, m1),
+    "members_along_data": all(x.addressable_shards[0].data.shape[0] == 1
+                              and len(x.sharding.device_set) == 4
+                              for x in jax.tree.leaves(four))}
 for name, (num_envs, group_size) in {"indivisible": (6, 2), "straddling": (8, 4)}.items():
     try:
         bad = dataclasses.replace(config("grpo"), num_envs=num_envs,

@@ -43,6 +43,12 @@ def test_envs_split_along_data_and_parameters_replicated(report, algo):
     assert report[algo]["params_replicated"]
 
 
+def test_a_population_splits_its_members_over_the_devices(report):
+    assert report["population"]["members_along_data"]  # 4 members: one on each device
+    assert report["population"]["params"] < 1e-4
+    assert report["population"]["metrics"] < 1e-4
+
+
 def test_resume_on_another_device_count(report):
     assert report["cut"] == [0, 1, 2]
     assert report["resume"]["iterations"] == [0, 1, 2, 3]

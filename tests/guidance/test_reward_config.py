@@ -14,7 +14,8 @@ from sage_jax.algos.trainer import Trainer
 from sage_jax.guidance.rewards import REWARD_RANGES, ConceptReward, RewardConfig
 
 CHANGED = {"mode": "sparse", "alpha": 0.5, "w_prog": 1.5, "w_afford": 0.5, "sigma": 0.1,
-           "rho": 0.2, "w_p": 2.0, "w_q": 0.3}
+           "rho": 0.2, "w_p": 2.0, "w_q": 0.3, "progress": "one_sided",
+           "shaping": "potential", "lambda_shape": 0.3, "success": "terminal"}
 
 
 def test_every_reward_key_reaches_the_env_and_config_json():
@@ -59,9 +60,7 @@ def test_sigma_and_rho_change_the_steps_guidance_terms(env_fns):
 
     def terms(**weights):
         changed = ConceptReward(env.blueprint, env.task.goal_sign, RewardConfig(**weights))
-        return changed(opened.info.guide, *env.tcp_pose(opened.data),
-                       env.kinematic_params(opened.data, opened.info).q,
-                       opened.info.p_s.joint_range, jnp.asarray(False))
+        return env.with_reward(changed).reward_terms(opened.data, opened.info)
 
     base, narrow = terms(), terms(sigma=0.1, rho=0.2)
     # φ_prog = exp(−0.3² / σ): 0.914 at σ = 1, 0.407 at σ = 0.1.
