@@ -23,6 +23,7 @@ from tqdm import tqdm
 from sage_jax.algos import determinism, distributed, population, rollout, warm_start
 from sage_jax.algos import record as rec
 from sage_jax.algos.config import (
+    RUN_KEYS,
     ConfigError,
     TrainConfig,
     from_mapping,
@@ -106,14 +107,10 @@ def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
     checkpoint of it saved here). A fresh run writes config.json."""
     try:
         determinism.use_deterministic_ops(cfg.run.deterministic)
-        mesh = distributed.make_mesh(cfg.run.devices)
-        members = population.Population(cfg, mesh) if cfg.sweep.active else None
-        trainer = members.trainer if members else Trainer(cfg, mesh)
-    except ValueError as e:  # devices, or a batch that does not split over them
+    except ValueError as e:
         raise ConfigError(str(e)) from e
+    trainer, members, steps, key = built(cfg)
     main = distributed.is_main_process()
-    key = members.keys if members else jax.random.PRNGKey(cfg.seed)
-    steps = ShardedSteps.build(members or trainer, mesh, key)
     boards = [run_dir / "tensorboard"]
     if members:
         boards = [run_dir / "tensorboard" / members.label(m) for m in range(members.size)]
@@ -138,6 +135,32 @@ def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
     if cfg.run.warmup_from and cfg.run.checkpoint_every:  # the warm-up's end, to resume from
         save_checkpoint(session)
     return session
+
+
+# This process's trainers and jitted steps, by the config they were built for (oldest first).
+_BUILT: dict[str, tuple] = {}
+_KEEP_BUILT = 4
+
+
+def built(cfg: TrainConfig) -> tuple[Trainer, population.Population | None, ShardedSteps,
+                                     jax.Array]:
+    """(trainer, population or None, jitted steps on the mesh, the init key) of a config,
+    built once per process: a cut, resumed or repeated run of the same config (the run's own
+    keys aside) reuses the traced and compiled programs."""
+    mapping = {k: v for k, v in to_mapping(cfg).items() if k not in RUN_KEYS}
+    what = json.dumps([mapping, cfg.run.devices, cfg.run.deterministic], sort_keys=True)
+    if what not in _BUILT:
+        try:
+            mesh = distributed.make_mesh(cfg.run.devices)
+            members = population.Population(cfg, mesh) if cfg.sweep.active else None
+            trainer = members.trainer if members else Trainer(cfg, mesh)
+        except ValueError as e:  # devices, or a batch that does not split over them
+            raise ConfigError(str(e)) from e
+        key = members.keys if members else jax.random.PRNGKey(cfg.seed)
+        while len(_BUILT) >= _KEEP_BUILT:
+            _BUILT.pop(next(iter(_BUILT)))
+        _BUILT[what] = (trainer, members, ShardedSteps.build(members or trainer, mesh, key), key)
+    return _BUILT[what]
 
 
 def _resumed(session: Session) -> Session:
