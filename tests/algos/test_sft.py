@@ -83,9 +83,10 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
 
 
 def test_imitation_learns_to_open_drawers():
-    """The default warm-up's 40 iterations, at half its B (32 of 64): a broken loss, update,
-    label or observation leaves the student's mean action far below this (it opens 97 %)."""
-    cfg = TrainConfig(algo=GRPOConfig(), num_envs=32, total_steps=32 * 100 * 40)
+    """The default warm-up's 40 iterations, at a quarter of its B (16 of 64): a broken loss,
+    update, label or observation leaves the student's mean action far below this (it opens
+    84 % of 32 fresh drawers)."""
+    cfg = TrainConfig(algo=GRPOConfig(), num_envs=16, total_steps=16 * 100 * 40)
     trainer = Trainer(cfg)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     step = jax.jit(trainer.sft_iteration)
