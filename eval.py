@@ -1,6 +1,6 @@
 """Evaluate a policy: `python eval.py run=runs/<id> episodes=256` (a trained run's last
 checkpoint, or `checkpoint=<path>`; its own task and config), or
-`python eval.py task=drawer policy=expert|random`.
+`python eval.py task=drawer policy=expert|random`; a sweep's member: `run=<sweep dir> member=N`.
 
 A trained policy acts with its mean action, on fresh random instances. Prints success with a
 95 % Wilson interval, mean return, the mean of every reward term and (a run with a concept
@@ -22,7 +22,7 @@ from sage_jax.io import mcap, video
 from sage_jax.io.checkpoint import CheckpointError
 
 POLICIES = ("expert", "random")
-DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "checkpoint": "",
+DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "checkpoint": "", "member": "",
             "episodes": "64", "seed": "0", "out": "", "mcap": "", "mcap_envs": "2", "video": ""}
 
 
@@ -44,6 +44,8 @@ def parse(argv: list[str]) -> dict[str, str]:
         if not sep or key not in DEFAULTS:
             raise SystemExit(f"eval.py: bad argument '{item}'; allowed keys: {sorted(DEFAULTS)}")
         args[key] = value
+    if args["member"] and not args["member"].isdigit():
+        raise SystemExit(f"eval.py: member must be a member's index, got '{args['member']}'")
     if args["policy"] not in POLICIES:
         raise SystemExit(f"eval.py: unknown policy '{args['policy']}'; allowed: {POLICIES}")
     if args["task"] not in tasks.names():
@@ -57,8 +59,9 @@ def policy_under_test(args: dict[str, str]):
     a reference policy on a task."""
     if args["run"] or args["checkpoint"]:
         try:
+            member = int(args["member"]) if args["member"] else None
             trainer, params, step = loop.load_trained(args["run"] or None,
-                                                      args["checkpoint"] or None)
+                                                      args["checkpoint"] or None, member)
         except (loop.ConfigError, CheckpointError) as e:
             raise SystemExit(f"eval.py: {e}") from None
         return (trainer.env, rollout.mean_action(trainer.apply), params,

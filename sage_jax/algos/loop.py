@@ -20,7 +20,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from sage_jax.algos import determinism, distributed, population, rollout, warm_start
+from sage_jax.algos import config, determinism, distributed, population, rollout, warm_start
 from sage_jax.algos import record as rec
 from sage_jax.algos.config import (
     RUN_KEYS,
@@ -341,9 +341,11 @@ def log_rollouts(record, params, path: pathlib.Path, num_envs: int, seed: int,
 
 
 def load_trained(run_dir: str | os.PathLike | None = None,
-                 checkpoint_path: str | os.PathLike | None = None) -> tuple[Trainer, dict, int]:
+                 checkpoint_path: str | os.PathLike | None = None,
+                 member: int | None = None) -> tuple[Trainer, dict, int]:
     """(trainer, policy params, iteration) of a run: its config.json and its last checkpoint,
-    or `checkpoint_path` (whose run dir, when not given, is the one it lies in)."""
+    or `checkpoint_path` (whose run dir, when not given, is the one it lies in); of a sweep,
+    those of its member `member` (the trainer of that member's ordinary run)."""
     if run_dir is None and checkpoint_path is None:
         raise ConfigError("give a run directory or a checkpoint")
     if run_dir is None:
@@ -352,11 +354,20 @@ def load_trained(run_dir: str | os.PathLike | None = None,
     config_file = run_dir / "config.json"
     if not config_file.is_file():
         raise ConfigError(f"{run_dir}: not a run directory (no config.json)")
-    trainer = Trainer(from_mapping(json.loads(config_file.read_text())))
+    cfg = from_mapping(json.loads(config_file.read_text()))
+    if cfg.sweep.active and not (member is not None and 0 <= member < cfg.sweep.size):
+        raise ConfigError(f"{run_dir} is a sweep of {cfg.sweep.size} members: name one, "
+                          f"member=0..{cfg.sweep.size - 1} (sweep.json lists them)")
     if checkpoint_path is None:
         checkpoint_path = checkpoint.latest(run_dir / "checkpoints")
     if not pathlib.Path(checkpoint_path).is_file():
         raise checkpoint.CheckpointError(f"checkpoint {checkpoint_path} does not exist")
-    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
-    step, runner = checkpoint.load(checkpoint_path, template)
-    return trainer, runner.params, step
+    if not cfg.sweep.active:
+        trainer = Trainer(cfg)
+        template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+        step, runner = checkpoint.load(checkpoint_path, template)
+        return trainer, runner.params, step
+    members = population.Population(cfg)
+    step, runner = checkpoint.load(checkpoint_path, jax.eval_shape(members.init, members.keys))
+    params = jax.tree.map(lambda x: x[member], runner.params)
+    return Trainer(config.member_config(cfg, member)), params, step

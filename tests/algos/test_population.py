@@ -4,6 +4,8 @@ that equals the single runs of its members and resumes to identical rows, and it
 import dataclasses
 import json
 
+import jax
+import numpy as np
 import pytest
 
 from sage_jax.algos import config, loop, population
@@ -65,6 +67,14 @@ def test_a_population_equals_its_members_single_runs_and_resumes(tmp_path):
     single = loop.run(config.member_config(cfg, 1), tmp_path / "single", progress=False,
                       plot=False)
     _assert_same_rows(by_member[1], single)
+    # The sweep's checkpoint holds the member's policy: the single run's, to float tolerance.
+    _, member_params, step = loop.load_trained(tmp_path / "pop", member=1)
+    _, single_params, _ = loop.load_trained(tmp_path / "single")
+    assert step == 3
+    for a, b in zip(jax.tree.leaves(member_params), jax.tree.leaves(single_params), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ConfigError, match="is a sweep of 2 members: name one, member=0..1"):
+        loop.load_trained(tmp_path / "pop")
 
     with_run = lambda **run: dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **run))  # noqa: E731
     loop.run(with_run(max_iterations=2), tmp_path / "cut", progress=False, plot=False)
