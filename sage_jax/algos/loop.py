@@ -137,9 +137,9 @@ def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
     return session
 
 
-# This process's trainers and jitted steps, by the config they were built for (oldest first).
+# This process's trainer and jitted steps, by the config they were built for.
 _BUILT: dict[str, tuple] = {}
-_KEEP_BUILT = 4
+_KEEP_BUILT = 1  # the compiled programs of one config: memory stays that of one run
 
 
 def built(cfg: TrainConfig) -> tuple[Trainer, population.Population | None, ShardedSteps,

@@ -204,6 +204,6 @@ def test_the_sage_loss_runs_the_vla_once_per_minibatch(expert_dir, monkeypatch):
         return features(*args)
 
     monkeypatch.setattr(trainer.vla, "features", counted)
-    loss = jax.grad(lambda p, b: trainer._loss(p, b, runner.hyper, jnp.float32(0.5))[0])
+    loss = jax.grad(lambda p, b: trainer._loss(p, b, trainer.hyper, jnp.float32(0.5))[0])
     jax.make_jaxpr(loss)(runner.params, batch)
     assert len(calls) == 1
