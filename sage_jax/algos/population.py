@@ -50,6 +50,7 @@ class Population:
         return jax.vmap(self.trainer.sft_iteration)(runner)
 
     def start_rl(self, runner: RunnerState) -> RunnerState:
+        """Every member's hand-over from the warm-up to RL."""
         return jax.vmap(self.trainer.start_rl)(runner)
 
     def shardings(self, runner_shape: RunnerState):
@@ -100,10 +101,12 @@ def summary(rows: list[dict], cfg: TrainConfig, thresholds=(0.8, 0.9)) -> dict:
 
 
 def _to(threshold: float) -> str:
+    """The summary's key of a success threshold: 0.8 -> "steps_to_80"."""
     return f"steps_to_{round(100 * threshold)}"
 
 
 def _interval(values: list[float]) -> dict:
+    """{"mean", "ci95"} of values (None for none)."""
     if not values:
         return {"mean": None, "ci95": None}
     mean, half = mean_ci95(values)
@@ -126,6 +129,7 @@ def table(summary_: dict) -> str:
 
 
 def _fmt(x: dict, scale: float, digits: int, unit: str = "") -> str:
+    """A mean ± half-width as table text ("—" for none)."""
     if x["mean"] is None:
         return "—"
     text = f"{x['mean'] / scale:.{digits}f}"
