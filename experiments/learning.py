@@ -52,7 +52,7 @@ from sage_jax.algos import config, loop
 from sage_jax.algos.config import ALGOS
 from sage_jax.cache import use_compilation_cache
 from sage_jax.io import checkpoint
-from sage_jax.io.metrics import acted_alone, training_seconds
+from sage_jax.io.metrics import acted_alone, steps_to, training_seconds
 
 _CONCEPT = ["sage.reward.mode=concept", "sage.kcs=true"]
 VARIANTS = {"concept": _CONCEPT,
@@ -68,14 +68,6 @@ def student_rows(rows: list[dict]) -> list[dict]:
     return [r for r in rows if acted_alone(r)]
 
 
-def first_reaching(rows: list[dict], key: str, threshold: float) -> float | None:
-    """`key` of the first student row with success >= threshold, or None."""
-    for r in student_rows(rows):
-        if r["success"] >= threshold:
-            return r[key]
-    return None
-
-
 def summarise(rows: list[dict], launch_seconds: float) -> dict:
     """Steps and wall-clock seconds since launch (construction and compiles included) to 80 %
     and 90 % success, final success, steady RL steps/s."""
@@ -86,10 +78,10 @@ def summarise(rows: list[dict], launch_seconds: float) -> dict:
     tail = student_rows(rows)[-3:]
     tracking = [r["reward/tracking_error"] for r in tail if "reward/tracking_error" in r]
     return {
-        "steps_to_80": first_reaching(rows, "env_steps", 0.8),
-        "steps_to_90": first_reaching(rows, "env_steps", 0.9),
-        "seconds_to_80": first_reaching(rows, "wall_s", 0.8),
-        "seconds_to_90": first_reaching(rows, "wall_s", 0.9),
+        "steps_to_80": steps_to(rows, 0.8),
+        "steps_to_90": steps_to(rows, 0.9),
+        "seconds_to_80": steps_to(rows, 0.8, "wall_s"),
+        "seconds_to_90": steps_to(rows, 0.9, "wall_s"),
         "final_success": float(np.mean([r["success"] for r in tail])) if tail else None,
         # |P_k^t tracked − simulated| / joint range, per step, over the last student rows.
         "final_tracking_error": float(np.mean(tracking)) if tracking else None,
