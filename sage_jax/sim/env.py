@@ -321,7 +321,7 @@ class ArticulationEnv:
         truncated = (info.step >= self.config.episode_steps) | blowup
         terminated = (self.config.terminate_on_success & success) & ~blowup
         with jax.named_scope("reward"):
-            terms = self.reward_terms(data, info, terminated | truncated)
+            terms = self.reward_terms(data, info, terminated | truncated, success)
         succeeded = info.succeeded | success
         if self.reward.uses_potential:
             info = info.replace(potential=jnp.where(blowup, info.potential, terms["potential"]))
@@ -405,15 +405,17 @@ class ArticulationEnv:
         return joint_success(dq, self.task.goal_sign, info.p_s.joint_range,
                              self.config.success_mode)
 
-    def reward_terms(self, data: mjx.Data, info: EpisodeInfo,
-                     final: jax.Array | bool = False) -> dict[str, jax.Array]:
+    def reward_terms(self, data: mjx.Data, info: EpisodeInfo, final: jax.Array | bool = False,
+                     success: jax.Array | None = None) -> dict[str, jax.Array]:
         """The reward function's terms of a state, from the episode's guide and context (`final`:
-        whether this step ends the episode); {name: []}."""
+        whether this step ends the episode; `success`: the state's, where the caller has it
+        already); {name: []}."""
         tcp_pos, tcp_quat = self.tcp_pose(data)
         episode = EpisodeContext(potential=info.potential, succeeded=info.succeeded,
                                  final=jnp.asarray(final))
+        success = self.success(data, info) if success is None else success
         return self.reward(info.guide, tcp_pos, tcp_quat, self.kinematic_params(data, info).q,
-                           info.p_s.joint_range, self.success(data, info), episode)
+                           info.p_s.joint_range, success, episode)
 
     def _metric_template(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array]:
         """Zeros of every step metric (the reward's terms and the env's own); {name: []}."""
