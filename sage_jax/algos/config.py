@@ -72,7 +72,7 @@ class GRPOConfig(RLConfig):
     """GRPO: one fixed-horizon episode per env per iteration, in groups of `group_size` envs
     on one object; `kl_beta` weighs the KL to the policy RL started from; `eps` guards the
     group's standard deviation; `advantage`: the whole return standardised within its group
-    ("group") or its success part so and its dense part over the batch ("split")."""
+    ("group") or its success part so plus its dense part centred over the batch ("split")."""
 
     name: ClassVar[str] = "grpo"
     group_size: int = 8
@@ -212,26 +212,41 @@ SWEEPABLE: dict[str, tuple[str, ...]] = {
     "algo": ("learning_rate", "entropy_coef", "clip_eps"),
 }
 SWEEP_KEYS = tuple(f"{section}.{name}" for section, names in SWEEPABLE.items() for name in names)
+SWEEP_GRIDS = ("product", "zip")
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """A population trained side by side in one program: every combination of the swept
-    `values` (("reward.sigma", (1.0, 0.1)), ...; SWEEP_KEYS only) × `seeds` seeds (the run's
-    seed, seed + 1, ...). One member and no values: an ordinary run."""
+    """A population trained side by side in one program: the settings of the swept `values`
+    (("reward.sigma", (1.0, 0.1)), ...; SWEEP_KEYS only) × `seeds` seeds (the run's seed,
+    seed + 1, ...). `grid`: "product" takes every combination of the lists, "zip" pairs them
+    element-wise (setting i takes every list's i-th value; the lists have one length). One
+    member and no values: an ordinary run."""
 
     seeds: int = 1
     values: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    grid: str = "product"
 
     def __post_init__(self):
         if self.seeds < 1:
             raise ValueError(f"sweep.seeds must be >= 1, got {self.seeds}")
+        if self.grid not in SWEEP_GRIDS:
+            raise ValueError(f"sweep.grid '{self.grid}' unknown; allowed: "
+                             f"{', '.join(SWEEP_GRIDS)}")
         for key, options in self.values:
             if key not in SWEEP_KEYS:
                 raise ValueError(f"sweep.{key} cannot be swept; sweepable: "
                                  f"{', '.join(f'sweep.{k}' for k in SWEEP_KEYS)}")
             if not options:
                 raise ValueError(f"sweep.{key} is an empty list")
+        lengths = ", ".join(f"sweep.{key}: {len(options)}" for key, options in self.values)
+        if self.grid == "zip" and len({len(options) for _, options in self.values}) > 1:
+            raise ValueError(f"sweep.grid=zip pairs the swept lists element-wise: they need "
+                             f"one length, got {lengths}")
+        settings = [tuple(values.items()) for values in self.settings()]
+        if len(set(settings)) < len(settings):
+            raise ValueError("the sweep's settings repeat: give each swept list distinct values "
+                             "(with sweep.grid=zip, distinct tuples)")
 
     @property
     def active(self) -> bool:
@@ -241,17 +256,20 @@ class SweepConfig:
     @property
     def size(self) -> int:
         """The number of members."""
-        n = self.seeds
-        for _, options in self.values:
-            n *= len(options)
-        return n
+        return self.seeds * len(self.settings())
+
+    def settings(self) -> list[dict[str, float]]:
+        """{key: value} of every setting: the grid in key order (product) or the lists'
+        i-th values (zip)."""
+        keys = [k for k, _ in self.values]
+        lists = [options for _, options in self.values]
+        points = zip(*lists, strict=True) if self.grid == "zip" and lists else \
+            itertools.product(*lists)
+        return [dict(zip(keys, point, strict=True)) for point in points]
 
     def members(self, seed: int) -> list[tuple[int, dict[str, float]]]:
-        """(seed, {key: value}) of every member: the grid in key order, seeds innermost."""
-        keys = [k for k, _ in self.values]
-        grid = itertools.product(*(options for _, options in self.values))
-        return [(seed + s, dict(zip(keys, point, strict=True)))
-                for point in grid for s in range(self.seeds)]
+        """(seed, {key: value}) of every member: the settings in order, seeds innermost."""
+        return [(seed + s, values) for values in self.settings() for s in range(self.seeds)]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -334,10 +352,11 @@ def _sweep(values: Mapping, path: str = "sweep") -> SweepConfig:
     section (unset keys: null)."""
     values = dict(values)
     seeds = values.pop("seeds", 1)
+    grid = values.pop("grid", "product")
     unknown = sorted(set(values) - set(SWEEPABLE))
     if unknown:
         raise ConfigError(f"unknown config key(s) {[f'{path}.{k}' for k in unknown]}; allowed "
-                          f"under '{path}': {['seeds', *SWEEPABLE]}")
+                          f"under '{path}': {['seeds', 'grid', *SWEEPABLE]}")
     swept = []
     for section, names in SWEEPABLE.items():
         given = dict(values.get(section) or {})
@@ -354,14 +373,15 @@ def _sweep(values: Mapping, path: str = "sweep") -> SweepConfig:
             swept.append((f"{section}.{name}",
                           tuple(_value(float, v, key) for v in options)))
     try:
-        return SweepConfig(seeds=_value(int, seeds, f"{path}.seeds"), values=tuple(swept))
+        return SweepConfig(seeds=_value(int, seeds, f"{path}.seeds"), values=tuple(swept),
+                           grid=_value(str, grid, f"{path}.grid"))
     except ValueError as e:
         raise ConfigError(str(e)) from e
 
 
 def _sweep_mapping(sweep: SweepConfig) -> dict:
     """The mapping `_sweep` reads back."""
-    out: dict = {"seeds": sweep.seeds}
+    out: dict = {"seeds": sweep.seeds, "grid": sweep.grid}
     for key, options in sweep.values:
         section, name = key.split(".", 1)
         out.setdefault(section, {})[name] = list(options)

@@ -31,10 +31,11 @@ def group_advantages(returns: jax.Array, group_size: int, eps: float = 1e-6) -> 
 def split_advantages(success_returns: jax.Array, dense_returns: jax.Array, group_size: int,
                      eps: float = 1e-6) -> jax.Array:
     """The success part of the returns standardised within its group plus the dense part
-    standardised over the whole batch, so that a group where no one succeeds is ranked by the
-    guidance at the batch's scale, not blown up to unit advantages; [B], [B] -> [B]."""
-    dense = (dense_returns - dense_returns.mean()) / (dense_returns.std() + eps)
-    return group_advantages(success_returns, group_size, eps) + dense
+    centred over the whole batch in its own units, so that a group where no one succeeds is
+    ranked by the guidance at the scale its weights give it (λ_shape, α), not blown up to unit
+    advantages; [B], [B] -> [B]."""
+    return group_advantages(success_returns, group_size, eps) + dense_returns - \
+        dense_returns.mean()
 
 
 def all_fail_diagnostics(episode_success: jax.Array, advantage: jax.Array, group_size: int

@@ -78,7 +78,8 @@ def summary(rows: list[dict], cfg: TrainConfig, thresholds=(0.8, 0.9)) -> dict:
     """Per member: env steps to each success threshold (None: not reached) and final success
     (its last 3 rows); per setting (members equal but for the seed): the mean and 95 %
     interval over seeds of the final success, and of the steps to each threshold over the
-    seeds that reached it, with how many did."""
+    seeds that reached it, with how many did; and each of these paired by seed against the
+    first setting ("vs_first", the baseline of a zip sweep)."""
     members = []
     for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
         mine = [r for r in member_rows(rows, m) if r.get("success") is not None]
@@ -88,16 +89,26 @@ def summary(rows: list[dict], cfg: TrainConfig, thresholds=(0.8, 0.9)) -> dict:
                         "final_success": float(np.mean(tail)) if tail else None})
     settings = []
     seeds = cfg.sweep.seeds
-    for start in range(0, len(members), seeds):
-        group = members[start: start + seeds]
+    groups = [members[start: start + seeds] for start in range(0, len(members), seeds)]
+    for group in groups:
         finals = [m["final_success"] for m in group if m["final_success"] is not None]
         line = {"values": group[0]["values"], "seeds": [m["seed"] for m in group],
                 "final_success": _interval(finals)}
         for t in thresholds:
             reached = [m[_to(t)] for m in group if m[_to(t)] is not None]
             line[_to(t)] = {**_interval(reached), "reached": len(reached)}
+        line["vs_first"] = {key: _paired(group, groups[0], key)
+                            for key in ("final_success", *map(_to, thresholds))}
         settings.append(line)
-    return {"members": members, "settings": settings}
+    return {"grid": cfg.sweep.grid, "members": members, "settings": settings}
+
+
+def _paired(group: list[dict], first: list[dict], key: str) -> dict:
+    """The mean and 95 % interval of `key`'s seed-by-seed difference, group − first (the
+    first setting), over the seeds where both have it, with how many do."""
+    diffs = [m[key] - f[key] for m, f in zip(group, first, strict=True)
+             if m[key] is not None and f[key] is not None]
+    return {**_interval(diffs), "pairs": len(diffs)}
 
 
 def _to(threshold: float) -> str:
@@ -117,13 +128,17 @@ def table(summary_: dict) -> str:
     """The per-setting summary as a Markdown table."""
     keys = list(summary_["settings"][0]["values"]) if summary_["settings"] else []
     head = [*(k.split(".", 1)[1] for k in keys), "seeds", "final success",
-            "steps to 80 %", "reached 80 %", "steps to 90 %", "reached 90 %"]
+            "steps to 80 %", "reached 80 %", "steps to 90 %", "reached 90 %",
+            "Δ final success vs first", "Δ steps to 80 % vs first (pairs)"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for s in summary_["settings"]:
         cells = [f"{s['values'][k]:g}" for k in keys] + [str(len(s["seeds"])),
                                                        _fmt(s["final_success"], 1.0, 3)]
         for t in ("steps_to_80", "steps_to_90"):
             cells += [_fmt(s[t], 1e6, 2, " M"), f"{s[t]['reached']}/{len(s['seeds'])}"]
+        paired = s["vs_first"]
+        cells += [_fmt(paired["final_success"], 1.0, 3),
+                  f"{_fmt(paired['steps_to_80'], 1e6, 2, ' M')} ({paired['steps_to_80']['pairs']})"]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 

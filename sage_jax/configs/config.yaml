@@ -83,6 +83,7 @@ tracker:           # sage_jax.expert.tracker.TrackerConfig (the dynamic head; wi
   weight: 1.0      # of its supervision by the simulator's P_k^t
 sweep:             # a population trained side by side in one program (docs/sweeps.md)
   seeds: 1         # seeds per setting: seed, seed + 1, ...
+  grid: product    # or zip: setting i takes every swept list's i-th value
   reward:          # a list per swept key, e.g. sweep.reward.sigma=[1,0.1,0.05]
     alpha: null
     w_prog: null

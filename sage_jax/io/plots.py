@@ -107,8 +107,8 @@ def _setting_label(values: dict) -> str:
 def sweep_figures(run_dir: str | os.PathLike) -> list[pathlib.Path]:
     """A sweep's figures from its sweep.json and metrics.jsonl: sweep_curves.png (success vs
     env steps, one curve per setting: the mean over its seeds and a min–max band) and, with
-    two or more swept keys, sweep_heatmap.png (mean steps to 80 % over the first two keys, a
-    panel per combination of the others; blank where no seed reached 80 %)."""
+    two or more swept keys on a product grid, sweep_heatmap.png (mean steps to 80 % over the
+    first two keys, a panel per combination of the others; blank where no seed reached 80 %)."""
     run_dir = pathlib.Path(run_dir)
     summary = json.loads((run_dir / "sweep.json").read_text())
     rows = MetricsLog(run_dir / "metrics.jsonl").read()
@@ -123,7 +123,7 @@ def sweep_figures(run_dir: str | os.PathLike) -> list[pathlib.Path]:
     out = [curves]
     settings = summary["settings"]
     keys = list(settings[0]["values"]) if settings else []
-    if len(keys) >= 2:
+    if len(keys) >= 2 and summary.get("grid", "product") == "product":
         out.append(_heatmaps(settings, keys, run_dir / "sweep_heatmap.png"))
     return out
 

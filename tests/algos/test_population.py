@@ -34,6 +34,29 @@ def test_the_grid_is_every_combination_times_the_seeds():
     assert not config.from_overrides([]).sweep.active
 
 
+def test_a_zip_sweep_pairs_its_lists_element_wise():
+    cfg = config.from_overrides(["num_envs=96", "sweep.grid=zip", "sweep.seeds=2",
+                                 "sweep.reward.alpha=[1,0.8,0.8]",
+                                 "sweep.reward.lambda_shape=[0,1,5]",
+                                 "sweep.reward.sigma=[1,1,0.1]"])
+    assert cfg.sweep.size == 6
+    assert [values for _, values in cfg.sweep.members(0)[::2]] == [
+        {"reward.alpha": 1.0, "reward.lambda_shape": 0.0, "reward.sigma": 1.0},
+        {"reward.alpha": 0.8, "reward.lambda_shape": 1.0, "reward.sigma": 1.0},
+        {"reward.alpha": 0.8, "reward.lambda_shape": 5.0, "reward.sigma": 0.1}]
+    assert config.member_config(cfg, 5).sage.reward.lambda_shape == 5.0
+    assert config.from_mapping(config.to_mapping(cfg)) == cfg
+    with pytest.raises(ConfigError, match=r"one length, got sweep.reward.alpha: 2, "
+                                          r"sweep.reward.sigma: 3"):
+        config.from_overrides(["sweep.grid=zip", "sweep.reward.alpha=[1,0.8]",
+                               "sweep.reward.sigma=[1,0.5,0.1]"])
+    with pytest.raises(ConfigError, match="settings repeat"):
+        config.from_overrides(["sweep.grid=zip", "sweep.reward.alpha=[1,1]",
+                               "sweep.reward.sigma=[1,1]"])
+    with pytest.raises(ConfigError, match=r"sweep.grid 'diagonal' unknown; allowed: product, zip"):
+        config.from_overrides(["sweep.grid=diagonal", "sweep.reward.alpha=[1,0.8]"])
+
+
 @pytest.mark.parametrize("mapping,message", [
     ({"sweep": {"env": {"episode_steps": [10]}}}, r"unknown config key\(s\) \['sweep.env'\]"),
     ({"sweep": {"algo": {"gamma": [0.9]}}}, r"\['sweep.algo.gamma'\] cannot be swept; "
@@ -116,5 +139,10 @@ def test_the_summary_reports_steps_to_success_with_intervals_over_seeds():
     assert first["final_success"]["ci95"] == pytest.approx(12.706 * (2.32 - 1.9) / 3 / 2,
                                                            rel=1e-3)
     assert second["steps_to_80"] == {"mean": None, "ci95": None, "reached": 0}
+    # Paired by seed against the first setting: 0.1 − 0.633 and 0.033 − 0.773.
+    assert second["vs_first"]["final_success"]["mean"] == pytest.approx(
+        (0.3 - 1.9 + 0.1 - 2.32) / 6)
+    assert second["vs_first"]["steps_to_80"] == {"mean": None, "ci95": None, "pairs": 0}
+    assert first["vs_first"]["steps_to_80"] == {"mean": 0.0, "ci95": 0.0, "pairs": 2}
     table = population.table(summary)
     assert "| 0.2 | 2 | 0.067 ± 0.424 | — | 0/2 |" in table

@@ -72,21 +72,23 @@ def test_terminal_success_pays_once_at_the_episodes_end(env_fns):
     assert float(terms(state.data, state.info, True)["reward_success"]) == 0.0
 
 
-def test_split_advantages_rank_an_all_fail_group_by_the_batch_scale():
+def test_split_advantages_rank_an_all_fail_group_at_the_dense_rewards_own_scale():
     success = jnp.array([0.0, 0.0, 0.0, 0.0, 4.0, 0.0, 8.0, 4.0])
     dense = jnp.array([0.1, 0.2, 0.3, 0.4, 1.0, 0.2, 1.5, 1.2])
     split = grpo.split_advantages(success, dense, 4)
     whole = grpo.group_advantages(success + dense, 4)
-    batch = (dense - dense.mean()) / (dense.std() + 1e-6)
-    # All-fail group: its dense differences at the batch's scale (a spread of 0.6), not blown
-    # up to unit scale (a spread of 2.7).
-    np.testing.assert_allclose(split[:4], batch[:4], rtol=1e-5)
+    centred = dense - dense.mean()
+    # All-fail group: its dense differences as they are (a spread of 0.3, so a weight on the
+    # dense reward sets its scale), not blown up to unit scale (a spread of 2.7).
+    np.testing.assert_allclose(split[:4], centred[:4], rtol=1e-5)
     assert float(np.ptp(whole[:4])) == pytest.approx(2.683, abs=1e-3)
-    assert float(np.ptp(split[:4])) == pytest.approx(0.3 / float(dense.std()), rel=1e-4)
+    assert float(np.ptp(split[:4])) == pytest.approx(0.3, rel=1e-5)
+    np.testing.assert_allclose(grpo.split_advantages(success, 10 * dense, 4)[:4],
+                               10 * centred[:4], rtol=1e-5)
     # Without a dense part the split equals the whole return's group advantage.
     np.testing.assert_allclose(grpo.split_advantages(success, jnp.zeros(8), 4),
                                grpo.group_advantages(success, 4), rtol=1e-6)
     diag = grpo.all_fail_diagnostics(jnp.array([0, 0, 0, 0, 1, 0, 1, 1.0]), split, 4)
     assert float(diag["all_fail_groups"]) == 0.5
-    assert float(diag["all_fail_advantage"]) == pytest.approx(float(jnp.abs(batch[:4]).mean()),
-                                                              rel=1e-5)
+    assert float(diag["all_fail_advantage"]) == pytest.approx(
+        float(jnp.abs(centred[:4]).mean()), rel=1e-5)
