@@ -30,14 +30,20 @@ def env_fns():
 
 
 def pytest_addoption(parser):
+    parser.addoption("--heavy", action="store_true",
+                     help="also run the compile-heavy integration checks marked heavy (CI runs "
+                          "them after the fast tier: `pytest --heavy -m heavy`)")
     parser.addoption("--runslow", action="store_true",
                      help="also run the full-size learning checks marked slow")
 
 
 def pytest_collection_modifyitems(config, items):
-    if config.getoption("--runslow"):
-        return
-    skip = pytest.mark.skip(reason="full-size learning check: run with --runslow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    """Leave out the tiers not asked for: `heavy` without --heavy, `slow` without --runslow."""
+    left_out = {"heavy": not config.getoption("--heavy"),
+                "slow": not config.getoption("--runslow")}
+    dropped = [item for item in items
+               if any(skip and marker in item.keywords for marker, skip in left_out.items())]
+    kept = [item for item in items if item not in dropped]
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = kept

@@ -23,6 +23,7 @@ def test_eval_rejects_unknown_key_policy_and_task():
         evaluate.parse(["task=oven"])
 
 
+@pytest.mark.heavy
 def test_eval_of_a_trained_run_and_clear_errors(tmp_path):
     from sage_jax.algos import config, loop
 

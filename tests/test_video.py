@@ -22,6 +22,7 @@ record.write_video(env, keys, recording, sys.argv[1], width=32, height=24)
 """
 
 
+@pytest.mark.heavy
 def test_a_rollout_renders_to_a_gif_of_tiny_frames(tmp_path):
     path = tmp_path / "rollout.gif"
     env = dict(os.environ, MUJOCO_GL="egl", PYOPENGL_PLATFORM="egl")

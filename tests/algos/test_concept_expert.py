@@ -58,6 +58,7 @@ def test_the_trainer_loads_the_pretrained_head(expert_dir):
     assert trainer.cfg.sage.guidance == "estimated" and trainer.env.reward.log_tracking
 
 
+@pytest.mark.heavy
 def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir):
     trainer = _trainer(expert_dir, "estimated", align=True)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
@@ -110,6 +111,7 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     assert ConceptExpert(expert_dir, "bucket", "gt_all", TrackerConfig()).mode == "gt_all"
 
 
+@pytest.mark.heavy
 def test_the_guide_fits_each_episode_once_and_keeps_it(expert_dir):
     """sage.fit_steps: an episode's instance is fitted to its first frame's points at its
     first step (all envs when all start; else at most fit_share of the batch, 1 of 4 here)
@@ -162,6 +164,7 @@ def test_a_config_from_the_cli_reaches_the_expert(expert_dir):
         config.from_mapping({"tracker": {"width": 3}})
 
 
+@pytest.mark.heavy
 def test_rollout_logs_carry_the_tracked_p_k_and_its_error(expert_dir, tmp_path):
     from sage_jax.algos import loop
     from sage_jax.io import mcap

@@ -9,6 +9,7 @@ from sage_jax import tasks
 from sage_jax.algos import demos
 
 
+@pytest.mark.heavy
 def test_without_closing_the_fingers_the_drawer_stays_shut():
     """Pull with open fingers: friction is what opens the drawer, not a kinematic attach."""
     env = tasks.make("drawer")
@@ -22,7 +23,8 @@ def test_without_closing_the_fingers_the_drawer_stays_shut():
     assert np.all(np.asarray(metrics["episode_success"][-1]) == 0)
 
 
-@pytest.mark.parametrize("name", ["drawer", "drawer_close", "door"])
+@pytest.mark.parametrize("name", ["drawer", *(pytest.param(n, marks=pytest.mark.heavy)
+                                              for n in ("drawer_close", "door"))])
 def test_scripted_expert_succeeds_closing_its_fingers_once(name):
     """With the SFT warm-up's action noise the expert passes the success threshold on every
     instance, and its finger command changes about once an episode (closing on the handle),

@@ -38,6 +38,7 @@ def test_sft_loss_hand_values():
     assert float(loss) == pytest.approx(nll + 0.5 * 2.0 + 0.5 * 1.0, rel=1e-6)
 
 
+@pytest.mark.heavy
 def test_collect_with_beta_one_replays_the_expert(env_fns):
     """β = 1 replays the expert; at β = 0 the student acts except in the envs the expert
     drives alone, and executes its sample (its mean with `student_mean`, key-independent)."""
@@ -82,6 +83,7 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
                                proprio(run(0.0, k2, 2, True)), atol=1e-6)
 
 
+@pytest.mark.heavy
 def test_imitation_learns_to_open_drawers():
     """The default warm-up's 40 iterations, at a quarter of its B (16 of 64): a broken loss,
     update, label or observation leaves the student's mean action far below this (it opens

@@ -291,6 +291,7 @@ def test_config_yaml_policy_sections_match_their_defaults():
         top.task, top.warmup, top.num_envs, top.total_steps)
 
 
+@pytest.mark.heavy
 def test_vla_trains_on_both_cameras_and_its_adapter_against_the_frozen_teacher():
     """The VLA on the front and the wrist camera, with L_align (the random-feature teacher):
     two PPO iterations move both cameras' patch embeddings and the Adapter, with λ_a(t)

@@ -113,6 +113,7 @@ def test_learning_rate_warms_up_linearly_then_decays():
         pretrain.learning_rate_schedule(pretrain.PretrainConfig(steps=100, warmup_steps=100))
 
 
+@pytest.mark.heavy
 def test_pretrain_checkpoint_round_trip_and_report(tmp_path):
     from sage_jax.expert import pretrain
 

@@ -116,6 +116,7 @@ def test_guidance_follows_the_guide_and_success_the_simulator(env_fns):
     np.testing.assert_allclose(v_flipped, -v_true, atol=1e-6)
 
 
+@pytest.mark.heavy
 def test_tracking_error_is_logged_as_a_fraction_of_the_range(env_fns):
     env, reset, step = env_fns("drawer", tracking=True)
     state = reset(jax.random.split(jax.random.PRNGKey(1), 2))
@@ -126,6 +127,7 @@ def test_tracking_error_is_logged_as_a_fraction_of_the_range(env_fns):
     np.testing.assert_allclose(out.metrics["tracking_error"], [0.1, 0.25], rtol=1e-4)
 
 
+@pytest.mark.heavy
 def test_object_points_are_the_first_frames_target_part(env_fns):
     env, reset, step = env_fns("drawer", camera=True, camera_width=16, camera_height=16,
                                object_points=64)

@@ -11,6 +11,10 @@ from sage_jax.concepts.blueprints import ParameterError
 from tests.sim.rollouts import trajectory
 
 TASKS = tasks.names()
+# The fast tier compiles the env of a slide, a hinge and a many-part object; the other
+# categories' envs (a compile each) run in the heavy tier.
+FAST_TASKS = ("drawer", "door", "storage_furniture")
+EVERY_TASK = [n if n in FAST_TASKS else pytest.param(n, marks=pytest.mark.heavy) for n in TASKS]
 
 
 def _finite(tree) -> bool:
@@ -22,8 +26,9 @@ def test_registry_lists_the_foundation_tasks():
     assert {"drawer", "drawer_close", "door"} <= set(TASKS)
 
 
-@pytest.mark.parametrize(("name", "batch"), [(n, 4) for n in TASKS])
-def test_reset_and_step_under_vmap(env_fns, name, batch):
+@pytest.mark.parametrize("name", EVERY_TASK)
+def test_reset_and_step_under_vmap(env_fns, name):
+    batch = 4
     env, reset, step = env_fns(name)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     state = reset(keys)
@@ -45,7 +50,7 @@ def test_reset_and_step_under_vmap(env_fns, name, batch):
         assert bool(jnp.all((r[term] >= 0) & (r[term] <= 1)))
 
 
-@pytest.mark.parametrize("name", TASKS)
+@pytest.mark.parametrize("name", EVERY_TASK)
 def test_blowup_resets_only_that_env(env_fns, name):
     env, reset, step = env_fns(name)
     state = reset(jax.random.split(jax.random.PRNGKey(2), 4))
@@ -69,7 +74,7 @@ def test_blowup_resets_only_that_env(env_fns, name):
     assert not np.allclose(old, new)
 
 
-@pytest.mark.parametrize("name", TASKS)
+@pytest.mark.parametrize("name", EVERY_TASK)
 def test_keys_give_distinct_objects_and_same_key_same_trajectory(env_fns, name):
     env, reset, step = env_fns(name)
     keys = jax.random.split(jax.random.PRNGKey(3), 4)

@@ -122,6 +122,7 @@ def test_grasps_sit_on_the_handle_bar(folders):
     np.testing.assert_allclose(jnp.abs(fingers[:, 2]), 1.0, atol=1e-5)
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("name", OBJECTS)
 def test_expert_opens_imported_objects(folders, name):
     env, _, _ = _env(folders[name])
