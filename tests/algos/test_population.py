@@ -87,6 +87,14 @@ def test_a_population_equals_its_members_single_runs_and_resumes(tmp_path):
     assert by_member[0][0]["reward/phi_prog"] == pytest.approx(0.7788, abs=1e-3)
     assert by_member[1][0]["reward/phi_prog"] == pytest.approx(0.0821, abs=1e-3)
 
+    # The cut and resumed runs first: they reuse the population's compiled programs.
+    with_run = lambda **run: dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **run))  # noqa: E731
+    loop.run(with_run(max_iterations=2), tmp_path / "cut", progress=False, plot=False)
+    assert checkpoint.latest(tmp_path / "cut" / "checkpoints").name == (
+        checkpoint.path_of(".", 2).name)
+    resumed = loop.run(with_run(resume=str(tmp_path / "cut")), progress=False, plot=False)
+    _assert_same_rows(rows, resumed)
+
     single = loop.run(config.member_config(cfg, 1), tmp_path / "single", progress=False,
                       plot=False)
     _assert_same_rows(by_member[1], single)
@@ -98,13 +106,6 @@ def test_a_population_equals_its_members_single_runs_and_resumes(tmp_path):
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
     with pytest.raises(ConfigError, match="is a sweep of 2 members: name one, member=0..1"):
         loop.load_trained(tmp_path / "pop")
-
-    with_run = lambda **run: dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **run))  # noqa: E731
-    loop.run(with_run(max_iterations=2), tmp_path / "cut", progress=False, plot=False)
-    assert checkpoint.latest(tmp_path / "cut" / "checkpoints").name == (
-        checkpoint.path_of(".", 2).name)
-    resumed = loop.run(with_run(resume=str(tmp_path / "cut")), progress=False, plot=False)
-    _assert_same_rows(rows, resumed)
 
     boards = sorted(p.name for p in (tmp_path / "pop" / "tensorboard").iterdir())
     assert boards == ["sigma=0.1,seed=0", "sigma=1,seed=0"]

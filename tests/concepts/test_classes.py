@@ -68,7 +68,8 @@ def test_part_boxes_bound_the_body_and_the_handle():
     assert float(center[1, 0] + half[1, 0]) <= float(front.pos[0] - front.size[0]) + 1e-6
 
 
-@pytest.mark.parametrize("category", ["drawer", "door", "kitchen_pot", "bucket"])
+@pytest.mark.parametrize("category", ["drawer", *(pytest.param(c, marks=pytest.mark.heavy)
+                                                 for c in ("door", "kitchen_pot", "bucket"))])
 def test_the_true_generic_part_explains_the_points(category):
     """Points on the part lie within a few mm of its generic boxes at P_k^0 (the boxes are
     looser than the geoms: the floor of the class's shape); a P_k^0 a fifth of the range off

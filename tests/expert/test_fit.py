@@ -23,7 +23,7 @@ def _batch(category: str) -> dict[str, jax.Array]:
     return {k: jnp.asarray(v[d["visible"] > 0]) for k, v in d.items()}
 
 
-@pytest.mark.parametrize("category", ["drawer", "door"])
+@pytest.mark.parametrize("category", ["drawer", pytest.param("door", marks=pytest.mark.heavy)])
 def test_fit_brings_a_perturbed_instance_back_onto_its_points(category):
     batch = _batch(category)
     concept = MODEL.concept_index(library.CATEGORIES[category].concept)

@@ -1,6 +1,8 @@
 """Registry smoke tests: every task jits under vmap, has the right shapes, no NaN, isolated
 blow-ups, distinct objects per key, deterministic trajectories, clear errors."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,6 +10,7 @@ import pytest
 
 from sage_jax import tasks
 from sage_jax.concepts.blueprints import ParameterError
+from sage_jax.guidance.rewards import RewardConfig
 from tests.sim.rollouts import trajectory
 
 TASKS = tasks.names()
@@ -127,12 +130,18 @@ def test_narrowed_range_is_sampled_from(env_fns):
 
 
 def test_sparse_reward_is_the_success_indicator(env_fns):
-    env, reset, step = env_fns("drawer_close", reward=(("mode", "sparse"),))
-    state = reset(jax.random.split(jax.random.PRNGKey(8), 4))
-    for _ in range(2):
-        state = step(state, jnp.zeros((4, 7)).at[:, 0].set(1.0))
-    np.testing.assert_array_equal(state.reward, state.metrics["success"])
-    assert bool(jnp.all(state.metrics["phi_afford"] > 0))  # the raw terms are still logged
+    """r_t = I_success with `mode=sparse` (the drawer's compiled env, its reward swapped), and
+    the raw guidance terms are still logged."""
+    env, reset, _ = env_fns("drawer")
+    sparse = env.with_reward(dataclasses.replace(env.reward, config=RewardConfig(mode="sparse")))
+    state = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(8), 4)))
+    span = state.info.p_s.joint_range[1] - state.info.p_s.joint_range[0]
+    opened = env.with_part_position(state, state.info.q0 + 0.8 * span)
+    terms = jax.jit(sparse.reward_terms)
+    for one, succeeded in ((state, 0.0), (opened, 1.0)):
+        out = terms(one.data, one.info)
+        assert float(out["success"]) == float(out["reward"]) == succeeded
+        assert float(out["phi_afford"]) > 0
 
 
 def test_gripper_action_is_binary():
