@@ -15,7 +15,7 @@ import numpy as np
 from sage_jax.algos import distributed
 from sage_jax.algos.config import TrainConfig, hyper_of, member_config
 from sage_jax.algos.trainer import RunnerState, Trainer
-from sage_jax.io.metrics import mean_ci95, steps_to
+from sage_jax.io.metrics import mean_ci95, setting_label, steps_to
 
 
 class Population:
@@ -60,8 +60,7 @@ class Population:
     def label(self, member: int) -> str:
         """A member's name: its swept values and seed (`sigma=0.1,rho=0.2,seed=1`)."""
         seed, values = self.members[member]
-        parts = [f"{k.split('.', 1)[1]}={v:g}" for k, v in values.items()]
-        return ",".join([*parts, f"seed={seed}"])
+        return setting_label({**values, "sweep.seed": seed}, sep=",")
 
     def member_fields(self, member: int) -> dict:
         """What a member's metric rows carry besides its metrics: its index, seed and values."""

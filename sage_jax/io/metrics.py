@@ -77,3 +77,9 @@ def mean_ci95(values: list[float]) -> tuple[float, float | None]:
         return float(x.mean()), None
     t = _T95[x.size - 2] if x.size - 1 <= len(_T95) else 1.96
     return float(x.mean()), float(t * x.std(ddof=1) / np.sqrt(x.size))
+
+
+def setting_label(values: dict[str, float], sep: str = ", ") -> str:
+    """A sweep setting's name from its swept values: {"reward.sigma": 0.1} -> "sigma=0.1"."""
+    return sep.join(f"{key.split('.', 1)[1]}={value:g}" if isinstance(value, float) else
+                    f"{key.split('.', 1)[1]}={value}" for key, value in values.items())

@@ -20,7 +20,7 @@ from collections import defaultdict
 import matplotlib
 import numpy as np
 
-from sage_jax.io.metrics import MetricsLog, acted_alone, training_seconds
+from sage_jax.io.metrics import MetricsLog, acted_alone, setting_label, training_seconds
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -100,10 +100,6 @@ def compare_runs(groups: dict[str, list[list[dict]]], path: str | os.PathLike,
     plt.close(fig)
 
 
-def _setting_label(values: dict) -> str:
-    return ", ".join(f"{k.split('.', 1)[1]}={v:g}" for k, v in values.items()) or "base"
-
-
 def sweep_figures(run_dir: str | os.PathLike) -> list[pathlib.Path]:
     """A sweep's figures from its sweep.json and metrics.jsonl: sweep_curves.png (success vs
     env steps, one curve per setting: the mean over its seeds and a min–max band) and, with
@@ -117,7 +113,7 @@ def sweep_figures(run_dir: str | os.PathLike) -> list[pathlib.Path]:
         by_member[r["member"]].append(r)
     groups = defaultdict(list)
     for m in summary["members"]:
-        groups[_setting_label(m["values"])].append(by_member[m["member"]])
+        groups[setting_label(m["values"]) or "base"].append(by_member[m["member"]])
     curves = run_dir / "sweep_curves.png"
     compare_runs(groups, curves, run_dir.name)
     out = [curves]
@@ -148,8 +144,8 @@ def _heatmaps(settings: list[dict], keys: list[str], path: pathlib.Path) -> path
         ax.set_xticks(range(len(axes_values[1])), [f"{v:g}" for v in axes_values[1]])
         ax.set_yticks(range(len(axes_values[0])), [f"{v:g}" for v in axes_values[0]])
         ax.set(xlabel=keys[1].split(".", 1)[1], ylabel=keys[0].split(".", 1)[1],
-               title=", ".join(f"{k.split('.', 1)[1]}={v:g}" for k, v in
-                               zip(keys[2:], rest, strict=True)) or "steps to 80 % (M)")
+               title=setting_label(dict(zip(keys[2:], rest, strict=True)))
+               or "steps to 80 % (M)")
         fig.colorbar(image, ax=ax, label="env steps to 80 % (M)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -27,7 +27,8 @@ def test_instances_are_labelled_and_deterministic():
     assert not np.allclose(other["points"], a["points"])
 
 
-@pytest.mark.parametrize("category", ["drawer", "bucket", "storage_furniture"])
+@pytest.mark.parametrize("category", ["drawer", "bucket",
+                                      pytest.param("storage_furniture", marks=pytest.mark.heavy)])
 def test_noise_free_points_lie_on_the_part_rebuilt_from_the_true_parameters(category):
     """The reliability metric on the true parameters is ~0 (ray hits are on the surface)."""
     d = dataset.generate(category, 3, seed=0, cfg=SMALL)

@@ -14,9 +14,9 @@ from sage_jax.guidance.rewards import RewardConfig
 from tests.sim.rollouts import trajectory
 
 TASKS = tasks.names()
-# The fast tier compiles the env of a slide, a hinge and a many-part object; the other
-# categories' envs (a compile each) run in the heavy tier.
-FAST_TASKS = ("drawer", "door", "storage_furniture")
+# The fast tier compiles the env of a slide and a hinge (and, below, the many-part object's);
+# the other categories' envs (a compile each) run in the heavy tier.
+FAST_TASKS = ("drawer", "door")
 EVERY_TASK = [n if n in FAST_TASKS else pytest.param(n, marks=pytest.mark.heavy) for n in TASKS]
 
 
