@@ -59,3 +59,22 @@ def test_importing_the_env_prints_nothing():
     out = subprocess.run([sys.executable, "-c", "import sage_jax.sim.env"], capture_output=True,
                          text=True, check=True, timeout=120)
     assert out.stdout == ""
+
+
+def test_mjx_does_not_log_its_device_line_at_each_model_transfer(caplog):
+    """A run prints its devices once (`loop.cli`); MJX's own line, logged at INFO by every
+    `put_model`, is filtered out once the env's package is imported."""
+    import logging
+
+    import mujoco
+    from mujoco import mjx
+
+    import sage_jax.sim  # noqa: F401
+
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody>"
+                                           "</mujoco>")
+    with caplog.at_level(logging.INFO):
+        mjx.put_model(model)
+        logging.info("Using JAX default device: a line from elsewhere.")
+        logging.info("an ordinary line")
+    assert [r.getMessage() for r in caplog.records] == ["an ordinary line"]

@@ -302,6 +302,7 @@ def cli(mapping: Mapping) -> str:
         cfg = from_mapping(mapping)
         use_compilation_cache(cfg.run.cache_dir)
         run_dir = run_dir_of(cfg)
+        print(f"devices: {jax.device_count()} × {jax.devices()[0].device_kind}")
         rows = run(cfg, run_dir)
     except ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
