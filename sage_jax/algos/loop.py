@@ -12,7 +12,9 @@ import datetime
 import json
 import os
 import pathlib
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping
 
@@ -214,6 +216,36 @@ def save_checkpoint(session: Session) -> None:
                         session.cfg.run.keep_checkpoints)
 
 
+class Preemption:
+    """SIGTERM and SIGINT while a run trains (as a scheduler sends before it kills): the first
+    asks the run to stop after the iteration in flight, with a checkpoint (`signal` holds it);
+    a second exits at once (status 128 + signal), leaving the last checkpoint written, which
+    is whole (checkpoints are written atomically). Only in a single-process run's main thread:
+    processes of a multi-host run would stop at different iterations."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self):
+        self.signal: int | None = None
+        self._previous: dict = {}
+
+    def __enter__(self) -> Preemption:
+        if threading.current_thread() is threading.main_thread() and jax.process_count() == 1:
+            self._previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
+    def _handle(self, signum: int, frame) -> None:
+        if self.signal is not None:
+            os._exit(128 + signum)
+        self.signal = signum
+        print(f"\n{signal.Signals(signum).name}: stopping after this iteration (send it again "
+              "to stop at once)", file=sys.stderr, flush=True)
+
+
 def _due(every: int, done: int, marks: tuple[int, ...]) -> bool:
     """Whether a periodic action is due after `done` iterations (every N and at the marks)."""
     return bool(every) and (done % every == 0 or done in marks)
@@ -235,31 +267,40 @@ def run(cfg: TrainConfig, run_dir: str | os.PathLike | None = None, progress: bo
     stop = total if run_cfg.max_iterations is None else min(total, run_cfg.max_iterations)
     bar = tqdm(range(session.iteration, stop), initial=session.iteration, total=total,
                disable=not (progress and session.main), desc=f"{cfg.task}/{cfg.algo.name}")
-    for _ in bar:
-        rows = iterate(session)
-        for row in rows:
-            _write(session, row)
-        row = rows[0]
-        phase = f"sft β={row['sft_beta']:.2f}" if row["warmup"] else cfg.algo.name
-        bar.set_postfix(phase=phase, sps=f"{len(rows) * row['steps_per_s']:.0f}",
-                        success=f"{_mean(rows, 'success'):.2f}",
-                        reward=f"{_mean(rows, 'reward/reward'):.3f}")
-        done = session.iteration
-        if _due(run_cfg.checkpoint_every, done, (trainer.sft_iterations, total)):
-            save_checkpoint(session)
-        if (session.main and session.population is None
-                and _due(run_cfg.rollout_log_every, done, (total,))):
-            session.record = session.record or recorder_of(trainer)
-            log_rollouts(session.record, session.runner.params,
-                         run_dir / "rollouts" / f"iteration_{done:06d}.mcap",
-                         run_cfg.rollout_log_envs, cfg.seed,
-                         trainer.env if done == total else None)
+    with Preemption() as preemption:
+        for _ in bar:
+            rows = iterate(session)
+            for row in rows:
+                _write(session, row)
+            row = rows[0]
+            phase = f"sft β={row['sft_beta']:.2f}" if row["warmup"] else cfg.algo.name
+            bar.set_postfix(phase=phase, sps=f"{len(rows) * row['steps_per_s']:.0f}",
+                            success=f"{_mean(rows, 'success'):.2f}",
+                            reward=f"{_mean(rows, 'reward/reward'):.3f}")
+            done = session.iteration
+            due = _due(run_cfg.checkpoint_every, done, (trainer.sft_iterations, total))
+            if due or preemption.signal is not None:
+                save_checkpoint(session)
+            if preemption.signal is not None:
+                bar.close()
+                print(f"{signal.Signals(preemption.signal).name}: stopped after iteration "
+                      f"{done} with a checkpoint; continue with: python train.py "
+                      f"resume={run_dir}", flush=True)
+                break
+            if (session.main and session.population is None
+                    and _due(run_cfg.rollout_log_every, done, (total,))):
+                session.record = session.record or recorder_of(trainer)
+                log_rollouts(session.record, session.runner.params,
+                             run_dir / "rollouts" / f"iteration_{done:06d}.mcap",
+                             run_cfg.rollout_log_envs, cfg.seed,
+                             trainer.env if done == total else None)
     if not session.main:
         return []
     rows = session.log.read()
+    finished = session.iteration == total
     if session.population is not None and rows:
-        finish_sweep(session.population, rows, run_dir, plot and stop == total)
-    elif plot and rows and stop == total:
+        finish_sweep(session.population, rows, run_dir, plot and finished)
+    elif plot and rows and finished:
         from sage_jax.io import plots  # matplotlib only where a figure is drawn
 
         plots.learning_curve(rows, run_dir / "learning_curve.png",
