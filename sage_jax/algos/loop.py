@@ -258,8 +258,9 @@ def run(cfg: TrainConfig, run_dir: str | os.PathLike | None = None, progress: bo
     `checkpoint_every` iterations, at the warm-up's end and at the end; every
     `rollout_log_every` iterations (and at the end) `rollout_log_envs` fresh envs are rolled
     out with the mean action into `rollouts/iteration_<n>.mcap` (the last one also as a GIF when
-    MUJOCO_GL names an offscreen backend); `plot` draws the learning curve at the end. Only
-    process 0 writes files."""
+    MUJOCO_GL names an offscreen backend); `plot` draws the learning curve at the end. A
+    SIGTERM or SIGINT stops it after the iteration in flight, with a checkpoint (`Preemption`).
+    Only process 0 writes files."""
     run_dir = pathlib.Path(run_dir or run_dir_of(cfg))
     session = start(cfg, run_dir)
     trainer, run_cfg = session.trainer, cfg.run
