@@ -123,8 +123,10 @@ def test_grpo_groups_share_their_initial_state():
         action_dim * (np.log(0.7) + 0.5 * (1 + np.log(2 * np.pi))), rel=1e-5)
 
 
-@pytest.mark.parametrize("algo,warmup", [("ppo", "none"),
-                                         pytest.param("grpo", "sft", marks=pytest.mark.heavy)])
+# The fast tier keeps the warm-up's run (the default command's path); PPO's run, checkpoints
+# and resume are also in the population test's single run.
+@pytest.mark.parametrize("algo,warmup", [pytest.param("ppo", "none", marks=pytest.mark.heavy),
+                                         ("grpo", "sft")])
 def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, algo, warmup):
     """PPO alone, and GRPO after the warm-up: iterations 0–1 are SFT (the expert driving half
     the envs alone) and the cut at 3 resumes across the hand-over; there GRPO's KL to the
