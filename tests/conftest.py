@@ -41,9 +41,11 @@ def pytest_collection_modifyitems(config, items):
     """Leave out the tiers not asked for: `heavy` without --heavy, `slow` without --runslow."""
     left_out = {"heavy": not config.getoption("--heavy"),
                 "slow": not config.getoption("--runslow")}
-    dropped = [item for item in items
-               if any(skip and marker in item.keywords for marker, skip in left_out.items())]
-    kept = [item for item in items if item not in dropped]
+    def wanted(item) -> bool:
+        return not any(skip and marker in item.keywords for marker, skip in left_out.items())
+
+    kept = [item for item in items if wanted(item)]
+    dropped = [item for item in items if not wanted(item)]
     if dropped:
         config.hook.pytest_deselected(items=dropped)
         items[:] = kept

@@ -239,8 +239,8 @@ class SweepConfig:
                                  f"{', '.join(f'sweep.{k}' for k in SWEEP_KEYS)}")
             if not options:
                 raise ValueError(f"sweep.{key} is an empty list")
-        lengths = ", ".join(f"sweep.{key}: {len(options)}" for key, options in self.values)
         if self.grid == "zip" and len({len(options) for _, options in self.values}) > 1:
+            lengths = ", ".join(f"sweep.{key}: {len(options)}" for key, options in self.values)
             raise ValueError(f"sweep.grid=zip pairs the swept lists element-wise: they need "
                              f"one length, got {lengths}")
         settings = [tuple(values.items()) for values in self.settings()]
