@@ -1,0 +1,145 @@
+"""Does concept guidance speed up RL from scratch? Choose the guided setting on some tasks, then
+test it on others against the sparse baseline, paired by seed.
+
+    python -m experiments.guidance_speedup choose RUN_DIR...
+    python -m experiments.guidance_speedup table RUN_DIR...
+
+Each RUN_DIR is a `train.py` sweep (`sweep.grid=zip`) whose first setting is the sparse
+baseline (λ_shape = 0, λ_kcs = 0) and whose later settings are guided; a run of
+`sage.reward.success=terminal` (the paper's binary success) is read as a second baseline.
+
+`choose` prints the guided setting with the lowest mean env steps to 80 % over every (run,
+seed) as `sweep.*` overrides; a seed that never got there counts its whole budget.
+`table` prints, per task, the steps to 80 % of each arm and the ratio guided / sparse per seed
+with its geometric mean and 95 % interval (t over the log ratios). A seed that did not reach
+80 % counts its budget and is marked with ≥ in the table: a sparse seed cut at its budget makes
+the ratio an upper bound (the speed-up is at least that), a guided one a lower bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import sys
+
+import numpy as np
+
+from sage_jax.algos import config, population
+from sage_jax.io.metrics import MetricsLog, mean_ci95, setting_label, steps_to
+
+THRESHOLD = 0.8
+
+
+def load(run_dir: pathlib.Path) -> tuple[config.TrainConfig, list[dict]]:
+    """A run's config and metric rows."""
+    cfg = config.from_mapping(json.loads((run_dir / "config.json").read_text()))
+    return cfg, MetricsLog(run_dir / "metrics.jsonl").read()
+
+
+def member_steps(cfg: config.TrainConfig, rows: list[dict]) -> list[dict]:
+    """Per member: seed, swept values, env steps to 80 % (its budget where it never got
+    there) and whether it got there."""
+    out = []
+    for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
+        mine = [r for r in population.member_rows(rows, m) if r.get("success") is not None]
+        if cfg.sweep.size == 1:
+            mine = [r for r in rows if r.get("success") is not None]
+        if not mine:
+            continue
+        reached = steps_to(mine, THRESHOLD)
+        out.append({"seed": seed, "values": values, "reached": reached is not None,
+                    "steps": reached if reached is not None else mine[-1]["env_steps"]})
+    return out
+
+
+def is_guided(values: dict) -> bool:
+    """A setting with any guidance on (λ_shape or λ_kcs above 0)."""
+    return values.get("reward.lambda_shape", 0) > 0 or values.get("sage.lambda_kcs", 0) > 0
+
+
+def choose(run_dirs: list[pathlib.Path]) -> tuple[dict, list[tuple[dict, float, int]]]:
+    """The guided setting with the lowest mean (censored) steps to 80 % over every run and
+    seed, and every setting's (values, mean steps, count), best first."""
+    scores: dict[tuple, list[float]] = {}
+    for run_dir in run_dirs:
+        cfg, rows = load(run_dir)
+        for m in member_steps(cfg, rows):
+            scores.setdefault(tuple(sorted(m["values"].items())), []).append(m["steps"])
+    ranked = sorted(((dict(k), float(np.mean(s)), len(s)) for k, s in scores.items()),
+                    key=lambda item: item[1])
+    guided = [item for item in ranked if is_guided(item[0])]
+    if not guided:
+        raise SystemExit("no guided setting in these runs: nothing to choose")
+    return guided[0][0], ranked
+
+
+def overrides(values: dict) -> str:
+    """The chosen setting as the `sweep.*` overrides of a zip sweep led by the sparse
+    baseline: `sweep.reward.lambda_shape=[0,5] ...`."""
+    baseline = {"reward.lambda_shape": 0, "sage.lambda_kcs": 0, "reward.sigma": 1,
+                "reward.rho": 1}
+    return " ".join(f"sweep.{k}=[{baseline.get(k, v):g},{v:g}]" for k, v in values.items())
+
+
+def ratio_interval(guided: list[float], sparse: list[float]) -> tuple[float, float, float]:
+    """Geometric mean of guided / sparse over paired seeds and its 95 % interval (lo, hi)."""
+    logs = [math.log(g / s) for g, s in zip(guided, sparse, strict=True)]
+    mean, half = mean_ci95(logs)
+    half = half if half is not None else float("nan")
+    return math.exp(mean), math.exp(mean - half), math.exp(mean + half)
+
+
+def _cell(members: list[dict]) -> str:
+    """Per-seed steps to 80 % in millions, ≥ where cut at the budget."""
+    return " / ".join(f"{'' if m['reached'] else '≥'}{m['steps'] / 1e6:.2f}" for m in members)
+
+
+def table(run_dirs: list[pathlib.Path]) -> str:
+    """Per task: steps to 80 % by arm and seed, and the paired ratio guided / sparse."""
+    zips, terminal = {}, {}
+    for run_dir in run_dirs:
+        cfg, rows = load(run_dir)
+        members = member_steps(cfg, rows)
+        if cfg.sage.reward.success == "terminal":
+            terminal[cfg.task] = members
+        else:
+            zips[cfg.task] = (cfg, members)
+    head = ["task", "guided setting", "sparse (per step) M steps to 80 %, by seed",
+            "guided", "guided / sparse (geo. mean, 95 % CI)", "terminal sparse"]
+    out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for task, (cfg, members) in zips.items():
+        seeds = cfg.sweep.seeds
+        sparse = members[:seeds]
+        for start in range(seeds, len(members), seeds):
+            arm = members[start: start + seeds]
+            mean, lo, hi = ratio_interval([m["steps"] for m in arm], [m["steps"] for m in sparse])
+            out.append(f"| {task} | {setting_label(arm[0]['values'])} | {_cell(sparse)} | "
+                       f"{_cell(arm)} | {mean:.2f} ({lo:.2f}–{hi:.2f}) | "
+                       f"{_cell(terminal[task]) if task in terminal else '—'} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The command line: `choose` or `table` over run dirs."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("command", choices=("choose", "table"))
+    parser.add_argument("runs", nargs="+", type=pathlib.Path)
+    args = parser.parse_args(argv)
+    runs = [r for r in args.runs if (r / "config.json").is_file()]
+    missing = sorted(set(args.runs) - set(runs))
+    if missing:
+        print(f"skipped (no config.json): {', '.join(map(str, missing))}", file=sys.stderr)
+    if args.command == "choose":
+        best, ranked = choose(runs)
+        for values, mean, count in ranked:
+            print(f"# {setting_label(values)}: mean {mean / 1e6:.2f} M over {count}",
+                  file=sys.stderr)
+        print(overrides(best))
+    else:
+        print(table(runs))
+
+
+if __name__ == "__main__":
+    main()

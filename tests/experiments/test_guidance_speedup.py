@@ -1,0 +1,60 @@
+"""The guidance speed-up study: the choice of setting and the paired ratio against the sparse
+baseline, with seeds cut at their budget counted as such."""
+
+import json
+import math
+
+import pytest
+
+from experiments import guidance_speedup
+from sage_jax.algos import config
+
+ZIP = ["sweep.grid=zip", "sweep.seeds=2", "num_envs=96", "sweep.reward.lambda_shape=[0,1,5]",
+       "sweep.sage.lambda_kcs=[0,0.5,0.5]"]
+
+
+def _run(folder, task, overrides, reach_at):
+    """A sweep run dir whose member m first reaches 80 % at `reach_at[m]` env steps (None:
+    never, in 10 iterations of 1 M)."""
+    cfg = config.from_overrides([f"task={task}", *overrides])
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps(config.to_mapping(cfg)))
+    rows = [{"member": m, "iteration": i, "env_steps": 1e6 * (i + 1), "warmup": 0.0,
+             "success": 0.9 if at is not None and 1e6 * (i + 1) >= at else 0.1}
+            for m, at in enumerate(reach_at) for i in range(10)]
+    (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return folder
+
+
+def test_choose_takes_the_guided_setting_with_the_fewest_steps_counting_budgets(tmp_path):
+    # members: (λ=0: seeds 0, 1), (λ=1: 0, 1), (λ=5: 0, 1)
+    a = _run(tmp_path / "a", "drawer", ZIP, [3e6, 4e6, 1e6, None, 2e6, 2e6])
+    b = _run(tmp_path / "b", "door", ZIP, [5e6, 5e6, 1e6, 1e6, 3e6, 3e6])
+    best, ranked = guidance_speedup.choose([a, b])
+    # λ=1: (1 + 10 + 1 + 1) / 4 = 3.25 M; λ=5: 2.5 M; the sparse λ=0 (4.25 M) is never chosen
+    assert best == {"reward.lambda_shape": 5.0, "sage.lambda_kcs": 0.5}
+    assert [round(mean / 1e6, 2) for _, mean, _ in ranked] == [2.5, 3.25, 4.25]
+    assert guidance_speedup.overrides(best) == ("sweep.reward.lambda_shape=[0,5] "
+                                                "sweep.sage.lambda_kcs=[0,0.5]")
+
+
+def test_choose_refuses_runs_without_a_guided_setting(tmp_path):
+    sparse = _run(tmp_path / "s", "drawer", ["sweep.seeds=2", "num_envs=64"], [1e6, 2e6])
+    with pytest.raises(SystemExit, match="no guided setting"):
+        guidance_speedup.choose([sparse])
+
+
+def test_the_ratio_is_paired_by_seed_and_marks_cut_seeds(tmp_path):
+    run = _run(tmp_path / "t", "laptop", ZIP[:3] + ["sweep.reward.lambda_shape=[0,5]",
+                                                    "sweep.sage.lambda_kcs=[0,0.5]"],
+               [4e6, None, 1e6, 2e6])
+    terminal = _run(tmp_path / "term", "laptop", ["sweep.seeds=2", "num_envs=64",
+                                                  "sage.reward.mode=sparse",
+                                                  "sage.reward.success=terminal"], [None, 8e6])
+    table = guidance_speedup.table([run, terminal])
+    # ratios per seed 1/4 and 2/10 (seed 1's sparse cut at its 10 M budget)
+    mean, lo, hi = guidance_speedup.ratio_interval([1e6, 2e6], [4e6, 10e6])
+    assert mean == pytest.approx(math.sqrt(0.25 * 0.2))
+    assert lo < mean < hi
+    assert (f"| laptop | lambda_shape=5, lambda_kcs=0.5 | 4.00 / ≥10.00 | 1.00 / 2.00 | "
+            f"{mean:.2f} ({lo:.2f}–{hi:.2f}) | ≥10.00 / 8.00 |") in table
