@@ -60,7 +60,7 @@ class Population:
     def label(self, member: int) -> str:
         """A member's name: its swept values and seed (`sigma=0.1,rho=0.2,seed=1`)."""
         seed, values = self.members[member]
-        return setting_label({**values, "sweep.seed": seed}, sep=",")
+        return ",".join(filter(None, (setting_label(values, sep=","), f"seed={seed}")))
 
     def member_fields(self, member: int) -> dict:
         """What a member's metric rows carry besides its metrics: its index, seed and values."""
