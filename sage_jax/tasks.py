@@ -39,6 +39,9 @@ class TaskError(ValueError):
     """An unknown task or override."""
 
 
+URDF_PREFIX = "urdf:"
+
+
 def names() -> list[str]:
     """Registered task names."""
     return sorted(TASKS)
@@ -50,10 +53,14 @@ def make(name: str, params: dict | None = None, reward: dict | RewardConfig | No
 
     `params`: group -> name -> value or (lo, hi), narrowing the object's free-parameter ranges;
     `reward`: RewardConfig fields; `tracking`: log the guide's P_k^t error (a concept expert
-    tracks it); other keyword arguments: EnvConfig fields.
+    tracks it); other keyword arguments: EnvConfig fields. `urdf:<folder>` names an imported
+    PartNet-Mobility style folder (`make_urdf`'s defaults).
     """
+    if name.startswith(URDF_PREFIX):
+        return make_urdf(name[len(URDF_PREFIX):], params=params, reward=reward,
+                         tracking=tracking, **overrides)
     if name not in TASKS:
-        raise TaskError(f"unknown task '{name}'; allowed: {names()}")
+        raise TaskError(f"unknown task '{name}'; allowed: {names()} or {URDF_PREFIX}<folder>")
     return _env(TASKS[name], params, reward, tracking, overrides)
 
 

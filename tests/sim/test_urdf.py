@@ -32,7 +32,7 @@ def folders(tmp_path_factory) -> dict[str, pathlib.Path]:
 
 @functools.cache
 def _env(folder: pathlib.Path):
-    env = tasks.make_urdf(str(folder))
+    env = tasks.make(f"{tasks.URDF_PREFIX}{folder}")  # train.py's task=urdf:<folder>
     return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
 
 
@@ -180,6 +180,14 @@ def _edit(path: pathlib.Path, old: str, new: str) -> None:
     text = path.read_text()
     assert old in text
     path.write_text(text.replace(old, new))
+
+
+def test_a_urdf_task_names_a_folder_train_py_can_reach(folders, tmp_path):
+    env = tasks.make(f"urdf:{folders['drawer']}", reward={"sigma": 0.1}, episode_steps=7)
+    assert env.blueprint.name == urdf.load(folders["drawer"]).name
+    assert (env.reward.config.sigma, env.config.episode_steps) == (0.1, 7)
+    with pytest.raises(urdf.UrdfError, match="not a folder: .*missing"):
+        tasks.make(f"urdf:{tmp_path / 'missing'}")
 
 
 def test_missing_mesh_names_the_urdf_line_and_the_file(folders, tmp_path):
