@@ -237,7 +237,7 @@ def benchmark_run(out: pathlib.Path, name: str, overrides: list[str],
     use_compilation_cache(resolved["cache_dir"])
     start = time.perf_counter()
     cfg = config.from_mapping(resolved)
-    done = (checkpoint.step_of(checkpoint.latest(run_dir / "checkpoints")) if resume
+    done = (checkpoint.step_of(checkpoint.newest_good(run_dir / "checkpoints")[0]) if resume
             else cfg.sft.iterations if warm_dir else 0)  # iterations this process does not run
     keep = dataclasses.replace(cfg.run, checkpoint_every=checkpoint_every or 0,
                                keep_checkpoints=1, resume=str(run_dir) if resume else None,

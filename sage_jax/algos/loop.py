@@ -7,6 +7,7 @@ warm-up, a learning-curve PNG (a sweep: its summary, sweep.json and figures) at 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import json
@@ -33,7 +34,7 @@ from sage_jax.algos.config import (
 )
 from sage_jax.algos.trainer import RunnerState, Trainer
 from sage_jax.cache import use_compilation_cache
-from sage_jax.io import checkpoint, mcap, video
+from sage_jax.io import checkpoint, lock, mcap, video
 from sage_jax.io.metrics import MetricsLog
 from sage_jax.io.tensorboard import ScalarWriter
 
@@ -166,9 +167,12 @@ def built(cfg: TrainConfig) -> tuple[Trainer, population.Population | None, Shar
 
 
 def _resumed(session: Session) -> Session:
-    """The session at the run directory's last checkpoint, its metrics cut back to it."""
-    directory = session.run_dir / "checkpoints"
-    step, runner = checkpoint.load(checkpoint.latest(directory), session.runner)
+    """The session at the run directory's newest good checkpoint (a corrupt newer one skipped,
+    with the reason printed), its metrics cut back to it."""
+    path, skipped = checkpoint.newest_good(session.run_dir / "checkpoints")
+    for reason in skipped:
+        print(f"skipped {reason}; resuming from {path.name}", file=sys.stderr, flush=True)
+    step, runner = checkpoint.load(path, session.runner)
     session.runner = jax.device_put(runner, session.steps.shardings)
     session.iteration = step
     if session.main:
@@ -260,8 +264,15 @@ def run(cfg: TrainConfig, run_dir: str | os.PathLike | None = None, progress: bo
     out with the mean action into `rollouts/iteration_<n>.mcap` (the last one also as a GIF when
     MUJOCO_GL names an offscreen backend); `plot` draws the learning curve at the end. A
     SIGTERM or SIGINT stops it after the iteration in flight, with a checkpoint (`Preemption`).
-    Only process 0 writes files."""
+    Only process 0 writes files, holding the run directory's lock (a second run there is
+    refused: `io.lock`)."""
     run_dir = pathlib.Path(run_dir or run_dir_of(cfg))
+    with lock.hold(run_dir) if distributed.is_main_process() else contextlib.nullcontext():
+        return _train(cfg, run_dir, progress, plot)
+
+
+def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) -> list[dict]:
+    """`run`'s body, in a run directory this process may write."""
     session = start(cfg, run_dir)
     trainer, run_cfg = session.trainer, cfg.run
     total = trainer.total_iterations
@@ -330,7 +341,8 @@ def finish_sweep(members: population.Population, rows: list[dict], run_dir: path
 def cli(mapping: Mapping) -> str:
     """train.py: the run of a resolved Hydra config (with `resume=`, the saved config of that
     run, under this call's run keys max_iterations, devices and cache_dir); its one-line
-    summary. A bad key or value, or an unusable checkpoint, exits with its message."""
+    summary. A bad key or value, an unusable checkpoint or a failed write (a full disk) exits
+    with its message."""
     mapping = dict(mapping)
     resume = mapping.get("resume")
     if resume:
@@ -348,8 +360,15 @@ def cli(mapping: Mapping) -> str:
         rows = run(cfg, run_dir)
     except ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
+    except lock.RunLockError as e:
+        raise SystemExit(str(e)) from None
     except checkpoint.CheckpointError as e:
-        raise SystemExit(f"resume={resume}: {e}") from None
+        raise SystemExit(f"resume={resume}: {e}" if resume else f"checkpoint error: {e}"
+                         ) from None
+    except OSError as e:  # a full disk (ENOSPC) or I/O error while writing the run
+        raise SystemExit(f"cannot write {e.filename or run_dir}: {e.strerror or e}. Training "
+                         f"stopped; what was written before is intact. Free space, then go on "
+                         f"from the newest checkpoint: python train.py resume={run_dir}") from None
     if cfg.sweep.active:
         last = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
         best = max(last, key=lambda r: r.get("success") or 0.0, default={})
@@ -402,7 +421,7 @@ def load_trained(run_dir: str | os.PathLike | None = None,
         raise ConfigError(f"{run_dir} is a sweep of {cfg.sweep.size} members: name one, "
                           f"member=0..{cfg.sweep.size - 1} (sweep.json lists them)")
     if checkpoint_path is None:
-        checkpoint_path = checkpoint.latest(run_dir / "checkpoints")
+        checkpoint_path, _ = checkpoint.newest_good(run_dir / "checkpoints")
     if not pathlib.Path(checkpoint_path).is_file():
         raise checkpoint.CheckpointError(f"checkpoint {checkpoint_path} does not exist")
     if not cfg.sweep.active:

@@ -307,5 +307,5 @@ def load(directory: str | pathlib.Path) -> tuple[Params, StructuralConfig, Datas
                            instruction=meta.get("instruction", False),
                            class_instruction=meta.get("class_instruction", False))
     template = init(jax.random.PRNGKey(0), cfg)
-    _, params = checkpoint.load(checkpoint.latest(directory), template)
+    _, params = checkpoint.load(checkpoint.newest_good(directory)[0], template)
     return params, cfg, DatasetConfig(**meta["dataset"])

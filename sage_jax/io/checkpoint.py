@@ -1,11 +1,17 @@
-"""Atomic checkpoints of a pytree (leaves as .npz, structure from a template), last K kept."""
+"""Atomic, checksummed checkpoints of a pytree (leaves as .npz, structure from a template),
+the newest K kept. A write goes to a temporary file, is synced and renamed into place, then read
+back and verified before any older checkpoint is deleted; a failed write (a full disk) removes
+its temporary file and leaves every earlier checkpoint as it was. `newest_good` skips a newest
+checkpoint that is truncated or corrupt and says why."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pathlib
 import re
 import tempfile
+import zipfile
 
 import jax
 import numpy as np
@@ -17,16 +23,34 @@ class CheckpointError(ValueError):
     """A checkpoint that is missing, unreadable or does not fit the run."""
 
 
+def digest(step: int, leaves: list[np.ndarray]) -> str:
+    """SHA-256 over the step and every leaf's dtype, shape and bytes, in order."""
+    h = hashlib.sha256(np.int64(step).tobytes())
+    for x in leaves:
+        h.update(f"{x.dtype.str}{x.shape}".encode())
+        h.update(np.ascontiguousarray(x).tobytes())
+    return h.hexdigest()
+
+
 def save(directory: str | os.PathLike, step: int, tree, keep: int = 3) -> pathlib.Path:
-    """Write `tree` as ckpt_<step>.npz atomically (temp file + rename); keep the newest `keep`."""
+    """Write `tree` as ckpt_<step>.npz with its checksum, atomically; once it reads back
+    whole, keep the newest `keep`. An OSError (ENOSPC, EIO) leaves the directory as it was."""
     directory = pathlib.Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
     path = path_of(directory, step)
     fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.savez(f, step=np.int64(step), **{f"leaf_{i}": x for i, x in enumerate(leaves)})
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, step=np.int64(step), sha256=np.array(digest(step, leaves)),
+                     **{f"leaf_{i}": x for i, x in enumerate(leaves)})
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise
+    verify(path)
     for old in list_checkpoints(directory)[:-keep]:
         old.unlink()
     return path
@@ -71,15 +95,47 @@ def at(directory: str | os.PathLike, step: int) -> pathlib.Path:
     return path
 
 
-def load(path: str | os.PathLike, template) -> tuple[int, object]:
-    """(step, tree) from a checkpoint, shaped like `template` (a tree of the same structure)."""
+def read(path: str | os.PathLike) -> tuple[int, list[np.ndarray]]:
+    """(step, leaves) of a checkpoint whose checksum matches; CheckpointError naming the file
+    and what is wrong otherwise (unreadable, truncated, a leaf missing, bytes changed)."""
     path = pathlib.Path(path)
     try:
         with np.load(path) as f:
+            names = set(f.files)
             step = int(f["step"])
-            leaves = [f[f"leaf_{i}"] for i in range(len(f.files) - 1)]
-    except (OSError, ValueError, KeyError) as e:
+            count = sum(name.startswith("leaf_") for name in names)
+            leaves = [f[f"leaf_{i}"] for i in range(count)]
+            stored = str(f["sha256"]) if "sha256" in names else None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
         raise CheckpointError(f"cannot read checkpoint {path}: {e}") from e
+    if stored is not None and stored != digest(step, leaves):
+        raise CheckpointError(f"checkpoint {path}: checksum mismatch (changed or incomplete)")
+    return step, leaves
+
+
+def verify(path: str | os.PathLike) -> None:
+    """CheckpointError unless the checkpoint at `path` reads back whole (`read`)."""
+    read(path)
+
+
+def newest_good(directory: str | os.PathLike) -> tuple[pathlib.Path, list[str]]:
+    """The newest checkpoint in `directory` that reads back whole, and why each newer one was
+    skipped; CheckpointError when none does."""
+    skipped = []
+    for path in reversed(list_checkpoints(directory)):
+        try:
+            verify(path)
+            return path, skipped
+        except CheckpointError as e:
+            skipped.append(str(e))
+    raise CheckpointError(f"no readable checkpoint in {directory}"
+                          + (f" ({'; '.join(skipped)})" if skipped else ""))
+
+
+def load(path: str | os.PathLike, template) -> tuple[int, object]:
+    """(step, tree) from a checkpoint, shaped like `template` (a tree of the same structure)."""
+    path = pathlib.Path(path)
+    step, leaves = read(path)
     ref, treedef = jax.tree_util.tree_flatten_with_path(template)
     mismatch = f"checkpoint {path} does not match this run's configuration"
     if len(leaves) != len(ref):

@@ -17,21 +17,35 @@ def _clean(value):
 
 
 class MetricsLog:
-    """Appends one JSON object per iteration to `path`; `truncate(n)` keeps iterations < n."""
+    """Appends one JSON object per iteration to `path`; `truncate(n)` keeps iterations < n. A
+    failed append (a full disk) leaves the file as it was; a last line cut short by a kill is
+    not read."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = pathlib.Path(path)
 
     def write(self, row: dict) -> None:
+        line = json.dumps({k: _clean(v) if not isinstance(v, str) else v
+                           for k, v in row.items()}) + "\n"
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a") as f:
-            f.write(json.dumps({k: _clean(v) if not isinstance(v, str) else v
-                                for k, v in row.items()}) + "\n")
+        with open(self.path, "ab", buffering=0) as f:
+            size = f.tell()
+            try:
+                f.write(line.encode())
+            except OSError:
+                f.truncate(size)
+                raise
 
     def read(self) -> list[dict]:
         if not self.path.exists():
             return []
-        return [json.loads(line) for line in self.path.read_text().splitlines() if line]
+        lines = [line for line in self.path.read_text().splitlines() if line]
+        rows = [json.loads(line) for line in lines[:-1]]
+        try:
+            rows += [json.loads(line) for line in lines[-1:]]
+        except json.JSONDecodeError:  # the last write was cut short
+            pass
+        return rows
 
     def truncate(self, iterations: int) -> None:
         """Drop rows from iteration `iterations` on (work lost since the last checkpoint)."""

@@ -9,10 +9,12 @@ import pathlib
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from experiments import learning
 from sage_jax.algos import config
+from sage_jax.io import checkpoint
 
 
 def _sweep(monkeypatch, out, trained: list, variants=("sage",)) -> None:
@@ -127,8 +129,7 @@ def test_the_ablation_recipe_is_the_config_the_recorded_ablation_ran():
 
 def _cut_run(run_dir: pathlib.Path, overrides: list[str], digest: str, iteration: int) -> None:
     """A run dir as a benchmark run of `overrides` leaves it when cut after `iteration`."""
-    (run_dir / "checkpoints").mkdir(parents=True)
-    (run_dir / "checkpoints" / f"ckpt_{iteration:08d}.npz").write_bytes(b"state")
+    checkpoint.save(run_dir / "checkpoints", iteration, {"state": np.zeros(2)})
     (run_dir / "config.json").write_text(json.dumps(config.resolved(overrides)))
     (run_dir / "warmup_digest").write_text(digest)
     (run_dir / "metrics.jsonl").write_text('{"iteration": 0}\n')
