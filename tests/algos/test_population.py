@@ -74,10 +74,10 @@ def test_a_bad_sweep_is_refused_by_name(mapping, message):
         config.from_mapping(mapping)
 
 
-def test_a_population_equals_its_members_single_runs_and_resumes(tmp_path):
-    """Two members (σ = 1 and 0.1) trained side by side: each member's rows equal the
-    ordinary run with its σ and seed, σ reaches φ_prog, a cut run resumes to the same rows, and
-    the run keeps a TensorBoard run per member and its sweep.json."""
+def test_a_population_trains_each_member_with_its_values_and_resumes(tmp_path):
+    """Two members (σ = 1 and 0.1) trained side by side: σ reaches each member's φ_prog, a cut
+    run resumes to the same rows, and the run keeps a TensorBoard run per member and its
+    sweep.json."""
     cfg = config.from_overrides([*TINY, "sweep.reward.sigma=[1,0.1]"])
     rows = loop.run(cfg, tmp_path / "pop", progress=False)
     assert [r["member"] for r in rows] == [0, 1] * 3
@@ -87,23 +87,13 @@ def test_a_population_equals_its_members_single_runs_and_resumes(tmp_path):
     assert by_member[0][0]["reward/phi_prog"] == pytest.approx(0.7788, abs=1e-3)
     assert by_member[1][0]["reward/phi_prog"] == pytest.approx(0.0821, abs=1e-3)
 
-    # The cut and resumed runs first: they reuse the population's compiled programs.
+    # The cut and resumed runs reuse the population's compiled programs.
     with_run = lambda **run: dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **run))  # noqa: E731
     loop.run(with_run(max_iterations=2), tmp_path / "cut", progress=False, plot=False)
     assert checkpoint.latest(tmp_path / "cut" / "checkpoints").name == (
         checkpoint.path_of(".", 2).name)
     resumed = loop.run(with_run(resume=str(tmp_path / "cut")), progress=False, plot=False)
     _assert_same_rows(rows, resumed)
-
-    single = loop.run(config.member_config(cfg, 1), tmp_path / "single", progress=False,
-                      plot=False)
-    _assert_same_rows(by_member[1], single)
-    # The sweep's checkpoint holds the member's policy: the single run's, to float tolerance.
-    _, member_params, step = loop.load_trained(tmp_path / "pop", member=1)
-    _, single_params, _ = loop.load_trained(tmp_path / "single")
-    assert step == 3
-    for a, b in zip(jax.tree.leaves(member_params), jax.tree.leaves(single_params), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
     with pytest.raises(ConfigError, match="is a sweep of 2 members: name one, member=0..1"):
         loop.load_trained(tmp_path / "pop")
 
@@ -113,6 +103,22 @@ def test_a_population_equals_its_members_single_runs_and_resumes(tmp_path):
     assert [s["values"] for s in summary["settings"]] == [{"reward.sigma": 1.0},
                                                           {"reward.sigma": 0.1}]
     assert (tmp_path / "pop" / "sweep_curves.png").is_file()
+
+
+@pytest.mark.heavy
+def test_a_member_equals_its_single_run(tmp_path):
+    """Member σ = 0.1 of a population of two and the ordinary run with its σ and seed: the
+    same rows, and the sweep's checkpoint holds that run's policy."""
+    cfg = config.from_overrides([*TINY, "sweep.reward.sigma=[1,0.1]"])
+    rows = loop.run(cfg, tmp_path / "pop", progress=False, plot=False)
+    single = loop.run(config.member_config(cfg, 1), tmp_path / "single", progress=False,
+                      plot=False)
+    _assert_same_rows(population.member_rows(rows, 1), single)
+    _, member_params, step = loop.load_trained(tmp_path / "pop", member=1)
+    _, single_params, _ = loop.load_trained(tmp_path / "single")
+    assert step == 3
+    for a, b in zip(jax.tree.leaves(member_params), jax.tree.leaves(single_params), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
 
 
 def _assert_same_rows(a: list[dict], b: list[dict]) -> None:

@@ -105,6 +105,7 @@ def test_group_keys_require_whole_groups():
 TINY = dict(num_envs=8, env=EnvConfig(episode_steps=10), warmup="none")
 
 
+@pytest.mark.heavy
 def test_grpo_groups_share_their_initial_state():
     """Also: `min_std` above the initial std (exp(-0.5)) sets the RL policy's std."""
     trainer = Trainer(TrainConfig(total_steps=160, algo=GRPOConfig(

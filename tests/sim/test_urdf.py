@@ -36,7 +36,8 @@ def _env(folder: pathlib.Path):
     return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
 
 
-@pytest.mark.parametrize("name", ["drawer", pytest.param("door", marks=pytest.mark.heavy)])
+@pytest.mark.heavy
+@pytest.mark.parametrize("name", OBJECTS)
 def test_imported_object_steps_under_vmap_deterministically(folders, name):
     env, reset, step = _env(folders[name])
     keys = jax.random.split(jax.random.PRNGKey(0), 4)
