@@ -168,8 +168,16 @@ def built(cfg: TrainConfig) -> tuple[Trainer, population.Population | None, Shar
 
 def _resumed(session: Session) -> Session:
     """The session at the run directory's newest good checkpoint (a corrupt newer one skipped,
-    with the reason printed), its metrics cut back to it."""
-    path, skipped = checkpoint.newest_good(session.run_dir / "checkpoints")
+    with the reason printed), its metrics cut back to it; at iteration 0 when the run was cut
+    before its first checkpoint."""
+    directory = session.run_dir / "checkpoints"
+    if not checkpoint.list_checkpoints(directory):
+        print(f"{directory}: no checkpoint yet; starting from iteration 0", file=sys.stderr,
+              flush=True)
+        if session.main:
+            session.log.truncate(0)
+        return session
+    path, skipped = checkpoint.newest_good(directory)
     for reason in skipped:
         print(f"skipped {reason}; resuming from {path.name}", file=sys.stderr, flush=True)
     step, runner = checkpoint.load(path, session.runner)
@@ -273,13 +281,13 @@ def run(cfg: TrainConfig, run_dir: str | os.PathLike | None = None, progress: bo
 
 def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) -> list[dict]:
     """`run`'s body, in a run directory this process may write."""
-    session = start(cfg, run_dir)
-    trainer, run_cfg = session.trainer, cfg.run
-    total = trainer.total_iterations
-    stop = total if run_cfg.max_iterations is None else min(total, run_cfg.max_iterations)
-    bar = tqdm(range(session.iteration, stop), initial=session.iteration, total=total,
-               disable=not (progress and session.main), desc=f"{cfg.task}/{cfg.algo.name}")
-    with Preemption() as preemption:
+    with Preemption() as preemption:  # from the start: a signal while compiling waits too
+        session = start(cfg, run_dir)
+        trainer, run_cfg = session.trainer, cfg.run
+        total = trainer.total_iterations
+        stop = total if run_cfg.max_iterations is None else min(total, run_cfg.max_iterations)
+        bar = tqdm(range(session.iteration, stop), initial=session.iteration, total=total,
+                   disable=not (progress and session.main), desc=f"{cfg.task}/{cfg.algo.name}")
         for _ in bar:
             rows = iterate(session)
             for row in rows:

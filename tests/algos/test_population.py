@@ -3,6 +3,7 @@ that equals the single runs of its members and resumes to identical rows, and it
 
 import dataclasses
 import json
+import shutil
 
 import jax
 import numpy as np
@@ -94,6 +95,12 @@ def test_a_population_trains_each_member_with_its_values_and_resumes(tmp_path):
         checkpoint.path_of(".", 2).name)
     resumed = loop.run(with_run(resume=str(tmp_path / "cut")), progress=False, plot=False)
     _assert_same_rows(rows, resumed)
+    # Cut before its first checkpoint (a row half written): resumed from iteration 0.
+    (tmp_path / "early").mkdir()
+    shutil.copy(tmp_path / "pop" / "config.json", tmp_path / "early")
+    (tmp_path / "early" / "metrics.jsonl").write_text('{"iteration": 0, "env_st')
+    early = loop.run(with_run(resume=str(tmp_path / "early")), progress=False, plot=False)
+    _assert_same_rows(rows, early)
     with pytest.raises(ConfigError, match="is a sweep of 2 members: name one, member=0..1"):
         loop.load_trained(tmp_path / "pop")
 
