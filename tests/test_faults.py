@@ -179,3 +179,12 @@ def test_train_py_refuses_a_run_directory_in_use(tmp_path):
     with lock.hold(tmp_path):
         with pytest.raises(SystemExit, match=f"{tmp_path} is in use by process {os.getpid()}"):
             loop.cli(mapping)
+
+
+def test_a_write_cut_by_a_kill_leaves_a_temp_file_the_next_save_removes(tmp_path):
+    checkpoint.save(tmp_path, 1, TREE)
+    (tmp_path / "tmpcut.tmp").write_bytes(b"half a checkpoint")
+    assert checkpoint.newest_good(tmp_path)[0] == checkpoint.path_of(tmp_path, 1)
+    checkpoint.save(tmp_path, 2, TREE)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ckpt_00000001.npz",
+                                                          "ckpt_00000002.npz"]

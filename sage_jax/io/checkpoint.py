@@ -39,6 +39,8 @@ def save(directory: str | os.PathLike, step: int, tree, keep: int = 3) -> pathli
     directory.mkdir(parents=True, exist_ok=True)
     leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
     path = path_of(directory, step)
+    for stale in directory.glob("*.tmp"):  # a write cut by a kill (one writer: the run's lock)
+        stale.unlink(missing_ok=True)
     fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
