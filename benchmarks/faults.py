@@ -5,10 +5,11 @@ metrics are compared with one uninterrupted run's.
     python -m benchmarks.faults --kills 50 --terms 20 --out /tmp/faults --json faults.json
 
 A kill lands at a uniform random moment of the run (after its `devices:` line, up to the
-uninterrupted run's own length with the compilation cache warm); `--in-write K` of the kills instead wait for a checkpoint's
-temporary file to appear and kill then, inside the write. Per kill: whether `resume=` finished,
-whether its rows equal the uninterrupted run's (every key but steps/s), and the iterations lost
-(rows written before the kill beyond the checkpoint it resumed from). Per SIGTERM: the exit
+uninterrupted run's own length with the compilation cache warm); `--in-write K` of the kills
+instead wait for a checkpoint's temporary file to appear and kill then, inside the write. Per
+kill: whether `resume=` finished, whether its rows equal the uninterrupted run's (every key but
+steps/s), and the iterations lost (rows written before the kill beyond the checkpoint it
+resumed from). Per SIGTERM: the exit
 status and whether the newest checkpoint is at the iteration it stopped after.
 """
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from typing import Any
 
 from sage_jax.concepts import library
@@ -72,7 +73,15 @@ def make_urdf(folder: str, instruction: str = "open the part", goal_sign: float 
     other arguments are as for `make`."""
     blueprint = urdf.load(folder, options)
     task = Task(blueprint.name, blueprint, (instruction,), goal_sign, (0.0, 0.05))
-    return _env(task, params, reward, tracking, overrides)
+    try:
+        return _env(task, params, reward, tracking, overrides)
+    except TaskError:
+        raise
+    except ValueError as e:  # MuJoCo's compiler refusing the imported geometry
+        hull = re.search(r"mesh '(hull_\d+)'", str(e))
+        source = blueprint.hull_sources.get(hull.group(1)) if hull else None
+        raise urdf.UrdfError(f"{source or folder}: MuJoCo refused the imported object: "
+                             f"{str(e).splitlines()[0]}") from e
 
 
 def _env(task: Task, params: dict | None, reward: dict | RewardConfig | None, tracking: bool,

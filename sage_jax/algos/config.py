@@ -482,10 +482,14 @@ def to_mapping(cfg: TrainConfig) -> dict:
 def resolved(overrides: Sequence[str] = ()) -> dict:
     """The Hydra config train.py would run with these overrides, as a plain mapping."""
     from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
     from omegaconf import OmegaConf
 
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides))
+        try:
+            cfg = compose(config_name="config", overrides=list(overrides))
+        except (HydraException, ValueError, TypeError) as e:  # an override Hydra refuses
+            raise ConfigError(str(e).split("\n")[0]) from e
     out = OmegaConf.to_container(cfg, resolve=True)
     out.pop("hydra", None)
     return out

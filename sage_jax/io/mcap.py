@@ -176,7 +176,6 @@ def _transform(pos, quat_wxyz) -> dict:
 def read(path: str | pathlib.Path) -> dict[str, np.ndarray]:
     """The numbers of a log: every step field [T, E, ...] and every concept field [E, ...]
     (geom poses and the scene are for viewing and are not read back)."""
-    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     path = pathlib.Path(path)
@@ -195,7 +194,7 @@ def read(path: str | pathlib.Path) -> dict[str, np.ndarray]:
                     steps.setdefault(env, []).append(json.loads(message.data))
                 elif parts[1] == "concept":
                     concept[env] = json.loads(message.data)
-    except (McapError, EOFError, OSError, ValueError, KeyError) as e:
+    except Exception as e:  # the reader and its decompressors raise many kinds on bad bytes
         raise McapLogError(f"{path}: truncated or corrupt MCAP log ({type(e).__name__}: {e})"
                            ) from e
     if not steps:

@@ -38,6 +38,7 @@ URDF_JOINT_TYPES = ("prismatic", "revolute", "continuous", "fixed")
 GRASP_DEPTH = 0.01  # the front-most slab of the part that holds its grasps (m)
 GRASP_INSET = 0.008  # how far behind the front-most surface the fingers close (m)
 TOUCH_DEPTH = 0.08  # the part's hulls within this of its front-most point touch the fingers (m)
+MIN_THICKNESS = 1e-3  # a hull thinner than this in any direction is thickened to it (m)
 
 
 class UrdfError(ValueError):
@@ -102,8 +103,8 @@ def _floats(el: ET.Element | None, attr: str, n: int, default: tuple, where: str
         values = np.asarray([float(v) for v in text.split()], np.float64)
     except ValueError:
         values = np.zeros(0)
-    if values.shape != (n,):
-        raise UrdfError(f"{where}: <{el.tag} {attr}='{text}'> needs {n} numbers")
+    if values.shape != (n,) or not np.all(np.isfinite(values)):
+        raise UrdfError(f"{where}: <{el.tag} {attr}='{text}'> needs {n} finite numbers")
     return values
 
 
@@ -128,8 +129,12 @@ def read_semantics(path: pathlib.Path) -> dict[str, tuple[str, str]]:
     """link name -> (joint word, label) from `semantics.txt` lines `link_0 hinge door`."""
     if not path.is_file():
         raise UrdfError(f"missing file: {path}")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as e:
+        raise UrdfError(f"{path}: not UTF-8 text ({e})") from e
     out = {}
-    for number, line in enumerate(path.read_text().splitlines(), 1):
+    for number, line in enumerate(text.splitlines(), 1):
         words = line.split()
         if not words:
             continue
@@ -204,8 +209,11 @@ def _load_mesh(mesh: _Mesh) -> trimesh.Trimesh:
         loaded = trimesh.load(mesh.path, force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds on a bad file
         raise UrdfError(f"{mesh.where}: cannot read mesh {mesh.path}: {e}") from e
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise UrdfError(f"{mesh.where}: mesh {mesh.path} has no faces")
+    if (not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0
+            or len(loaded.vertices) == 0 or loaded.vertices.shape[1] != 3):
+        raise UrdfError(f"{mesh.where}: mesh {mesh.path} has no 3-D faces")
+    if not np.all(np.isfinite(loaded.vertices)):
+        raise UrdfError(f"{mesh.where}: mesh {mesh.path} has non-finite vertices")
     return loaded
 
 
@@ -222,13 +230,15 @@ def _cap_vertices(points: np.ndarray, limit: int) -> np.ndarray:
 
 
 def _hull_points(points: np.ndarray) -> np.ndarray:
-    """The vertices of the convex hull of `points` (a flat set is given 1 mm of thickness)."""
-    extent = points.max(0) - points.min(0)
-    thin = int(np.argmin(extent))
-    if extent[thin] < 1e-3:
-        offset = np.zeros(3)
-        offset[thin] = 5e-4
-        points = np.concatenate([points - offset, points + offset])
+    """The vertices of the convex hull of `points`; a flat or sliver set (as scanned meshes
+    carry) is first given MIN_THICKNESS along each principal direction it lacks, so MuJoCo
+    never meets a coplanar hull."""
+    centred = points - points.mean(0)
+    _, _, directions = np.linalg.svd(centred, full_matrices=True)
+    for direction in directions:
+        if np.ptp(centred @ direction) < MIN_THICKNESS:
+            offset = 0.5 * MIN_THICKNESS * direction
+            points = np.concatenate([points - offset, points + offset])
     return trimesh.convex.convex_hull(points).vertices
 
 
@@ -366,6 +376,7 @@ class UrdfBlueprint(bp.Blueprint):
     handle: assets.Asset = dataclasses.field(default_factory=assets.EdgeGrip)
     param_ranges: bp.RangeTree = dataclasses.field(default_factory=lambda: {"pose": bp.POSE_RANGES})
     spec: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    hull_sources: dict[str, str] = dataclasses.field(default_factory=dict)  # hull -> its mesh
 
     def base_geoms(self, p):
         return {}
@@ -442,11 +453,11 @@ def load(folder: str | pathlib.Path, options: ImportOptions | None = None) -> Ur
     ET.SubElement(part, "joint", name="part_joint", type="slide" if kind == bp.PRISMATIC
                   else "hinge", pos="0 0 0", axis=_fmt(joint.axis), range=_fmt(joint.limits),
                   damping="2" if kind == bp.PRISMATIC else "0.3")
-    count = 0
-    for link, _, mesh in meshes:
+    sources = {}
+    for link, source, mesh in meshes:
         for hull in convex_pieces(mesh, options):
-            name = f"hull_{count}"
-            count += 1
+            name = f"hull_{len(sources)}"
+            sources[name] = f"{source.where}: link '{link}', mesh {source.path}"
             if link in moving:
                 points = to_part(hull)
                 depth = hull[:, 0].min() - front
@@ -468,4 +479,4 @@ def load(folder: str | pathlib.Path, options: ImportOptions | None = None) -> Ur
         "span": 0.5 * float(np.ptp(slab_local @ (part_rot.T @ mount)[:, 1])),
     }
     return UrdfBlueprint(name=f"urdf_{folder.name}", template=obj, parts=(("part", kind),),
-                         spec=spec)
+                         spec=spec, hull_sources=sources)

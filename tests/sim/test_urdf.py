@@ -191,6 +191,22 @@ def test_a_urdf_task_names_a_folder_train_py_can_reach(folders, tmp_path):
         tasks.make(f"urdf:{tmp_path / 'missing'}")
 
 
+def test_a_scanned_mesh_with_degenerate_faces_and_a_flat_tilted_piece_imports(folders,
+                                                                              tmp_path):
+    folder = _copy(folders, tmp_path)
+    path = folder / "textured_objs" / "drawer_front.obj"
+    front = trimesh.load(path, force="mesh", process=False)
+    n = len(front.vertices)
+    flat = np.array([[-0.03, -0.1, 0.0], [-0.03, 0.1, 0.02], [-0.02, 0.1, 0.12],
+                     [-0.02, -0.1, 0.10]])  # a quad in a tilted plane: zero thickness
+    vertices = np.concatenate([front.vertices, front.vertices[:1], flat])
+    faces = np.concatenate([front.faces, [[0, 0, 1]],  # a zero-area face
+                            [[n + 1, n + 2, n + 3], [n + 1, n + 3, n + 4]]])
+    trimesh.Trimesh(vertices, faces, process=False).export(path)
+    env = tasks.make_urdf(str(folder))
+    assert len(env.blueprint.hull_sources) > len(urdf.load(folders["drawer"]).hull_sources)
+
+
 def test_missing_mesh_names_the_urdf_line_and_the_file(folders, tmp_path):
     folder = _copy(folders, tmp_path)
     (folder / "textured_objs" / "drawer_handle.obj").unlink()
