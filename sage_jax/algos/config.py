@@ -93,6 +93,8 @@ GRPO_ADVANTAGES = ("group", "split")
 
 def check_groups(num_envs: int, group_size: int, what: str = "num_envs") -> None:
     """Raise unless the envs (`what`: which count they are) split into whole GRPO groups."""
+    if group_size < 1:
+        raise ValueError(f"grpo group_size must be >= 1, got {group_size}")
     if num_envs % group_size:
         raise ValueError(f"{what} ({num_envs}) must be a multiple of grpo group_size "
                          f"({group_size})")
@@ -406,8 +408,8 @@ def _value(hint: Any, value: Any, key: str) -> Any:
         hint = next(t for t in options if t is not type(None))
     if typing.get_origin(hint) is tuple:
         try:
-            return tuple(int(v) for v in value)
-        except (TypeError, ValueError) as e:
+            return tuple(_integer(v) for v in value)
+        except (TypeError, ValueError, OverflowError) as e:
             raise ConfigError(f"'{key}' must be a list of integers, got {value!r}") from e
     if dataclasses.is_dataclass(hint) and isinstance(value, Mapping):
         return build(hint, value, key)
@@ -415,10 +417,17 @@ def _value(hint: Any, value: Any, key: str) -> Any:
         raise ConfigError(f"'{key}' must be true or false, got {value!r}")
     if hint in (int, float, str):
         try:
-            return hint(value)
-        except (TypeError, ValueError) as e:
+            return _integer(value) if hint is int else hint(value)
+        except (TypeError, ValueError, OverflowError) as e:
             raise ConfigError(f"'{key}' must be {hint.__name__}, got {value!r}") from e
     return value
+
+
+def _integer(value: Any) -> int:
+    """An int from a config value; ValueError for a float with a fractional part."""
+    if isinstance(value, float) and not value.is_integer():
+        raise ValueError(f"{value} is not a whole number")
+    return int(value)
 
 
 def build(cls: type, values: Mapping, path: str) -> Any:

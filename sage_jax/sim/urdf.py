@@ -28,6 +28,7 @@ import xml.parsers.expat
 import jax.numpy as jnp
 import numpy as np
 import trimesh
+from scipy.spatial import QhullError
 
 from sage_jax.concepts import assets
 from sage_jax.concepts import blueprints as bp
@@ -455,7 +456,12 @@ def load(folder: str | pathlib.Path, options: ImportOptions | None = None) -> Ur
                   damping="2" if kind == bp.PRISMATIC else "0.3")
     sources = {}
     for link, source, mesh in meshes:
-        for hull in convex_pieces(mesh, options):
+        try:
+            hulls = convex_pieces(mesh, options)
+        except (QhullError, ValueError) as e:  # a mesh too degenerate to cover with hulls
+            raise UrdfError(f"{source.where}: cannot cover mesh {source.path} with convex "
+                            f"hulls: {str(e).splitlines()[0]}") from e
+        for hull in hulls:
             name = f"hull_{len(sources)}"
             sources[name] = f"{source.where}: link '{link}', mesh {source.path}"
             if link in moving:

@@ -226,6 +226,14 @@ def test_config_errors_name_the_key():
         build({"env": {"episode_steps": "long"}})
     with pytest.raises(config.ConfigError, match=r"'run'.*checkpoint_every must be >= 0"):
         build({"checkpoint_every": -1})
+    with pytest.raises(config.ConfigError, match=r"'num_envs' must be int, got inf"):
+        build({"num_envs": float("inf")})
+    with pytest.raises(config.ConfigError, match=r"'total_steps' must be int, got 0.5"):
+        build({"total_steps": 0.5})
+    with pytest.raises(config.ConfigError, match=r"group_size must be >= 1, got 0"):
+        build({"algo": {"name": "grpo", "group_size": 0}})
+    with pytest.raises(config.ConfigError, match=r"Could not override 'run.devices'"):
+        config.from_overrides(["run.devices=[1,[2]]"])
 
 
 def test_the_config_round_trips_through_its_mapping():
