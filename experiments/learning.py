@@ -45,7 +45,6 @@ import time
 
 import jax
 import numpy as np
-from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
 from sage_jax.algos import config, loop
@@ -140,7 +139,7 @@ def _config_text(overrides: tuple[str, ...]) -> str | None:
     (a row of a key since removed)."""
     try:
         return json.dumps(config.resolved([_current(o) for o in overrides]), sort_keys=True)
-    except (HydraException, OmegaConfBaseException):
+    except (config.ConfigError, OmegaConfBaseException):
         return None
 
 

@@ -1,5 +1,6 @@
 """One writer per run directory: `hold(run_dir)` takes `run_dir/.lock` (an flock, with the
-holder's pid in the file) for as long as a run trains there. The kernel drops the lock when its
+holder's pid in the file) for as long as a run trains there; a directory it made that holds
+nothing else at the end is removed again. The kernel drops the lock when its
 process ends however it ends, so a lock file left by a killed run is taken over."""
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ def hold(run_dir: str | os.PathLike) -> Iterator[pathlib.Path]:
     """Hold `run_dir`'s lock while the block runs; RunLockError naming the holder's pid when
     another process holds it."""
     run_dir = pathlib.Path(run_dir)
+    created = not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     path = run_dir / LOCK_NAME
     f = open(path, "a+")
@@ -41,3 +43,6 @@ def hold(run_dir: str | os.PathLike) -> Iterator[pathlib.Path]:
         yield path
     finally:
         f.close()  # releases the flock; the file stays (deleting it would race a new holder)
+        if created and [p.name for p in run_dir.iterdir()] == [LOCK_NAME]:
+            path.unlink()  # a run refused before it wrote anything leaves no directory
+            run_dir.rmdir()
