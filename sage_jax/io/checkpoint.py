@@ -98,8 +98,9 @@ def at(directory: str | os.PathLike, step: int) -> pathlib.Path:
 
 
 def read(path: str | os.PathLike) -> tuple[int, list[np.ndarray]]:
-    """(step, leaves) of a checkpoint whose checksum matches; CheckpointError naming the file
-    and what is wrong otherwise (unreadable, truncated, a leaf missing, bytes changed)."""
+    """(step, leaves) of a checkpoint whose checksum matches (one written before checksums is
+    read as it is); CheckpointError naming the file and what is wrong otherwise (unreadable,
+    truncated, a leaf missing, bytes changed)."""
     path = pathlib.Path(path)
     try:
         with np.load(path) as f:
