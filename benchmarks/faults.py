@@ -129,7 +129,8 @@ def summary(rows: list[dict]) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kills", type=int, default=50)
-    parser.add_argument("--in-write", type=int, default=10, help="of the kills, inside a write")
+    parser.add_argument("--in-write", type=int, default=10,
+                        help="of the kills (every 5th), this many inside a write")
     parser.add_argument("--terms", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, required=True, help="scratch run dirs")
@@ -146,15 +147,18 @@ def main() -> None:
     length = time.monotonic() - started  # as long as every later run takes, from its cache
     reference = MetricsLog(reference_dir / "metrics.jsonl").read()
     rows: list[dict] = []
-    for i in range(args.kills):
-        report.emit(rows, {"i": i, **kill_once(args.out / f"kill_{i}", reference, length,
-                                              i < args.in_write, rng, args.cache)})
-    for i in range(args.terms):
-        report.emit(rows, {"i": i, **term_once(args.out / f"term_{i}", length, rng, args.cache)})
-    result = {"run": RUN, "reference_seconds": length, "cpu": _cpu(), **summary(rows),
-              "rows": rows}
+    for i in range(max(args.kills, args.terms)):  # interleaved: a cut benchmark has both
+        if i < args.kills:
+            report.emit(rows, {"i": i, **kill_once(args.out / f"kill_{i}", reference, length,
+                                                  i % 5 == 0 and i // 5 < args.in_write, rng,
+                                                  args.cache)})
+        if i < args.terms:
+            report.emit(rows, {"i": i, **term_once(args.out / f"term_{i}", length, rng,
+                                                   args.cache)})
+        result = {"run": RUN, "reference_seconds": length, "cpu": _cpu(), **summary(rows),
+                  "rows": rows}
+        report.save(result, args.json)  # after every case: a cut benchmark keeps its rows
     print(json.dumps({k: v for k, v in result.items() if k != "rows"}))
-    report.save(result, args.json)
 
 
 def _cpu() -> str:
