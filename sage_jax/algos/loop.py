@@ -107,13 +107,23 @@ class Session:
 def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
     """The run's session at its first iteration to go: fresh, resumed from its last checkpoint
     (`run.resume`), or from another run's warm-up (`run.warmup_from`: its rows copied and a
-    checkpoint of it saved here). A fresh run writes config.json."""
+    checkpoint of it saved here). A fresh run writes config.json first, so that one killed
+    while it builds and compiles can be resumed; a config refused while building removes it."""
     try:
         determinism.use_deterministic_ops(cfg.run.deterministic)
     except ValueError as e:
         raise ConfigError(str(e)) from e
-    trainer, members, steps, key = built(cfg)
     main = distributed.is_main_process()
+    written = main and not cfg.run.resume
+    if written:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps(to_mapping(cfg), indent=1))
+    try:
+        trainer, members, steps, key = built(cfg)
+    except ConfigError:
+        if written:
+            (run_dir / "config.json").unlink()
+        raise
     boards = [run_dir / "tensorboard"]
     if members:
         boards = [run_dir / "tensorboard" / members.label(m) for m in range(members.size)]
@@ -131,8 +141,6 @@ def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
         session.runner = jax.device_put(runner, steps.shardings)
         session.iteration = trainer.sft_iterations
     if main:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps(to_mapping(cfg), indent=1))
         for row in rows:
             _write(session, row)
     if cfg.run.warmup_from and cfg.run.checkpoint_every:  # the warm-up's end, to resume from
