@@ -1,10 +1,9 @@
 """The entry points: argument handling, and eval.py on a tiny trained run."""
 
-import numpy as np
 import pytest
 
 import eval as evaluate
-from sage_jax.io import mcap
+from sage_jax.io import checkpoint, mcap
 
 
 def test_wilson_interval_hand_values():
@@ -42,11 +41,11 @@ def test_eval_of_a_trained_run_and_clear_errors(tmp_path):
     assert summary["episodes"] == 4 and 0.0 <= summary["success"] <= 1.0
     with pytest.raises(SystemExit, match="not a run directory"):
         evaluate.main([f"run={tmp_path / 'nowhere'}"])
-    # A checkpoint of another configuration: its env batch of 4, not 8, in every env leaf.
-    with np.load(sorted((tmp_path / "run" / "checkpoints").iterdir())[-1]) as f:
-        arrays = {k: v[:4] if v.ndim and v.shape[0] == 8 else v for k, v in f.items()}
-    ckpt = tmp_path / "other.npz"
-    np.savez(ckpt, **arrays)
+    # A checkpoint of another configuration (its env batch of 4, not 8, in every env leaf),
+    # whole: with its own checksum.
+    step, leaves = checkpoint.read(sorted((tmp_path / "run" / "checkpoints").iterdir())[-1])
+    ckpt = checkpoint.save(tmp_path / "other", step,
+                           [x[:4] if x.ndim and x.shape[0] == 8 else x for x in leaves])
     with pytest.raises(SystemExit, match="does not match this run's configuration"):
         evaluate.main([f"run={tmp_path / 'run'}", f"checkpoint={ckpt}"])
 
