@@ -322,18 +322,18 @@ def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) 
                              run_dir / "rollouts" / f"iteration_{done:06d}.mcap",
                              run_cfg.rollout_log_envs, cfg.seed,
                              trainer.env if done == total else None)
-    if not session.main:
-        return []
-    rows = session.log.read()
-    finished = session.iteration == total
-    if session.population is not None and rows:
-        finish_sweep(session.population, rows, run_dir, plot and finished)
-    elif plot and rows and finished:
-        from sage_jax.io import plots  # matplotlib only where a figure is drawn
+        if not session.main:
+            return []
+        rows = session.log.read()
+        finished = session.iteration == total
+        if session.population is not None and rows:
+            finish_sweep(session.population, rows, run_dir, plot and finished)
+        elif plot and rows and finished:
+            from sage_jax.io import plots  # matplotlib only where a figure is drawn
 
-        plots.learning_curve(rows, run_dir / "learning_curve.png",
-                             f"{cfg.task} / {cfg.algo.name}")
-    return rows
+            plots.learning_curve(rows, run_dir / "learning_curve.png",
+                                 f"{cfg.task} / {cfg.algo.name}")
+        return rows  # a signal while finishing: the run is whole, it ends as it would
 
 
 def _mean(rows: list[dict], key: str) -> float:
