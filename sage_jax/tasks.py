@@ -9,7 +9,7 @@ from typing import Any
 
 from sage_jax.concepts import library
 from sage_jax.guidance.rewards import ConceptReward, RewardConfig
-from sage_jax.sim import urdf
+from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
 
 
@@ -75,9 +75,7 @@ def make_urdf(folder: str, instruction: str = "open the part", goal_sign: float 
     task = Task(blueprint.name, blueprint, (instruction,), goal_sign, (0.0, 0.05))
     try:
         return _env(task, params, reward, tracking, overrides)
-    except TaskError:
-        raise
-    except ValueError as e:  # MuJoCo's compiler refusing the imported geometry
+    except mjcf.MjcfError as e:  # MuJoCo's compiler refusing the imported geometry
         hull = re.search(r"mesh '(hull_\d+)'", str(e))
         source = blueprint.hull_sources.get(hull.group(1)) if hull else None
         raise urdf.UrdfError(f"{source or folder}: MuJoCo refused the imported object: "

@@ -112,9 +112,17 @@ def write_layout(root: ET.Element, layout: Layout) -> ET.Element:
     return root
 
 
+class MjcfError(ValueError):
+    """MuJoCo's compiler refused a model (its message as it gave it)."""
+
+
 def compile_xml(root: ET.Element) -> mujoco.MjModel:
-    """Compile an MJCF tree (its relative paths resolve against mjcf/)."""
-    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    """Compile an MJCF tree (its relative paths resolve against mjcf/); MjcfError when MuJoCo
+    refuses it."""
+    try:
+        return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    except ValueError as e:
+        raise MjcfError(str(e)) from e
 
 
 def _ids(mj: mujoco.MjModel, obj: mujoco.mjtObj, names) -> np.ndarray:
