@@ -43,9 +43,8 @@ def member_steps(cfg: config.TrainConfig, rows: list[dict]) -> list[dict]:
     there) and whether it got there."""
     out = []
     for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
-        mine = [r for r in population.member_rows(rows, m) if r.get("success") is not None]
-        if cfg.sweep.size == 1:
-            mine = [r for r in rows if r.get("success") is not None]
+        own = rows if cfg.sweep.size == 1 else population.member_rows(rows, m)
+        mine = [r for r in own if r.get("success") is not None]
         if not mine:
             continue
         reached = steps_to(mine, THRESHOLD)
