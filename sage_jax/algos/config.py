@@ -182,7 +182,8 @@ class RunConfig:
     `resume` (a run directory to continue from its last checkpoint), `warmup_from` (a run
     directory whose warm-up RL starts from), checkpoints every `checkpoint_every` iterations
     (0: none) keeping the last `keep_checkpoints`, an MCAP rollout log of `rollout_log_envs` envs
-    every `rollout_log_every` iterations (0: none), an early stop after `max_iterations`, the
+    every `rollout_log_every` iterations (0: none), an early stop after `max_iterations` or once
+    every member's policy has reached `stop_at_success` (a success rate in (0, 1]), the
     data-parallel `devices` ("auto" or N), the compilation cache, and XLA's deterministic ops."""
 
     run_dir: str | None = None
@@ -193,6 +194,7 @@ class RunConfig:
     rollout_log_every: int = 50
     rollout_log_envs: int = 2
     max_iterations: int | None = None
+    stop_at_success: float | None = None
     devices: str | int = "auto"
     cache_dir: str | None = ".jax_cache"
     deterministic: bool = False
@@ -204,6 +206,9 @@ class RunConfig:
         if self.rollout_log_every < 0 or self.rollout_log_envs < 1:
             raise ValueError("rollout_log_every must be >= 0 (0: never) and rollout_log_envs "
                              ">= 1")
+        if self.stop_at_success is not None and not 0 < self.stop_at_success <= 1:
+            raise ValueError(f"stop_at_success must be in (0, 1] or null, got "
+                             f"{self.stop_at_success}")
 
 
 # The keys a sweep may vary inside one compiled program (population.py): each is read from the

@@ -35,7 +35,7 @@ from sage_jax.algos.config import (
 from sage_jax.algos.trainer import RunnerState, Trainer
 from sage_jax.cache import use_compilation_cache
 from sage_jax.io import checkpoint, lock, mcap, video
-from sage_jax.io.metrics import MetricsLog
+from sage_jax.io.metrics import MetricsLog, acted_alone
 from sage_jax.io.tensorboard import ScalarWriter
 
 
@@ -296,6 +296,7 @@ def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) 
         stop = total if run_cfg.max_iterations is None else min(total, run_cfg.max_iterations)
         bar = tqdm(range(session.iteration, stop), initial=session.iteration, total=total,
                    disable=not (progress and session.main), desc=f"{cfg.task}/{cfg.algo.name}")
+        stopped_early = False
         for _ in bar:
             rows = iterate(session)
             for row in rows:
@@ -315,6 +316,14 @@ def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) 
                       f"{done} with a checkpoint; continue with: python train.py "
                       f"resume={run_dir}", flush=True)
                 break
+            if _all_reached(rows, run_cfg.stop_at_success):
+                if not due:
+                    save_checkpoint(session)
+                bar.close()
+                print(f"every member's success is >= {run_cfg.stop_at_success} after iteration "
+                      f"{done}: stopped (stop_at_success)", flush=True)
+                stopped_early = True
+                break
             if (session.main and session.population is None
                     and _due(run_cfg.rollout_log_every, done, (total,))):
                 session.record = session.record or recorder_of(trainer)
@@ -325,7 +334,7 @@ def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) 
         if not session.main:
             return []
         rows = session.log.read()
-        finished = session.iteration == total
+        finished = session.iteration == total or stopped_early
         if session.population is not None and rows:
             finish_sweep(session.population, rows, run_dir, plot and finished)
         elif plot and rows and finished:
@@ -334,6 +343,13 @@ def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) 
             plots.learning_curve(rows, run_dir / "learning_curve.png",
                                  f"{cfg.task} / {cfg.algo.name}")
         return rows  # a signal while finishing: the run is whole, it ends as it would
+
+
+def _all_reached(rows: list[dict], threshold: float | None) -> bool:
+    """Whether every member's own success (rows: one iteration's, one per member) is at least
+    `threshold`; a rule of this iteration alone, so every process decides alike."""
+    return threshold is not None and all(acted_alone(r) and r["success"] >= threshold
+                                         for r in rows)
 
 
 def _mean(rows: list[dict], key: str) -> float:

@@ -110,6 +110,7 @@ keep_checkpoints: 3
 rollout_log_every: 50  # iterations between MCAP rollout logs (runs/<id>/rollouts/; 0: never)
 rollout_log_envs: 2    # envs per rollout log
 max_iterations: null
+stop_at_success: null  # stop once every member's own success has reached this (e.g. 0.8)
 devices: auto      # data-parallel over all devices (of every host), or N
 cache_dir: .jax_cache
 deterministic: false  # XLA's deterministic GPU ops: bit-reproducible runs, slower (RESULTS.md)

@@ -128,7 +128,8 @@ def test_grpo_groups_share_their_initial_state():
 # and resume are also in the population test's single run.
 @pytest.mark.parametrize("algo,warmup", [pytest.param("ppo", "none", marks=pytest.mark.heavy),
                                          ("grpo", "sft")])
-def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, algo, warmup):
+def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, monkeypatch,
+                                                                     algo, warmup):
     """PPO alone, and GRPO after the warm-up: iterations 0–1 are SFT (the expert driving half
     the envs alone) and the cut at 3 resumes across the hand-over; there GRPO's KL to the
     reference (the warm-up's policy) is on, and checkpointed."""
@@ -171,6 +172,26 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, a
             for k in a:
                 if k != "steps_per_s" and a[k] is not None:
                     assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
+    if warmup == "sft":
+        # stop_at_success ends the run after the first iteration every member's own success
+        # reaches it (forced here from the first RL iteration on), with its checkpoint.
+        monkeypatch.setattr(loop, "_all_reached",
+                            lambda rows, threshold: threshold == 0.5 and rows[0]["iteration"] >= 2)
+        stopped = loop.run(with_run(stop_at_success=0.5), tmp_path / "stopped", progress=False)
+        assert [r["iteration"] for r in stopped] == [0, 1, 2]
+        assert checkpoint.list_checkpoints(tmp_path / "stopped" / "checkpoints")[-1].name == (
+            checkpoint.path_of(".", 3).name)
+        assert (tmp_path / "stopped" / "learning_curve.png").is_file()
+
+
+def test_all_reached_counts_only_the_policys_own_success_of_every_member():
+    rl = lambda success: {"success": success, "sft_beta": 0.0}  # noqa: E731
+    assert loop._all_reached([rl(0.8), rl(0.9)], 0.8)
+    assert not loop._all_reached([rl(0.8), rl(0.7)], 0.8)
+    assert not loop._all_reached([{"success": 1.0, "sft_beta": 0.5}], 0.8)  # the expert drove
+    assert not loop._all_reached([rl(1.0)], None)
+    with pytest.raises(ValueError, match="stop_at_success"):
+        RunConfig(stop_at_success=1.5)
 
 
 def test_a_shared_warmup_refuses_what_its_warmup_did_not_run(tmp_path):
