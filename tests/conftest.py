@@ -11,6 +11,11 @@ import pytest
 
 CACHE = pathlib.Path(os.environ.get("SAGE_JAX_CACHE", pathlib.Path(__file__).parents[1] /
                                     ".jax_cache"))
+# The suite is compile-bound: LLVM's -O1 instead of -O2 compiles it ~20 % faster on the CPU with
+# the same results (-O0 turns a fit's gradient into NaN). Read when the backend starts, below.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               " --xla_backend_optimization_level=1").strip()
 jax.config.update("jax_compilation_cache_dir", str(CACHE))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
