@@ -109,7 +109,7 @@ class SFTConfig:
     drives `expert_envs` (a fraction) of the envs throughout, so its own states stay in every
     iteration's data as DAgger's aggregate dataset keeps them."""
 
-    iterations: int = 40
+    iterations: int = 30
     epochs: int = 8
     minibatches: int = 4
     learning_rate: float = 1e-3
@@ -288,7 +288,7 @@ class TrainConfig:
     warmup: str = "sft"
     seed: int = 0
     num_envs: int = 64
-    total_steps: int = 2_000_000
+    total_steps: int = 256_000
     env: EnvConfig = EnvConfig()
     algo: PPOConfig | GRPOConfig = GRPOConfig()
     sage: SageConfig = SageConfig()

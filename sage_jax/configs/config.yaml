@@ -9,7 +9,7 @@ task: drawer
 warmup: sft        # or none: DAgger-style SFT on the scripted expert first (section sft)
 seed: 0
 num_envs: 64
-total_steps: 2000000
+total_steps: 256000  # CPU-sized: 30 warm-up + 10 GRPO iterations of 64 envs (on a GPU raise both)
 env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10 ms)
   control_dt: 0.05
   sim_dt: 0.01
@@ -52,7 +52,7 @@ sage:
   fit_steps: 0     # Adam steps fitting the expert's instance to its first frame (0: no fit)
   fit_share: 0.125 # the most envs fitted in a step where not all start (share of num_envs)
 sft:               # sage_jax.algos.sft.SFTConfig
-  iterations: 40
+  iterations: 30
   epochs: 8
   minibatches: 4
   learning_rate: 1.0e-3

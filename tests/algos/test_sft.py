@@ -85,10 +85,11 @@ def test_collect_with_beta_one_replays_the_expert(env_fns):
 
 @pytest.mark.heavy
 def test_imitation_learns_to_open_drawers():
-    """The default warm-up's 40 iterations, at a quarter of its B (16 of 64): a broken loss,
+    """A warm-up of 40 iterations at a quarter of the default B (16 of 64): a broken loss,
     update, label or observation leaves the student's mean action far below this (it opens
     84 % of 32 fresh drawers)."""
-    cfg = TrainConfig(algo=GRPOConfig(), num_envs=16, total_steps=16 * 100 * 40)
+    cfg = TrainConfig(algo=GRPOConfig(), num_envs=16, total_steps=16 * 100 * 40,
+                      sft=SFTConfig(iterations=40))
     trainer = Trainer(cfg)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     step = jax.jit(trainer.sft_iteration)
@@ -102,7 +103,7 @@ def test_imitation_learns_to_open_drawers():
 
 @pytest.mark.slow
 def test_default_command_reaches_80_percent(tmp_path):
-    """`python train.py task=drawer algo=grpo` in full (about 10 minutes on 2 CPU cores)."""
+    """`python train.py task=drawer algo=grpo` in full (about 4.5 minutes on 2 CPU cores)."""
     cfg = config.from_overrides(["task=drawer", "algo=grpo", "checkpoint_every=0",
                                  "rollout_log_every=0"])
     rows = loop.run(cfg, tmp_path / "run", progress=False, plot=False)
