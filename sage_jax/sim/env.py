@@ -344,6 +344,11 @@ class ArticulationEnv:
         info = self._first_frame(info, image, done)
         return state.replace(data=data, obs=self._observe(data, info, image), info=info)
 
+    def observe(self, state: State) -> dict[str, jax.Array]:
+        """The observation of a state as it is now (a post-step state of `advance(...,
+        observe=False)` still carries the previous one); {key: [...]}."""
+        return self._observe(state.data, state.info, self._render(state.data, state.info))
+
     def _first_potential(self, data: mjx.Data, info: EpisodeInfo, new: jax.Array
                          ) -> EpisodeInfo:
         """Where `new`, Φ of the episode's first state (a potential-shaped reward only), so no
