@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The guidance study (docs/sweeps.md, "Choosing guidance on some tasks, testing it on others"):
+# choose the guided setting on CHOOSE_TASKS (GRPO from scratch, the sparse baseline and three
+# guided arms, zip sweeps), then test the choice against the sparse baseline on TEST_TASKS,
+# paired by seed, and print both tables. The sweeps of one phase run side by side (one GPU
+# holds them); each is stopped with SIGTERM (a checkpoint, its rows so far) at its phase's
+# deadline, seconds from the start. Logs and runs go under OUT.
+#
+#   OUT=runs/study bash experiments/guidance_study.sh
+#   CHOOSE_ENVS=64 CHOOSE_STEPS=12800 TEST_ENVS=48 TEST_STEPS=9600 bash experiments/guidance_study.sh  # a CPU smoke run
+set -u
+PY=${PYTHON:-python}
+OUT=${OUT:-runs/guidance_study}
+CHOOSE_TASKS=${CHOOSE_TASKS:-drawer door}
+TEST_TASKS=${TEST_TASKS:-microwave faucet kitchen_pot}
+mkdir -p "$OUT"
+T0=$(date +%s)
+elapsed() { echo $(( $(date +%s) - T0 )); }
+GUIDE="sage.reward.alpha=1 sage.reward.progress=one_sided sage.reward.shaping=potential algo.advantage=split"
+ARMS="sweep.reward.lambda_shape=[0,1,5,5] sweep.reward.sigma=[1,0.1,0.1,0.1] sweep.reward.rho=[1,0.1,0.1,0.1] sweep.sage.lambda_kcs=[0,0.5,0.5,0]"
+
+# One GPU's memory shared by a phase's processes (JAX takes 75 % per process by default).
+share() { [ -n "${MEM_FRACTION:-}" ] && echo "$MEM_FRACTION" || $PY -c "print(round(0.9 / $1, 2))"; }
+
+# sweep TASK ENVS STEPS SEEDS NAME DEADLINE OVERRIDES...: one zip sweep in the background
+sweep() {
+  local task=$1 envs=$2 steps=$3 seeds=$4 name=$5 deadline=$6; shift 6
+  timeout -s TERM -k 30 $(( deadline - $(elapsed) )) $PY train.py task="$task" algo=grpo \
+    warmup=none num_envs="$envs" total_steps="$steps" rollout_log_every=0 \
+    checkpoint_every=1000 stop_at_success=0.8 $GUIDE sweep.grid=zip sweep.seeds="$seeds" \
+    run_dir="$OUT/$name" "$@" > "$OUT/$name.log" 2>&1 &
+}
+
+export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $(echo $CHOOSE_TASKS | wc -w))
+for t in $CHOOSE_TASKS; do
+  sweep "$t" "${CHOOSE_ENVS:-4096}" "${CHOOSE_STEPS:-8000000}" "${CHOOSE_SEEDS:-2}" \
+    "choose_$t" "${CHOOSE_END_S:-100000}" $ARMS
+done
+wait
+chosen=$($PY -m experiments.guidance_speedup choose "$OUT"/choose_*/) || exit 1
+echo "chosen: $chosen ($(elapsed) s)"
+$PY -m experiments.guidance_speedup table "$OUT"/choose_*/ | tee "$OUT/choose_table.md"
+export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $(echo $TEST_TASKS | wc -w))
+for t in $TEST_TASKS; do
+  sweep "$t" "${TEST_ENVS:-3072}" "${TEST_STEPS:-8000000}" "${TEST_SEEDS:-3}" "test_$t" \
+    "${TEST_END_S:-100000}" $chosen
+done
+wait
+$PY -m experiments.guidance_speedup table "$OUT"/test_*/ | tee "$OUT/test_table.md"
+echo "done at $(elapsed) s"
