@@ -11,8 +11,9 @@ import pytest
 
 CACHE = pathlib.Path(os.environ.get("SAGE_JAX_CACHE", pathlib.Path(__file__).parents[1] /
                                     ".jax_cache"))
-# The suite is compile-bound: LLVM's -O1 instead of -O2 compiles it ~20 % faster on the CPU with
-# the same results (-O0 turns a fit's gradient into NaN). Read when the backend starts, below.
+# The suite is compile-bound: LLVM's -O1 instead of -O2 compiled two compile-heavy files 20 %
+# faster from an empty cache (RESULTS.md, the suite's time; -O0 turns a fit's gradient into
+# NaN). XLA reads the flag when the backend starts, after this.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                " --xla_backend_optimization_level=1").strip()
