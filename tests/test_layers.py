@@ -17,10 +17,11 @@ LAYERS = {
     "tasks": 3,
     "policy": 4, "expert": 4,
     "algos": 5,
-    "demo": 6,
+    "demo": 6, "data": 6,
 }
-# Modules only the trainer's layer may import (the env's state and internals).
-TRAINER_ONLY = {"sage_jax.sim.env": ("sim", "tasks", "algos")}
+# Modules only the trainer's layer may import (the env's state and internals); the dataset
+# recorder reads the env's state as the trainer's rollout recorder does.
+TRAINER_ONLY = {"sage_jax.sim.env": ("sim", "tasks", "algos", "data")}
 
 
 def _unit(module: str) -> str:
