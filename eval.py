@@ -16,12 +16,12 @@ import jax
 import numpy as np
 
 from sage_jax import demo, tasks
-from sage_jax.algos import demos, loop, record, rollout
+from sage_jax.algos import demos, loop, record
 from sage_jax.cache import use_compilation_cache
 from sage_jax.io import mcap, video
 from sage_jax.io.checkpoint import CheckpointError
 
-POLICIES = ("expert", "random")
+POLICIES = loop.REFERENCE_POLICIES
 DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "checkpoint": "", "member": "",
             "episodes": "64", "seed": "0", "out": "", "mcap": "", "mcap_envs": "2", "video": ""}
 
@@ -56,20 +56,13 @@ def parse(argv: list[str]) -> dict[str, str]:
 def policy_under_test(args: dict[str, str]):
     """(env, policy(params, state, key), params, name, guide(params, state) or None) for the
     arguments: a trained run's mean action (guided by its concept expert, if it has one), or
-    a reference policy on a task."""
-    if args["run"] or args["checkpoint"]:
-        try:
-            member = int(args["member"]) if args["member"] else None
-            trainer, params, step = loop.load_trained(args["run"] or None,
-                                                      args["checkpoint"] or None, member)
-        except (loop.ConfigError, CheckpointError) as e:
-            raise SystemExit(f"eval.py: {e}") from None
-        return (trainer.env, rollout.mean_action(trainer.apply), params,
-                f"{trainer.cfg.algo.name} iteration {step}", trainer.guide)
-    env = tasks.make(args["task"])
-    policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
-              else demos.random_policy(env))
-    return env, policy, None, args["policy"], None
+    a reference policy on a task (`loop.acting_policy`)."""
+    try:
+        return loop.acting_policy(args["task"], args["policy"], args["run"] or None,
+                                  args["checkpoint"] or None,
+                                  int(args["member"]) if args["member"] else None)
+    except (loop.ConfigError, CheckpointError) as e:
+        raise SystemExit(f"eval.py: {e}") from None
 
 
 def main(argv: list[str]) -> dict:

@@ -23,7 +23,16 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from sage_jax.algos import config, determinism, distributed, population, rollout, warm_start
+from sage_jax import tasks
+from sage_jax.algos import (
+    config,
+    demos,
+    determinism,
+    distributed,
+    population,
+    rollout,
+    warm_start,
+)
 from sage_jax.algos import record as rec
 from sage_jax.algos.config import (
     RUN_KEYS,
@@ -37,6 +46,7 @@ from sage_jax.cache import use_compilation_cache
 from sage_jax.io import checkpoint, lock, mcap, video
 from sage_jax.io.metrics import MetricsLog, acted_alone
 from sage_jax.io.tensorboard import ScalarWriter
+from sage_jax.sim.env import ArticulationEnv
 
 
 def default_run_dir(cfg: TrainConfig, root: str = "runs") -> pathlib.Path:
@@ -465,3 +475,25 @@ def load_trained(run_dir: str | os.PathLike | None = None,
     step, runner = checkpoint.load(checkpoint_path, jax.eval_shape(members.init, members.keys))
     params = jax.tree.map(lambda x: x[member], runner.params)
     return Trainer(config.member_config(cfg, member)), params, step
+
+
+REFERENCE_POLICIES = ("expert", "random")
+
+
+def acting_policy(task: str = "drawer", reference: str = "expert",
+                  run_dir: str | os.PathLike | None = None,
+                  checkpoint_path: str | os.PathLike | None = None, member: int | None = None
+                  ) -> tuple[ArticulationEnv, rollout.Policy, dict | None, str,
+                             rollout.GuideFn | None]:
+    """(env, policy, params, its name, guide or None): with `run_dir` or `checkpoint_path`, a
+    trained run's mean action on its own env, guided by its concept expert if it has one
+    (`load_trained`); else a reference policy on `task`'s env, the scripted expert or uniform
+    random actions. Raises ConfigError or CheckpointError."""
+    if run_dir or checkpoint_path:
+        trainer, params, step = load_trained(run_dir or None, checkpoint_path or None, member)
+        return (trainer.env, rollout.mean_action(trainer.apply), params,
+                f"{trainer.cfg.algo.name} iteration {step}", trainer.guide)
+    env = tasks.make(task)
+    policy = (demos.expert_policy(demos.ScriptedExpert(env)) if reference == "expert"
+              else demos.random_policy(env))
+    return env, policy, None, reference, None

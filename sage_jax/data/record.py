@@ -21,14 +21,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from sage_jax import tasks
-from sage_jax.algos import demos, loop, rollout
+from sage_jax.algos import loop, rollout
 from sage_jax.algos.rollout import GuideFn, Policy
 from sage_jax.cache import use_compilation_cache
 from sage_jax.io import dataset
 from sage_jax.io.checkpoint import CheckpointError
 from sage_jax.sim.env import ArticulationEnv, State
 
-POLICIES = ("expert", "random")
+POLICIES = loop.REFERENCE_POLICIES
 DEFAULTS = {"task": "drawer", "policy": "expert", "run": "", "noise": "0", "episodes": "64",
             "num_envs": "64", "seed": "0", "out": ""}
 
@@ -128,32 +128,17 @@ def parse(argv: list[str]) -> dict[str, str]:
     return args
 
 
-def policy_of(args: dict[str, str]) -> tuple[ArticulationEnv, Policy, object, str,
-                                             GuideFn | None]:
-    """(env, policy, params, its name, guide or None) for the arguments."""
-    if args["run"]:
-        try:
-            trainer, params, step = loop.load_trained(args["run"])
-        except (loop.ConfigError, CheckpointError) as e:
-            raise SystemExit(f"record: {e}") from None
-        return (trainer.env, rollout.mean_action(trainer.apply), params,
-                f"{args['run']} iteration {step}", trainer.guide)
-    env = tasks.make(args["task"])
-    policy = (demos.expert_policy(demos.ScriptedExpert(env)) if args["policy"] == "expert"
-              else demos.random_policy(env))
-    return env, policy, None, args["policy"], None
-
-
 def main(argv: list[str]) -> None:
     args = parse(argv)
     use_compilation_cache()
-    env, policy, params, name, guide = policy_of(args)
     noise = float(args["noise"])
     try:
+        env, policy, params, name, guide = loop.acting_policy(args["task"], args["policy"],
+                                                              args["run"] or None)
         out = record(env, noisy(policy, noise), params, args["out"], int(args["episodes"]),
                      int(args["num_envs"]), int(args["seed"]),
-                     {"policy": name, "noise": noise}, guide)
-    except dataset.DatasetError as e:
+                     {"policy": name, "run": args["run"], "noise": noise}, guide)
+    except (loop.ConfigError, CheckpointError, dataset.DatasetError) as e:
         raise SystemExit(f"record: {e}") from None
     data = dataset.Dataset(out)
     success = data.rollouts()["metric/episode_success"][:, -1]
