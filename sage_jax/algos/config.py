@@ -87,7 +87,71 @@ class GRPOConfig(RLConfig):
                              f"{', '.join(GRPO_ADVANTAGES)}")
 
 
-ALGOS: dict[str, type[RLConfig]] = {"ppo": PPOConfig, "grpo": GRPOConfig}
+@dataclasses.dataclass(frozen=True)
+class OfflineConfig:
+    """What the offline algorithms share (algos/offline.py): `updates` gradient steps in all on
+    minibatches of `batch_size` transitions drawn uniformly from the dataset (`data`),
+    `updates_per_iteration` of them per iteration, each iteration ending with one closed-loop
+    episode of `num_envs` fresh envs acting with the policy's mode (its success is the
+    iteration's); Adam's learning rate and gradient clipping. No warm-up (`warmup` and `sft.*`
+    are for the online algorithms)."""
+
+    name: ClassVar[str]
+    updates: int = 20_000
+    updates_per_iteration: int = 1_000
+    batch_size: int = 256
+    learning_rate: float = 3e-4
+    max_grad_norm: float = 10.0
+
+    def __post_init__(self):
+        if self.updates < 1 or self.updates_per_iteration < 1 or self.batch_size < 1:
+            raise ValueError(f"algo={self.name}: updates, updates_per_iteration and batch_size "
+                             f"must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class OfflineSFTConfig(OfflineConfig):
+    """SAGE-SFT: the policy fitted to the dataset's actions by likelihood, −log π(a | o), plus
+    λ_k·L_kcs on the predicted translation (`sage.kcs`, `sage.lambda_kcs`; v* recorded with the
+    dataset); with `sage.kcs=false`, plain behaviour cloning."""
+
+    name: ClassVar[str] = "sft"
+    learning_rate: float = 1e-3
+
+
+@dataclasses.dataclass(frozen=True)
+class CQLConfig(OfflineConfig):
+    """SAGE-CQL (Kumar et al. 2020, CQL(H)): twin Q networks (`hidden`) with Polyak-averaged
+    targets (`tau`), a SAC tanh-Gaussian actor with its entropy temperature tuned toward
+    `target_entropy` (null: −action size), and the conservative penalty `cql_weight` ·
+    (log Σ exp Q over `cql_samples` uniform and policy actions − Q(s, a_data)); with `lagrange`
+    the weight is scaled by a multiplier tuned to hold that gap at `target_gap`. The reward is
+    r_t of `sage.reward` recomputed from the recorded concept parameters (`mode=sparse`: success
+    alone); `sage.kcs` adds λ_k·L_kcs on the actor's mean translation."""
+
+    name: ClassVar[str] = "cql"
+    gamma: float = 0.99
+    tau: float = 0.005
+    hidden: tuple[int, ...] = (256, 256)
+    cql_weight: float = 5.0
+    cql_samples: int = 10
+    lagrange: bool = False
+    target_gap: float = 1.0
+    target_entropy: float | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not 0.0 <= self.gamma < 1.0 or not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"algo=cql: gamma must be in [0, 1) and tau in (0, 1], got "
+                             f"{self.gamma} and {self.tau}")
+        if self.cql_weight < 0 or self.cql_samples < 1:
+            raise ValueError(f"algo=cql: cql_weight must be >= 0 and cql_samples >= 1, got "
+                             f"{self.cql_weight} and {self.cql_samples}")
+
+
+ALGOS: dict[str, type] = {"ppo": PPOConfig, "grpo": GRPOConfig, "sft": OfflineSFTConfig,
+                          "cql": CQLConfig}
+OFFLINE_ALGOS = tuple(name for name, cls in ALGOS.items() if issubclass(cls, OfflineConfig))
 GRPO_ADVANTAGES = ("group", "split")
 
 
@@ -282,15 +346,17 @@ class SweepConfig:
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Everything one training run needs (typed, frozen; `from_mapping` builds it from the
-    Hydra config)."""
+    Hydra config). `data`: the dataset folders an offline algorithm learns from (their
+    transitions joined; docs/datasets.md); `total_steps` budgets the online ones."""
 
     task: str = "drawer"
     warmup: str = "sft"
     seed: int = 0
     num_envs: int = 64
     total_steps: int = 256_000
+    data: tuple[str, ...] = ()
     env: EnvConfig = EnvConfig()
-    algo: PPOConfig | GRPOConfig = GRPOConfig()
+    algo: PPOConfig | GRPOConfig | OfflineSFTConfig | CQLConfig = GRPOConfig()
     sage: SageConfig = SageConfig()
     sft: SFTConfig = SFTConfig()
     policy: StatePolicyConfig = StatePolicyConfig()
@@ -310,6 +376,11 @@ class TrainConfig:
         if isinstance(self.algo, GRPOConfig):
             check_groups(self.num_envs // self.sweep.size, self.algo.group_size,
                          "num_envs / sweep members" if self.sweep.active else "num_envs")
+        if self.offline:
+            self._check_offline()
+        elif self.data:
+            raise ValueError(f"data= is what the offline algorithms ({', '.join(OFFLINE_ALGOS)}) "
+                             f"learn from; algo={self.algo.name} collects its own")
         if self.sweep.active and self.run.warmup_from:
             raise ValueError("warmup_from starts one run from another's warm-up; a sweep "
                              "trains its own (leave warmup_from unset)")
@@ -324,12 +395,36 @@ class TrainConfig:
             raise ValueError("sage.expert (the concept expert) reads the first frame's part "
                              "points and F_VLA: it needs policy.kind=vla and env.camera=true")
 
+    @property
+    def offline(self) -> bool:
+        """Whether the algorithm learns from `data` rather than from its own rollouts."""
+        return isinstance(self.algo, OfflineConfig)
+
+    def _check_offline(self) -> None:
+        """What an offline algorithm needs: a dataset, the state policy, no camera-only SAGE
+        terms, and a reward recomputable from the recorded concept parameters."""
+        name = f"algo={self.algo.name}"
+        if not self.data:
+            raise ValueError(f"{name} learns from a recorded dataset: give data=<folder> or "
+                             f"data=[<folder>,...] (python -m sage_jax.data.record)")
+        if self.policy.kind != "state":
+            raise ValueError(f"{name} trains the state policy (policy.kind=state); "
+                             f"policy.kind={self.policy.kind} is for the online algorithms")
+        if self.sage.align or self.sage.expert:
+            raise ValueError(f"{name} is guided by the recorded concept parameters: leave "
+                             f"sage.align=false and sage.expert=null")
+        if self.sage.reward.shaping == "potential":
+            raise ValueError(f"{name}: sage.reward.shaping=potential needs Φ of each episode's "
+                             f"first state, which a dataset does not record; allowed: none")
+
+
 
 def hyper_of(cfg: TrainConfig) -> dict[str, float]:
-    """The value of every sweepable key (SWEEP_KEYS) in a config; {key: value}."""
+    """The value of every sweepable key (SWEEP_KEYS) the config's algorithm has; {key: value}."""
     sections = {"reward": cfg.sage.reward, "sage": cfg.sage, "algo": cfg.algo}
     return {f"{section}.{name}": float(getattr(sections[section], name))
-            for section, names in SWEEPABLE.items() for name in names}
+            for section, names in SWEEPABLE.items() for name in names
+            if hasattr(sections[section], name)}
 
 
 def with_values(cfg: TrainConfig, values: Mapping[str, float]) -> TrainConfig:
@@ -340,6 +435,10 @@ def with_values(cfg: TrainConfig, values: Mapping[str, float]) -> TrainConfig:
         reward = dataclasses.replace(cfg.sage.reward, **by_section["reward"])
         sage = dataclasses.replace(cfg.sage, reward=reward, **by_section["sage"])
         algo = dataclasses.replace(cfg.algo, **by_section["algo"])
+    except TypeError:
+        missing = [k for k in by_section["algo"] if not hasattr(cfg.algo, k)]
+        raise ConfigError(f"sweep: algo={cfg.algo.name} has no {', '.join(missing)} to "
+                          f"sweep") from None
     except ValueError as e:
         raise ConfigError(f"sweep: {e}") from e
     return dataclasses.replace(cfg, sage=sage, algo=algo)
@@ -398,7 +497,7 @@ def _sweep_mapping(sweep: SweepConfig) -> dict:
 SECTIONS: dict[str, type] = {"env": EnvConfig, "sage": SageConfig, "sft": SFTConfig,
                              "policy": StatePolicyConfig, "vla": VLAConfig,
                              "tracker": TrackerConfig}
-TOP_KEYS = ("task", "warmup", "seed", "num_envs", "total_steps")
+TOP_KEYS = ("task", "warmup", "seed", "num_envs", "total_steps", "data")
 RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig))
 
 
@@ -411,6 +510,11 @@ def _value(hint: Any, value: Any, key: str) -> Any:
         if isinstance(value, tuple(t for t in options if t is not type(None))):
             return value
         hint = next(t for t in options if t is not type(None))
+    if typing.get_origin(hint) is tuple and typing.get_args(hint)[0] is str:
+        value = [value] if isinstance(value, str) else value
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"'{key}' must be a list of paths, got {value!r}")
+        return tuple(value)
     if typing.get_origin(hint) is tuple:
         try:
             return tuple(_integer(v) for v in value)

@@ -31,6 +31,7 @@ from sage_jax.algos import (
     distributed,
     population,
     rollout,
+    trainers,
     warm_start,
 )
 from sage_jax.algos import record as rec
@@ -69,14 +70,15 @@ def run_dir_of(cfg: TrainConfig) -> pathlib.Path:
 class ShardedSteps:
     """The jitted functions of a Trainer or a Population with the runner laid out on the mesh
     (a trainer's env state split along `data` and the rest replicated; a population's member
-    axis split): init(key), iteration / sft_iteration(runner) -> (runner, metrics),
-    start_rl(runner)."""
+    axis split): init(key), iteration(runner, *model.inputs) / sft_iteration(runner) ->
+    (runner, metrics), start_rl(runner); the last two None for a trainer without a warm-up
+    (the offline ones)."""
 
     shardings: object
     init: Callable
     iteration: Callable
-    sft_iteration: Callable
-    start_rl: Callable
+    sft_iteration: Callable | None
+    start_rl: Callable | None
 
     @staticmethod
     def build(model: Trainer | population.Population, mesh, key: jax.Array) -> ShardedSteps:
@@ -85,11 +87,13 @@ class ShardedSteps:
         shardings = (model.shardings(shape) if isinstance(model, population.Population)
                      else distributed.runner_shardings(shape, mesh))
         jit = lambda f: jax.jit(f, out_shardings=(shardings, distributed.replicated(mesh)))
+        warms = hasattr(model, "sft_iteration")
         return ShardedSteps(shardings=shardings,
                             init=jax.jit(model.init, out_shardings=shardings),
                             iteration=jit(model.iteration),
-                            sft_iteration=jit(model.sft_iteration),
-                            start_rl=jax.jit(model.start_rl, out_shardings=shardings))
+                            sft_iteration=jit(model.sft_iteration) if warms else None,
+                            start_rl=(jax.jit(model.start_rl, out_shardings=shardings)
+                                      if warms else None))
 
 
 @dataclasses.dataclass
@@ -174,7 +178,7 @@ def built(cfg: TrainConfig) -> tuple[Trainer, population.Population | None, Shar
         try:
             mesh = distributed.make_mesh(cfg.run.devices)
             members = population.Population(cfg, mesh) if cfg.sweep.active else None
-            trainer = members.trainer if members else Trainer(cfg, mesh)
+            trainer = members.trainer if members else trainers.make(cfg, mesh)
         except ValueError as e:  # devices, or a batch that does not split over them
             raise ConfigError(str(e)) from e
         key = members.keys if members else jax.random.PRNGKey(cfg.seed)
@@ -214,8 +218,11 @@ def iterate(session: Session) -> list[dict]:
     if it == trainer.sft_iterations > 0:
         session.runner = session.steps.start_rl(session.runner)
     tick = time.perf_counter()
-    step = session.steps.sft_iteration if warm else session.steps.iteration
-    session.runner, metrics = step(session.runner)
+    if warm:
+        session.runner, metrics = session.steps.sft_iteration(session.runner)
+    else:
+        inputs = (session.population or trainer).inputs
+        session.runner, metrics = session.steps.iteration(session.runner, *inputs)
     metrics = distributed.gather_to_host(metrics)
     seconds = time.perf_counter() - tick
     session.iteration = it + 1
@@ -467,14 +474,14 @@ def load_trained(run_dir: str | os.PathLike | None = None,
     if not pathlib.Path(checkpoint_path).is_file():
         raise checkpoint.CheckpointError(f"checkpoint {checkpoint_path} does not exist")
     if not cfg.sweep.active:
-        trainer = Trainer(cfg)
+        trainer = trainers.make(cfg)
         template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
         step, runner = checkpoint.load(checkpoint_path, template)
         return trainer, runner.params, step
     members = population.Population(cfg)
     step, runner = checkpoint.load(checkpoint_path, jax.eval_shape(members.init, members.keys))
     params = jax.tree.map(lambda x: x[member], runner.params)
-    return Trainer(config.member_config(cfg, member)), params, step
+    return trainers.make(config.member_config(cfg, member)), params, step
 
 
 REFERENCE_POLICIES = ("expert", "random")

@@ -12,9 +12,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sage_jax.algos import distributed
+from sage_jax.algos import distributed, trainers
 from sage_jax.algos.config import TrainConfig, hyper_of, member_config
-from sage_jax.algos.trainer import RunnerState, Trainer
+from sage_jax.algos.trainer import RunnerState
 from sage_jax.io.metrics import mean_ci95, setting_label, steps_to
 
 
@@ -31,7 +31,7 @@ class Population:
         if mesh is not None and self.size % mesh.devices.size:
             raise ValueError(f"the sweep's {self.size} members must split evenly over the "
                              f"{mesh.devices.size} devices")
-        self.trainer = Trainer(member_config(cfg, 0))  # shapes and programs shared by all
+        self.trainer = trainers.make(member_config(cfg, 0))  # shapes and programs shared
         base = hyper_of(cfg)
         self.hyper = {k: jnp.asarray([values.get(k, base[k]) for _, values in self.members],
                                      jnp.float32) for k in base}
@@ -41,9 +41,17 @@ class Population:
         """Every member's fresh runner, one per key [M, 2], with its swept values."""
         return jax.vmap(self.trainer.init)(keys, self.hyper)
 
-    def iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
-        """One RL iteration of every member; metrics {name: [M]}."""
-        return jax.vmap(self.trainer.iteration)(runner)
+    @property
+    def inputs(self) -> tuple:
+        """The iteration's arguments beside the runner, shared by every member (an offline
+        algorithm's dataset)."""
+        return self.trainer.inputs
+
+    def iteration(self, runner: RunnerState, *inputs) -> tuple[RunnerState,
+                                                                dict[str, jax.Array]]:
+        """One iteration of every member; metrics {name: [M]}."""
+        axes = (0, *(None for _ in inputs))
+        return jax.vmap(self.trainer.iteration, in_axes=axes)(runner, *inputs)
 
     def sft_iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
         """One warm-up iteration of every member; metrics {name: [M]}."""
@@ -132,17 +140,18 @@ def table(summary_: dict) -> str:
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for s in summary_["settings"]:
         cells = [f"{s['values'][k]:g}" for k in keys] + [str(len(s["seeds"])),
-                                                       _fmt(s["final_success"], 1.0, 3)]
+                                                       interval_text(s["final_success"], 1.0, 3)]
         for t in ("steps_to_80", "steps_to_90"):
-            cells += [_fmt(s[t], 1e6, 2, " M"), f"{s[t]['reached']}/{len(s['seeds'])}"]
+            cells += [interval_text(s[t], 1e6, 2, " M"), f"{s[t]['reached']}/{len(s['seeds'])}"]
         paired = s["vs_first"]
-        cells += [_fmt(paired["final_success"], 1.0, 3),
-                  f"{_fmt(paired['steps_to_80'], 1e6, 2, ' M')} ({paired['steps_to_80']['pairs']})"]
+        steps = paired["steps_to_80"]
+        cells += [interval_text(paired["final_success"], 1.0, 3),
+                  f"{interval_text(steps, 1e6, 2, ' M')} ({steps['pairs']})"]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
-def _fmt(x: dict, scale: float, digits: int, unit: str = "") -> str:
+def interval_text(x: dict, scale: float, digits: int, unit: str = "") -> str:
     """A mean ± half-width as table text ("—" for none)."""
     if x["mean"] is None:
         return "—"

@@ -88,10 +88,17 @@ def sft_loss(params: dict, apply: PolicyApply, demo: Demo, value_coef: float = 0
 def sft_objective(dist: DiagNormal, value: jax.Array, demo: Demo, value_coef: float = 0.0,
                   lambda_kcs: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
     """`sft_loss` given the policy's outputs on the batch (dist [N, A], value [N])."""
-    bc = -jnp.mean(dist.log_prob(demo.label))
+    terms = imitation_terms(dist, demo.label, demo.v_star, demo.kcs_mask)
     value_loss = 0.5 * jnp.mean((value - demo.target) ** 2)
-    kcs = masked_mean(kcs_loss(dist.mean[..., :3], demo.v_star), demo.kcs_mask)
-    loss = bc + value_coef * value_loss + lambda_kcs * kcs
-    return loss, {"loss": loss, "loss_bc": bc, "value_loss": value_loss, "loss_kcs": kcs,
-                  "action_mse": jnp.mean((dist.mean - demo.label) ** 2),
-                  "entropy": jnp.mean(dist.entropy())}
+    loss = terms["loss_bc"] + value_coef * value_loss + lambda_kcs * terms["loss_kcs"]
+    return loss, {"loss": loss, "value_loss": value_loss, **terms}
+
+
+def imitation_terms(dist: DiagNormal, label: jax.Array, v_star: jax.Array,
+                    kcs_mask: jax.Array) -> dict[str, jax.Array]:
+    """−log π(label | o), L_kcs (eq. 4) of the mean's translation where the mask holds, and
+    diagnostics, on a flat batch (dist and label [N, A], v* [N, 3], mask [N]); {name: []}."""
+    return {"loss_bc": -jnp.mean(dist.log_prob(label)),
+            "loss_kcs": masked_mean(kcs_loss(dist.mean[..., :3], v_star), kcs_mask),
+            "action_mse": jnp.mean((dist.mean - label) ** 2),
+            "entropy": jnp.mean(dist.entropy())}

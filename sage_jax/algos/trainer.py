@@ -48,6 +48,8 @@ class Trainer:
     """Builds the env, policy and optimiser for a TrainConfig; `iteration` is pure and jitted.
     With a `mesh`, the envs are split over its `data` axis (algos/distributed.py)."""
 
+    inputs: tuple = ()  # the iteration's arguments beside the runner: none (it collects its own)
+
     def __init__(self, cfg: TrainConfig, mesh=None):
         self.cfg = cfg
         self.mesh = mesh
@@ -72,9 +74,9 @@ class Trainer:
                              f"({self.steps_per_iteration} env steps)")
         self.hyper = hyper_of(cfg)
         updates = max(1, self.num_iterations * a.epochs * a.minibatches)
-        self.optimizer = _adam(a.learning_rate, a.max_grad_norm, updates if a.anneal_lr else None)
+        self.optimizer = adam(a.learning_rate, a.max_grad_norm, updates if a.anneal_lr else None)
         # Same optimiser structure, so one RunnerState fits both phases.
-        self.sft_optimizer = _adam(cfg.sft.learning_rate, cfg.sft.max_grad_norm)
+        self.sft_optimizer = adam(cfg.sft.learning_rate, cfg.sft.max_grad_norm)
         self.expert = ScriptedExpert(self.env)
         sizes = self.env.observation_size
         self.obs_dim = obs_dim = sum(sizes[k][0] for k in state_policy.STATE_KEYS)
@@ -140,14 +142,11 @@ class Trainer:
 
     def env_for(self, hyper: dict):
         """The env with the reward weights of `hyper` (traced values inside a jit)."""
-        names = [k.split(".", 1)[1] for k in hyper if k.startswith("reward.")]
-        config = dataclasses.replace(self.env.reward.config,
-                                     **{n: hyper[f"reward.{n}"] for n in names})
-        return self.env.with_reward(dataclasses.replace(self.env.reward, config=config))
+        return with_reward_weights(self.env, hyper)
 
     def _rl_opt_state(self, params: dict, hyper: dict) -> tuple:
         """A fresh RL optimiser state whose learning rate is `hyper`'s."""
-        return _with_learning_rate(self.optimizer.init(params), hyper["algo.learning_rate"])
+        return with_learning_rate(self.optimizer.init(params), hyper["algo.learning_rate"])
 
     def _algo(self, hyper: dict):
         """The algorithm's config with `hyper`'s clip range and entropy coefficient."""
@@ -353,6 +352,14 @@ class Trainer:
                               reference=runner.params if self.uses_reference else None)
 
 
+def with_reward_weights(env, hyper: dict):
+    """`env` with the reward weights of `hyper` ({"reward.sigma": [], ...}; traced values
+    inside a jit)."""
+    names = [k.split(".", 1)[1] for k in hyper if k.startswith("reward.")]
+    config = dataclasses.replace(env.reward.config, **{n: hyper[f"reward.{n}"] for n in names})
+    return env.with_reward(dataclasses.replace(env.reward, config=config))
+
+
 def _with_min_std(apply, min_std: float):
     """`apply` with its distribution's std floored at `min_std` (RL's exploration floor)."""
     def floored(params: dict, obs: dict[str, jax.Array]):
@@ -362,7 +369,7 @@ def _with_min_std(apply, min_std: float):
     return floored
 
 
-def _adam(learning_rate: float, max_grad_norm: float, anneal_updates: int | None = None
+def adam(learning_rate: float, max_grad_norm: float, anneal_updates: int | None = None
           ) -> optax.GradientTransformation:
     """Adam after global-norm clipping, its learning rate an injectable hyper-parameter (kept in
     the optimiser state, so each member of a sweep has its own), annealed linearly to 0 over
@@ -375,8 +382,8 @@ def _adam(learning_rate: float, max_grad_norm: float, anneal_updates: int | None
                        optax.scale_by_schedule(anneal))
 
 
-def _with_learning_rate(opt_state: tuple, learning_rate: jax.Array) -> tuple:
-    """An `_adam` state with its learning rate set."""
+def with_learning_rate(opt_state: tuple, learning_rate: jax.Array) -> tuple:
+    """An `adam` state with its learning rate set."""
     clip, adam, anneal = opt_state
     hyperparams = {**adam.hyperparams, "learning_rate": jnp.asarray(learning_rate, jnp.float32)}
     return clip, adam._replace(hyperparams=hyperparams), anneal

@@ -10,6 +10,7 @@ warmup: sft        # or none: DAgger-style SFT on the scripted expert first (sec
 seed: 0
 num_envs: 64
 total_steps: 256000  # CPU-sized: 30 warm-up + 10 GRPO iterations of 64 envs (on a GPU raise both)
+data: []           # dataset folders for the offline algos (algo=sft|cql; docs/datasets.md)
 env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10 ms)
   control_dt: 0.05
   sim_dt: 0.01

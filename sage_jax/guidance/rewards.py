@@ -125,25 +125,58 @@ def reward_terms(cfg: RewardConfig, blueprint: Blueprint, goal_sign: float, guid
     and TCP pose; with shaping, also Φ(s') ("potential") for the next step."""
     lo, hi = guide.p_s.joint_range[0], guide.p_s.joint_range[1]
     dpk = (guided_q(guide, q_sim) - guide.q0) / (hi - lo)
-    progress = phi_prog_one_sided if cfg.progress == "one_sided" else phi_prog
-    prog = progress(dpk, 0.5 * goal_sign, cfg.sigma)
     grasps = guided_grasps(blueprint, guide, q_sim)
-    afford = phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho, cfg.w_p, cfg.w_q)
-    r_ac = concept_reward(prog, afford, cfg.w_prog, cfg.w_afford)
-    alpha = 1.0 if cfg.mode == "sparse" else cfg.alpha
     indicator = success if cfg.success == "step" else (
         episode.final & (episode.succeeded | success))
+    return combined_terms(cfg, progress_term(cfg, dpk, goal_sign),
+                          phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho,
+                                     cfg.w_p, cfg.w_q),
+                          success, indicator, episode.potential, gamma)
+
+
+def progress_term(cfg: RewardConfig, dpk: jax.Array, goal_sign: float) -> jax.Array:
+    """φ_prog of the config's form at ΔP_k (a fraction of the joint range), the goal half the
+    range toward `goal_sign`; [] -> []."""
+    progress = phi_prog_one_sided if cfg.progress == "one_sided" else phi_prog
+    return progress(dpk, 0.5 * goal_sign, cfg.sigma)
+
+
+def combined_terms(cfg: RewardConfig, prog: jax.Array, afford: jax.Array, success: jax.Array,
+                   indicator: jax.Array, previous: jax.Array, gamma: float = 1.0
+                   ) -> dict[str, jax.Array]:
+    """R_AC (eq. 8) of φ_prog and φ_afford and r_t = reward_success + reward_dense (eq. 1, or
+    the potential difference from Φ(s) = `previous`), `indicator` the success signal paid;
+    {name: []}."""
+    r_ac = concept_reward(prog, afford, cfg.w_prog, cfg.w_afford)
+    alpha = 1.0 if cfg.mode == "sparse" else cfg.alpha
     terms = {"success": success, "phi_prog": prog, "phi_afford": afford, "r_ac": r_ac,
              "reward_success": alpha * indicator.astype(r_ac.dtype)}
     if cfg.mode == "sparse":
         terms["reward_dense"] = jnp.zeros_like(r_ac)
     elif cfg.shaping == "potential":
-        terms["reward_dense"] = shaped_dense(r_ac, episode.potential, cfg.lambda_shape, gamma)
+        terms["reward_dense"] = shaped_dense(r_ac, previous, cfg.lambda_shape, gamma)
         terms["potential"] = r_ac
     else:  # r_t = α·I_success + (1−α)·R_AC, eq. 1
         terms["reward_dense"] = total_reward(jnp.zeros((), bool), r_ac, alpha)
     terms["reward"] = terms["reward_success"] + terms["reward_dense"]
     return terms
+
+
+def recorded_terms(cfg: RewardConfig, goal_sign: float, concept: dict[str, jax.Array],
+                   success: jax.Array, episode_success: jax.Array, final: jax.Array
+                   ) -> dict[str, jax.Array]:
+    """The reward terms of one recorded step under `cfg`, as the env computed them with the
+    simulator's instance guiding, from a dataset's `concept/*` arrays (TCP pose [3], [4],
+    P_k^t [], P_k^0 [], joint range [2], G_set [K, 3], [K, 4]), the step's success and latched
+    success (floats) and whether it ended the episode []; not for potential shaping (Φ of the
+    episode's first state is not recorded)."""
+    lo, hi = concept["joint_range"][0], concept["joint_range"][1]
+    dpk = (concept["q"] - concept["q0"]) / (hi - lo)
+    afford = phi_afford(concept["tcp_pos"], concept["tcp_quat"], concept["grasp_pos"],
+                        concept["grasp_quat"], cfg.rho, cfg.w_p, cfg.w_q)
+    indicator = success if cfg.success == "step" else jnp.where(final, episode_success, 0.0)
+    return combined_terms(cfg, progress_term(cfg, dpk, goal_sign), afford, success,
+                          indicator, jnp.zeros_like(afford))
 
 
 @dataclasses.dataclass(frozen=True)

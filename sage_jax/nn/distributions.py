@@ -46,3 +46,23 @@ class DiagNormal(PyTreeNode):
         diff = (self.mean - other.mean) * jnp.exp(-other.log_std)
         return jnp.sum(0.5 * (var_ratio + diff * diff - 1.0) - (self.log_std - other.log_std),
                        axis=-1)
+
+
+class TanhNormal(PyTreeNode):
+    """a = tanh(u), u ~ N(mean, diag(exp(log_std))²): SAC's squashed Gaussian, its actions
+    inside (−1, 1); mean [..., A], log_std [..., A]."""
+
+    mean: jax.Array
+    log_std: jax.Array
+
+    def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """A reparameterised sample [..., A] and its log density [...] (the Gaussian's, less
+        Σ log(1 − tanh(u)²), computed as 2·(log 2 − u − softplus(−2u)) for stability)."""
+        base = DiagNormal(self.mean, self.log_std)
+        u = base.sample(key)
+        log_det = jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), axis=-1)
+        return jnp.tanh(u), base.log_prob(u) - log_det
+
+    def mode(self) -> jax.Array:
+        """tanh of the Gaussian's mean (the action a trained policy executes); [..., A]."""
+        return jnp.tanh(self.mean)

@@ -281,7 +281,15 @@ def test_more_devices_than_available_is_a_config_error(tmp_path):
         loop.run(TrainConfig(run=RunConfig(devices="many")), tmp_path / "run")
 
 
-def test_default_run_dirs_are_unique_within_a_second(tmp_path):
+def test_default_run_dirs_are_unique_within_a_second(tmp_path, monkeypatch):
+    import datetime
+
+    class Frozen(datetime.datetime):  # both calls within one second, however slow the machine
+        @classmethod
+        def now(cls, tz=None):
+            return cls(2026, 1, 1, 12, 0, 0)
+
+    monkeypatch.setattr(loop.datetime, "datetime", Frozen)
     cfg = TrainConfig()
     first = loop.default_run_dir(cfg, str(tmp_path))
     first.mkdir(parents=True)

@@ -86,8 +86,8 @@ def test_the_command_refuses_bad_arguments_by_name():
 @pytest.mark.heavy
 def test_recorded_episodes_hold_what_the_reward_was_computed_from(tmp_path):
     """Three noisy expert episodes of a short drawer episode, two per shard: shapes, the
-    observation chain, and φ_prog, φ_afford, R_AC recomputed from the concept arrays equal the
-    logged terms."""
+    observation chain, and φ_prog, φ_afford, R_AC and r_t (`rewards.recorded_terms`) recomputed
+    from the concept arrays equal the logged terms."""
     from sage_jax import tasks
     from sage_jax.algos import demos
     from sage_jax.guidance import rewards
@@ -118,3 +118,11 @@ def test_recorded_episodes_hold_what_the_reward_was_computed_from(tmp_path):
                                atol=1e-6)
     np.testing.assert_allclose(rewards.concept_reward(prog, afford, cfg.w_prog, cfg.w_afford),
                                r["metric/r_ac"].reshape(-1), rtol=1e-5, atol=1e-6)
+    # The library's recomputation of r_t from what was recorded, as an offline algorithm runs it.
+    flat = lambda k: r[k].reshape(-1, *r[k].shape[2:])  # noqa: E731
+    terms = jax.vmap(lambda c, s, e, f: rewards.recorded_terms(cfg, env.task.goal_sign, c, s, e,
+                                                                f))(
+        {k: flat(f"concept/{k}") for k in c}, flat("metric/success"),
+        flat("metric/episode_success"), flat("done"))
+    np.testing.assert_allclose(terms["reward"], r["metric/reward"].reshape(-1), rtol=1e-5,
+                               atol=1e-6)

@@ -1,0 +1,183 @@
+"""The offline variants: CQL(H)'s penalty against a NumPy reference, its losses' gradients
+reaching only their own parameters, r_t recomputed under the run's reward weights, refusals
+naming the key or file, and (heavy) SFT and CQL runs on a recorded dataset that checkpoint and
+resume to identical metrics."""
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sage_jax import tasks
+from sage_jax.algos import loop, offline, trainer
+from sage_jax.algos.config import ConfigError, CQLConfig, from_overrides
+from sage_jax.io import dataset
+from sage_jax.io.checkpoint import list_checkpoints
+
+
+def test_cql_penalty_matches_a_numpy_reference():
+    rng = np.random.default_rng(0)
+    e, k, n = 2, 3, 5
+    q_data = rng.normal(size=(e, n))
+    q_uniform = rng.normal(size=(e, k, n))
+    q_policy = rng.normal(size=(e, 2 * k, n))
+    log_prob = rng.normal(size=(2 * k, n))
+    log_density = 7 * np.log(0.5)
+    weighted = np.concatenate([q_uniform - log_density, q_policy - log_prob[None]], axis=1)
+    expected = np.log(np.exp(weighted).sum(axis=1)).mean(axis=-1) - q_data.mean(axis=-1)
+    got = offline.cql_penalty(*map(jnp.asarray, (q_data, q_uniform)), log_density,
+                              jnp.asarray(q_policy), jnp.asarray(log_prob))
+    np.testing.assert_allclose(got, expected, rtol=1e-5)
+
+
+def _batch(n=6, obs_dim=(14, 11), action_dim=7, seed=0) -> offline.Transitions:
+    rng = np.random.default_rng(seed)
+    f = lambda *s: jnp.asarray(rng.normal(size=s), jnp.float32)  # noqa: E731
+    obs = lambda: {"proprio": f(n, obs_dim[0]), "privileged": f(n, obs_dim[1])}  # noqa: E731
+    concept = {"tcp_pos": f(n, 3), "tcp_quat": jnp.tile(jnp.array([1.0, 0, 0, 0]), (n, 1)),
+               "q": jnp.linspace(0.0, 0.2, n), "q0": jnp.zeros(n),
+               "joint_range": jnp.tile(jnp.array([0.0, 0.3]), (n, 1)),
+               "grasp_pos": f(n, 2, 3), "grasp_quat": jnp.tile(jnp.array([1.0, 0, 0, 0]),
+                                                              (n, 2, 1))}
+    final = jnp.arange(n) == n - 1
+    return offline.Transitions(
+        obs=obs(), next_obs=obs(), action=jnp.clip(f(n, action_dim), -1, 1),
+        terminal=jnp.zeros(n, bool), final=final, success=(jnp.arange(n) >= 4) * 1.0,
+        episode_success=(jnp.arange(n) >= 4) * 1.0, v_star=f(n, 3),
+        kcs_mask=jnp.arange(n) % 2 == 0, concept=concept)
+
+
+def test_cql_losses_reach_only_their_own_parameters():
+    """The target critic and the state statistics get no gradient; the actor's comes from its
+    SAC loss alone (the critic is held fixed there) and the critic's from TD + CQL."""
+    cfg = CQLConfig(hidden=(16,), cql_samples=2, lagrange=True)
+    batch = _batch()
+    key = jax.random.PRNGKey(0)
+    k_actor, k_critic = jax.random.split(key)
+    critic = offline.critic_init(k_critic, 25, 7, cfg.hidden)
+    params = {"actor": offline.actor_init(k_actor, 25, 7, (16,)), "critic": critic,
+              "target": jax.tree.map(lambda x: x + 0.1, critic), "log_alpha": jnp.zeros(()),
+              "log_cql_multiplier": jnp.zeros(()),
+              "obs_norm": {"mean": jnp.zeros(25), "var": jnp.ones(25), "count": jnp.ones(())}}
+    reward = jnp.ones(6)
+
+    def part(name, p):
+        return offline.cql_losses(p, batch, reward, key, cfg, 0.5, -7.0)[1][name]
+
+    grads = jax.grad(lambda p: offline.cql_losses(p, batch, reward, key, cfg, 0.5, -7.0)[0])(
+        params)
+    for name in ("target", "obs_norm"):
+        assert all(np.all(g == 0) for g in jax.tree.leaves(grads[name])), name
+    actor_only = jax.grad(lambda p: part("loss_actor", p))(params)
+    _assert_trees_close(grads["actor"], actor_only["actor"])
+    critic_only = jax.grad(lambda p: part("loss_td", p) + part("cql_gap", p) * 2 * cfg.cql_weight
+                           - 2 * cfg.cql_weight * cfg.target_gap)(params)
+    _assert_trees_close(grads["critic"], critic_only["critic"])
+    # The multiplier rises while the gap is above its target.
+    gap = float(part("cql_gap", params))
+    assert np.sign(grads["log_cql_multiplier"]) == -np.sign(gap - cfg.target_gap)
+
+
+def _assert_trees_close(a, b):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        assert np.any(x != 0)
+        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-6)
+
+
+def test_recomputed_rewards_follow_the_run_s_reward_weights():
+    env = tasks.make("drawer")
+    batch = _batch()
+    hyper = lambda **w: {f"reward.{k}": jnp.float32(v) for k, v in w.items()}  # noqa: E731
+    sparse = offline.rewards(env.with_reward(dataclasses.replace(
+        env.reward, config=dataclasses.replace(env.reward.config, mode="sparse"))), batch)
+    np.testing.assert_array_equal(sparse, batch.success)
+    wide = offline.rewards(trainer.with_reward_weights(env, hyper(sigma=1.0)), batch)
+    narrow = offline.rewards(trainer.with_reward_weights(env, hyper(sigma=0.05)), batch)
+    assert np.all(np.asarray(narrow) < np.asarray(wide))  # the part is short of the goal
+    # r_t = α·I_success + (1 − α)·R_AC (eq. 1) with α = 0: R_AC alone.
+    r_ac = offline.rewards(trainer.with_reward_weights(env, hyper(alpha=0.0)), batch)
+    terminal = dataclasses.replace(env.reward.config, success="terminal", alpha=1.0)
+    paid = offline.rewards(env.with_reward(dataclasses.replace(env.reward, config=terminal)),
+                           batch)
+    np.testing.assert_array_equal(paid, [0, 0, 0, 0, 0, 1])
+    assert np.all(np.asarray(r_ac) > 0) and np.all(np.asarray(r_ac) <= 3)
+
+
+def _dataset(path, task="drawer", episode_steps=100, drop=()):
+    arrays = {"obs/proprio": (14,), "obs/privileged": (11,), "next_obs/proprio": (14,),
+              "next_obs/privileged": (11,), "action": (7,), "done": (), "truncated": (),
+              "v_star": (3,), "kcs_mask": (), "metric/success": (),
+              "metric/episode_success": (), "concept/tcp_pos": (3,), "concept/tcp_quat": (4,),
+              "concept/q": (), "concept/q0": (), "concept/joint_range": (2,),
+              "concept/grasp_pos": (2, 3), "concept/grasp_quat": (2, 4)}
+    shard = {k: np.zeros((1, 2, *s), np.float32) for k, s in arrays.items() if k not in drop}
+    env = json.loads(json.dumps(dataclasses.asdict(tasks.make(task).config)))
+    return dataset.write(path, [shard], {"task": task,
+                                         "env": {**env, "episode_steps": episode_steps}})
+
+
+def test_offline_configs_refuse_what_they_cannot_use_by_name(tmp_path):
+    with pytest.raises(ConfigError, match="algo=cql learns from a recorded dataset: give data="):
+        from_overrides(["algo=cql"])
+    with pytest.raises(ConfigError, match="algo=ppo collects its own"):
+        from_overrides(["algo=ppo", "data=[x]"])
+    with pytest.raises(ConfigError, match="policy.kind=vla is for the online algorithms"):
+        from_overrides(["algo=sft", "data=x", "policy.kind=vla"])
+    with pytest.raises(ConfigError, match="shaping=potential needs Φ"):
+        from_overrides(["algo=cql", "data=x", "sage.reward.shaping=potential"])
+    with pytest.raises(ConfigError, match="algo=cql has no clip_eps to sweep"):
+        from_overrides(["algo=cql", "data=x", "sweep.algo.clip_eps=[0.1,0.2]"])
+    sweep = from_overrides(["algo=cql", "data=x", "sweep.reward.sigma=[1,0.1]"])
+    assert sweep.sweep.size == 2 and sweep.data == ("x",)
+
+
+@pytest.mark.parametrize("problem,message", [
+    ("task", "recorded on task 'door', this run trains 'drawer'"),
+    ("env", r"env.episode_steps=50 \(this run: 100\)"),
+    ("arrays", r"lacks the arrays \['concept/q0'\]")])
+def test_a_dataset_that_does_not_fit_the_run_is_refused_naming_it(tmp_path, problem, message):
+    path = _dataset(tmp_path / "d", task="door" if problem == "task" else "drawer",
+                    episode_steps=50 if problem == "env" else 100,
+                    drop=("concept/q0",) if problem == "arrays" else ())
+    env = json.loads(json.dumps(dataclasses.asdict(tasks.make("drawer").config)))
+    with pytest.raises(dataset.DatasetError, match=message):
+        offline.load((str(path),), "drawer", env)
+    if problem == "task":
+        loaded = offline.load((str(_dataset(tmp_path / "e")),) * 2, "drawer", env)
+        assert loaded.action.shape == (4, 7) and loaded.concept["grasp_pos"].shape == (4, 2, 3)
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("algo", ["sft", "cql"])
+def test_an_offline_run_checkpoints_and_resumes_identically(tmp_path, algo):
+    """Four noisy expert episodes of a 12-step drawer recorded; two iterations of 4 updates
+    and a 4-env evaluation, whole and cut after the first then resumed: the same rows."""
+    from sage_jax.algos import demos
+    from sage_jax.data import record
+
+    env = tasks.make("drawer", episode_steps=12)
+    policy = record.noisy(demos.expert_policy(demos.ScriptedExpert(env)), 0.2)
+    data = record.record(env, policy, None, tmp_path / "data", episodes=4, num_envs=4, seed=0,
+                         meta={"policy": "expert", "noise": 0.2})
+    keys = [f"algo={algo}", f"data={data}", "env.episode_steps=12", "num_envs=4",
+            "algo.updates=8", "algo.updates_per_iteration=4", "algo.batch_size=8",
+            "rollout_log_every=0", "checkpoint_every=1"]
+    keys += ["algo.hidden=[16]", "algo.cql_samples=2"] if algo == "cql" else []
+    whole = loop.run(from_overrides([*keys, f"run_dir={tmp_path / 'whole'}"]), progress=False,
+                     plot=False)
+    assert [r["iteration"] for r in whole] == [0, 1] and whole[1]["env_steps"] == 2 * 4 * 8
+    assert whole[0]["episodes"] == 4 and 0 <= whole[1]["success"] <= 1
+    assert ("cql_gap" if algo == "cql" else "loss_bc") in whole[0]
+    cut = tmp_path / "cut"
+    loop.run(from_overrides([*keys, f"run_dir={cut}", "max_iterations=1"]), progress=False)
+    assert len(list_checkpoints(cut / "checkpoints")) == 1
+    resumed = loop.run(from_overrides([*keys, f"resume={cut}"]), progress=False, plot=False)
+    for a, b in zip(whole, resumed, strict=True):
+        for k in a:
+            if k != "steps_per_s" and a[k] is not None:
+                assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
+    _, params, step = loop.load_trained(tmp_path / "whole")
+    assert step == 2 and ("actor" in params) == (algo == "cql")
