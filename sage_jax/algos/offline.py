@@ -213,7 +213,7 @@ class OfflineTrainer:
     """Builds the env (for the closed-loop evaluation), the policy and the optimiser of an
     offline algorithm; `iteration(runner, data)` is pure and jitted, `inputs` is its data."""
 
-    sft_iterations = 0
+    sft_iterations = 0  # no warm-up: the loop's iterations are all `iteration`
 
     def __init__(self, cfg: TrainConfig, mesh=None):
         self.cfg = cfg
@@ -247,6 +247,7 @@ class OfflineTrainer:
 
     @property
     def total_iterations(self) -> int:
+        """The run's iterations: `algo.updates` / `algo.updates_per_iteration`."""
         return self.num_iterations
 
     def env_steps(self, iterations: int) -> int:
