@@ -48,7 +48,7 @@ import numpy as np
 from omegaconf.errors import OmegaConfBaseException
 
 from sage_jax.algos import config, loop
-from sage_jax.algos.config import ALGOS
+from sage_jax.algos.config import ONLINE_ALGOS
 from sage_jax.cache import use_compilation_cache
 from sage_jax.io import checkpoint
 from sage_jax.io.metrics import acted_alone, steps_to, training_seconds
@@ -294,7 +294,7 @@ def run_side_by_side(commands: dict[str, list[str]], jobs: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
-    parser.add_argument("--algos", nargs="+", default=["grpo"], choices=ALGOS)
+    parser.add_argument("--algos", nargs="+", default=["grpo"], choices=ONLINE_ALGOS)
     parser.add_argument("--variants", "--rewards", nargs="+", default=["concept", "sparse"],
                         choices=sorted(VARIANTS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
@@ -314,9 +314,9 @@ def main() -> None:
             parser.error(f"{flag} must be at least 1, got {value}")
     for item in args.set:
         prefix = algo_prefix(item)[0]
-        if prefix is not None and prefix not in ALGOS:
+        if prefix is not None and prefix not in ONLINE_ALGOS:
             parser.error(f"--set {item}: '{prefix}' is no algo; allowed prefixes: "
-                         f"{', '.join(sorted(ALGOS))}")
+                         f"{', '.join(sorted(ONLINE_ALGOS))}")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.jobs > 1:

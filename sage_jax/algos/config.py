@@ -152,6 +152,7 @@ class CQLConfig(OfflineConfig):
 ALGOS: dict[str, type] = {"ppo": PPOConfig, "grpo": GRPOConfig, "sft": OfflineSFTConfig,
                           "cql": CQLConfig}
 OFFLINE_ALGOS = tuple(name for name, cls in ALGOS.items() if issubclass(cls, OfflineConfig))
+ONLINE_ALGOS = tuple(name for name in ALGOS if name not in OFFLINE_ALGOS)
 GRPO_ADVANTAGES = ("group", "split")
 
 
