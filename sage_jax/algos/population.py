@@ -1,10 +1,11 @@
 """A sweep trained as one population (the PureJaxRL pattern): member m of `cfg.sweep` is the
 ordinary run `config.member_config(cfg, m)` (its seed, its swept values, num_envs / members
 envs), with its own parameters, optimiser state, state statistics, RNG and envs. Every member
-shares one `Trainer`; the population's iteration is that trainer's iteration `vmap`ped over a
-leading member axis [M, ...] of the runner state, and the swept values are data in each
-member's `RunnerState.hyper`, so one compiled program serves the whole grid. With a mesh the
-member axis is split over its devices."""
+shares one trainer (`trainers.make`); the population's iteration is that trainer's iteration
+`vmap`ped over a leading member axis [M, ...] of the runner state (an offline algorithm's
+dataset shared, not mapped), and the swept values are data in each member's
+`RunnerState.hyper`, so one compiled program serves the whole grid. With a mesh the member
+axis is split over its devices."""
 
 from __future__ import annotations
 

@@ -181,3 +181,16 @@ def test_an_offline_run_checkpoints_and_resumes_identically(tmp_path, algo):
                 assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
     _, params, step = loop.load_trained(tmp_path / "whole")
     assert step == 2 and ("actor" in params) == (algo == "cql")
+
+
+@pytest.mark.parametrize("algo", ["sft", "cql"])
+def test_the_algo_yaml_holds_the_config_s_defaults(algo):
+    import pathlib
+
+    import yaml
+
+    from sage_jax.algos.config import ALGOS
+
+    path = pathlib.Path(__file__).parents[2] / f"sage_jax/configs/algo/{algo}.yaml"
+    defaults = json.loads(json.dumps(dataclasses.asdict(ALGOS[algo]())))
+    assert yaml.safe_load(path.read_text()) == {"name": algo, **defaults}
