@@ -102,8 +102,8 @@ def load(paths: tuple[str, ...], task: str, env_config: dict) -> Transitions:
 
 def sample(data: Transitions, key: jax.Array, size: int) -> Transitions:
     """`size` transitions drawn uniformly with replacement; [size, ...]."""
-    n = data.action.shape[0]
-    return jax.tree.map(lambda x: x[jax.random.randint(key, (size,), 0, n)], data)
+    indices = jax.random.randint(key, (size,), 0, data.action.shape[0])
+    return jax.tree.map(lambda x: x[indices], data)
 
 
 def rewards(env, data: Transitions) -> jax.Array:
@@ -158,9 +158,8 @@ def cql_losses(params: dict, batch: Transitions, reward: jax.Array, key: jax.Arr
     """The critic's TD + CQL loss, the actor's SAC loss (+ λ_k·L_kcs on its mean translation),
     the temperature's and (with `lagrange`) the multiplier's losses, summed: each part's
     gradient reaches only its own parameters; [] and metrics."""
-    x = normalize.normalize(params["obs_norm"], state_policy.state_features(batch.obs))
-    x_next = normalize.normalize(params["obs_norm"],
-                                 state_policy.state_features(batch.next_obs))
+    x = state_policy.normalized_state(params, batch.obs)
+    x_next = state_policy.normalized_state(params, batch.next_obs)
     stop = jax.lax.stop_gradient
     k_pi, k_next, k_uniform, k_cur, k_later = jax.random.split(key, 5)
     alpha = jnp.exp(params["log_alpha"])
@@ -273,7 +272,7 @@ class OfflineTrainer:
         CQL's actor has no value: 0)."""
         if not self.is_cql:
             return state_policy.apply(params, obs)
-        x = normalize.normalize(params["obs_norm"], state_policy.state_features(obs))
+        x = state_policy.normalized_state(params, obs)
         dist = actor(params["actor"], x)
         return dist, jnp.zeros(dist.mean.shape[:-1])
 
@@ -305,7 +304,8 @@ class OfflineTrainer:
         grad_fn = jax.value_and_grad(self._loss, has_aux=True)
         (_, metrics), grads = grad_fn(params, batch, hyper, key)
         if self.is_cql:  # the optimiser's clipping is per part: the critic's scale is its own
-            grads = {k: _clip(g, self.algo_cfg.max_grad_norm) for k, g in grads.items()}
+            clip = optax.clip_by_global_norm(self.algo_cfg.max_grad_norm)
+            grads = {k: clip.update(g, optax.EmptyState())[0] for k, g in grads.items()}
         updates, opt_state = self.optimizer.update(grads, opt_state, params)
         params = optax.apply_updates(params, updates)
         if self.is_cql:
@@ -356,8 +356,3 @@ class OfflineTrainer:
                                 iteration=runner.iteration + 1)
         return runner, metrics
 
-
-def _clip(tree, max_norm: float):
-    """`tree` scaled down to a global norm of at most `max_norm`."""
-    norm = jnp.sqrt(sum(jnp.sum(g * g) for g in jax.tree.leaves(tree)))
-    return jax.tree.map(lambda g: g * jnp.minimum(1.0, max_norm / (norm + 1e-6)), tree)
