@@ -199,7 +199,8 @@ class SFTConfig:
 @dataclasses.dataclass(frozen=True)
 class SageConfig:
     """SAGE switches: the reward and its weights (`reward`: RewardConfig; `reward.mode=sparse` is
-    success only), λ_k·L_kcs, λ_a(t)·L_align (VLA with the camera only), λ_a decaying from
+    success only), λ_k·L_kcs (on the held steps; with `kcs_until_goal` only those before the
+    episode first reaches its goal), λ_a(t)·L_align (VLA with the camera only), λ_a decaying from
     `lambda_align` to 0 over `align_horizon` of the RL iterations; `expert`, a pre-trained
     structural head (python -m sage_jax.expert.pretrain), turns on the concept expert (structural
     head + Adapter + dynamic head), and `params` says which parameters guide (GUIDANCE; `auto`:
@@ -211,6 +212,7 @@ class SageConfig:
     reward: RewardConfig = RewardConfig()
     kcs: bool = True
     lambda_kcs: float = 0.5
+    kcs_until_goal: bool = False
     align: bool = False
     lambda_align: float = 0.5
     align_horizon: float = 1.0

@@ -47,7 +47,8 @@ LOG_STD_RANGE = (-5.0, 2.0)  # the SAC actor's log-std, squashed into this range
 class Transitions(PyTreeNode):
     """Recorded control steps, flat [N, ...]: the state observation acted on and the one after,
     the action, whether the step ended the episode by termination (not the time limit) or at
-    all, the step's success and latched success, v* and the L_kcs mask, and the concept
+    all, the step's success and latched success, v*, the L_kcs mask (the gripper holds the
+    part) and whether the episode had reached its goal before the step, and the concept
     parameters R_AC is computed from (`CONCEPT_KEYS`)."""
 
     obs: dict[str, jax.Array]
@@ -59,6 +60,7 @@ class Transitions(PyTreeNode):
     episode_success: jax.Array
     v_star: jax.Array
     kcs_mask: jax.Array
+    reached: jax.Array
     concept: dict[str, jax.Array]
 
 
@@ -86,8 +88,11 @@ def load(paths: tuple[str, ...], task: str, env_config: dict) -> Transitions:
         if missing:
             raise DatasetError(f"{path} lacks the arrays {missing} (record it with "
                                f"python -m sage_jax.data.record)")
-        flat = data.transitions()
-        parts.append({k: flat[k] for k in needed})
+        rollouts = data.rollouts()
+        rollouts["reached"] = reached_before(rollouts["metric/episode_success"],
+                                             rollouts["done"])
+        parts.append({k: rollouts[k].reshape(-1, *rollouts[k].shape[2:])
+                      for k in (*needed, "reached")})
     joined = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     done, truncated = joined["done"].astype(bool), joined["truncated"].astype(bool)
     return Transitions(
@@ -97,7 +102,16 @@ def load(paths: tuple[str, ...], task: str, env_config: dict) -> Transitions:
         final=jnp.asarray(done), success=jnp.asarray(joined["metric/success"], jnp.float32),
         episode_success=jnp.asarray(joined["metric/episode_success"], jnp.float32),
         v_star=jnp.asarray(joined["v_star"]), kcs_mask=jnp.asarray(joined["kcs_mask"]),
+        reached=jnp.asarray(joined["reached"]),
         concept={k: jnp.asarray(joined[f"concept/{k}"]) for k in CONCEPT_KEYS})
+
+
+def reached_before(episode_success: np.ndarray, done: np.ndarray) -> np.ndarray:
+    """Whether each step's episode had reached its goal before the step: the latched success
+    recorded after the step before, within the same episode; [R, T] x2 -> [R, T] bool."""
+    reached = np.zeros(episode_success.shape, bool)
+    reached[:, 1:] = (episode_success[:, :-1] > 0) & ~done[:, :-1].astype(bool)
+    return reached
 
 
 def sample(data: Transitions, key: jax.Array, size: int) -> Transitions:
@@ -289,6 +303,8 @@ class OfflineTrainer:
     def _loss(self, params: dict, batch: Transitions, hyper: dict, key: jax.Array):
         """The algorithm's loss on a minibatch [N]; [] and metrics."""
         lambda_kcs = hyper["sage.lambda_kcs"] if self.cfg.sage.kcs else 0.0
+        batch = batch.replace(kcs_mask=rollout.kcs_gate(batch.kcs_mask, batch.reached,
+                                                        self.cfg.sage.kcs_until_goal))
         if self.is_cql:
             reward = rewards(with_reward_weights(self.env, hyper), batch)
             return cql_losses(params, batch, reward, key, self.algo_cfg, lambda_kcs,

@@ -78,16 +78,25 @@ def guided(guide: GuideFn | None, params: Any, state: State) -> State:
     return state if guide is None else guide(params, state)
 
 
-def kcs_targets(env: ArticulationEnv, state: State) -> tuple[jax.Array, jax.Array]:
-    """v*_t of each env's guide [B, 3] and whether the gripper holds the part [B] (where L_kcs
-    supervises the action: moving along the joint is what the task needs there)."""
+def kcs_targets(env: ArticulationEnv, state: State, until_goal: bool = False
+                ) -> tuple[jax.Array, jax.Array]:
+    """v*_t of each env's guide [B, 3] and the L_kcs mask [B]: whether the gripper holds the
+    part (moving along the joint is what the task needs there), with `until_goal` only until
+    the episode has first reached its goal (`kcs_gate`)."""
     def one(s: State) -> tuple[jax.Array, jax.Array]:
         tcp_pos, tcp_quat = env.tcp_pose(s.data)
         q = env.kinematic_params(s.data, s.info).q
         v_star = kcs_target(env.blueprint, env.task.goal_sign, s.info.guide, tcp_pos,
                             tcp_quat, q)
-        return v_star, env.holding(s.data, s.info)
+        return v_star, kcs_gate(env.holding(s.data, s.info), s.info.succeeded, until_goal)
     return jax.vmap(one)(state)
+
+
+def kcs_gate(holding: jax.Array, reached: jax.Array, until_goal: bool) -> jax.Array:
+    """Where L_kcs supervises: the held steps, with `until_goal` only those before the episode
+    has reached its goal (past it the motion is done, and an expert easing to a stop there
+    moves in no direction worth copying); [...] bool x2 -> [...] bool."""
+    return holding & ~reached if until_goal else holding
 
 
 def start(env: ArticulationEnv, keys: jax.Array, params: Any = None,
@@ -118,11 +127,11 @@ def _env_step(env: ArticulationEnv, guide: GuideFn | None, policy: Policy, param
 
 
 def run(env: ArticulationEnv, policy: Policy, params: Any, state: State, key: jax.Array,
-        length: int, guide: GuideFn | None = None, record: RecordFn | None = None
-        ) -> tuple[State, Step, dict[str, jax.Array]]:
+        length: int, guide: GuideFn | None = None, record: RecordFn | None = None,
+        kcs_until_goal: bool = False) -> tuple[State, Step, dict[str, jax.Array]]:
     """`length` steps from a batched state [B] (guided, as `start` gives it); returns the
-    state after them, the steps [T, B, ...] and the policy's decision on that state (its
-    value bootstraps PPO's returns)."""
+    state after them, the steps [T, B, ...] (their L_kcs mask gated by `kcs_until_goal`) and
+    the policy's decision on that state (its value bootstraps PPO's returns)."""
     key, k_first = jax.random.split(key)
 
     def body(carry, _):
@@ -130,7 +139,7 @@ def run(env: ArticulationEnv, policy: Policy, params: Any, state: State, key: ja
         key, k_next = jax.random.split(key)
         action = decision["action"]
         with jax.named_scope("kcs_target"):
-            v_star, kcs_mask = kcs_targets(env, state)
+            v_star, kcs_mask = kcs_targets(env, state, kcs_until_goal)
         with jax.named_scope("env"):
             post, nxt, next_decision = _env_step(env, guide, policy, params, state, action,
                                                  k_next)

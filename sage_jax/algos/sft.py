@@ -63,11 +63,13 @@ def collect(env: ArticulationEnv, expert: ScriptedExpert, apply: PolicyApply, pa
             state: State, key: jax.Array, length: int, beta: jax.Array, noise: float,
             gamma: float, guide: GuideFn | None = None,
             student_mean: bool | jax.Array = False,
-            expert_envs: int | jax.Array = 0) -> tuple[State, Demo]:
+            expert_envs: int | jax.Array = 0, kcs_until_goal: bool = False
+            ) -> tuple[State, Demo]:
     """Roll out the `mixture` for `length` steps from a batched state [B] (guided as
     rollout.start gives it); returns the final state and the labelled steps [T, B, ...]."""
     policy = mixture(expert, apply, beta, noise, student_mean, expert_envs)
-    state, steps, _ = rollout.run(env, policy, params, state, key, length, guide)
+    state, steps, _ = rollout.run(env, policy, params, state, key, length, guide,
+                                  kcs_until_goal=kcs_until_goal)
     # Discounted return-to-go: GAE with V = 0 and λ = 1 (truncation bootstraps with V = 0).
     zeros = jnp.zeros_like(steps.reward)
     _, returns = gae(steps.reward, zeros, steps.done, steps.truncated, zeros[0], gamma, 1.0)

@@ -189,7 +189,8 @@ class Trainer:
         with jax.named_scope("rollout"):
             env_state, traj, last = rollout.run(env, rollout.sampling(self.rl_apply),
                                                 runner.params, env_state, k_roll,
-                                                self.rollout_steps, self.guide)
+                                                self.rollout_steps, self.guide,
+                                                kcs_until_goal=self.cfg.sage.kcs_until_goal)
         with jax.named_scope("advantages"):
             advantage, target = self._advantages(traj, last["value"])
         obs = traj.obs
@@ -323,7 +324,8 @@ class Trainer:
             env_state, demo = sft.collect(env, self.expert, self.apply, runner.params,
                                           env_state, k_roll, self.env.config.episode_steps,
                                           beta, c.expert_noise, self.warmup_gamma, self.guide,
-                                          c.student_action == "mean", self.sft_expert_envs)
+                                          c.student_action == "mean", self.sft_expert_envs,
+                                          self.cfg.sage.kcs_until_goal)
         value_coef = self.algo_cfg.value_coef if self.is_ppo else 0.0
 
         def loss(p, b):

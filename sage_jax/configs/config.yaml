@@ -45,6 +45,7 @@ sage:
     success: step      # or terminal: I_success once, at the episode's end (latched)
   kcs: true        # λ_k·L_kcs on the action mean's translation
   lambda_kcs: 0.5
+  kcs_until_goal: false # true: L_kcs only on held steps before the episode first reaches its goal
   align: false     # λ_a(t)·L_align (needs policy.kind=vla env.camera=true)
   lambda_align: 0.5
   align_horizon: 1.0 # λ_a reaches 0 after this fraction of the RL iterations

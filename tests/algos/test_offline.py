@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from sage_jax import tasks
-from sage_jax.algos import loop, offline, trainer
+from sage_jax.algos import loop, offline, rollout, trainer
 from sage_jax.algos.config import ConfigError, CQLConfig, from_overrides
+from sage_jax.guidance.losses import kcs_loss
 from sage_jax.io import dataset
 from sage_jax.io.checkpoint import list_checkpoints
 
@@ -47,7 +48,7 @@ def _batch(n=6, obs_dim=(14, 11), action_dim=7, seed=0) -> offline.Transitions:
         obs=obs(), next_obs=obs(), action=jnp.clip(f(n, action_dim), -1, 1),
         terminal=jnp.zeros(n, bool), final=final, success=(jnp.arange(n) >= 4) * 1.0,
         episode_success=(jnp.arange(n) >= 4) * 1.0, v_star=f(n, 3),
-        kcs_mask=jnp.arange(n) % 2 == 0, concept=concept)
+        kcs_mask=jnp.arange(n) % 2 == 0, reached=jnp.arange(n) >= 5, concept=concept)
 
 
 def test_cql_losses_reach_only_their_own_parameters():
@@ -104,6 +105,31 @@ def test_recomputed_rewards_follow_the_run_s_reward_weights():
                            batch)
     np.testing.assert_array_equal(paid, [0, 0, 0, 0, 0, 1])
     assert np.all(np.asarray(r_ac) > 0) and np.all(np.asarray(r_ac) <= 3)
+
+
+def test_reached_before_is_the_latched_success_of_the_step_before_within_its_episode():
+    episode_success = np.array([[0, 0, 1, 1, 1, 1], [0, 1, 1, 0, 0, 1]], np.float32)
+    done = np.array([[0, 0, 0, 0, 0, 1], [0, 0, 1, 0, 0, 1]], np.float32)  # 2nd: 2 episodes
+    np.testing.assert_array_equal(offline.reached_before(episode_success, done),
+                                  [[0, 0, 0, 1, 1, 1], [0, 0, 1, 0, 0, 0]])
+    holding = jnp.array([True, True, False, False])
+    reached = jnp.array([False, True, False, True])
+    np.testing.assert_array_equal(rollout.kcs_gate(holding, reached, False), holding)
+    np.testing.assert_array_equal(rollout.kcs_gate(holding, reached, True),
+                                  [True, False, False, False])
+
+
+@pytest.mark.parametrize("until_goal", [False, True])
+def test_sft_s_l_kcs_leaves_out_the_steps_past_the_goal_with_kcs_until_goal(until_goal):
+    cfg = from_overrides(["algo=sft", "data=x", f"sage.kcs_until_goal={until_goal}"])
+    model = offline.OfflineTrainer(cfg)
+    runner = model.init(jax.random.PRNGKey(0))
+    batch = _batch().replace(kcs_mask=jnp.ones(6, bool))  # held throughout, the goal at step 5
+    _, metrics = model._loss(runner.params, batch, runner.hyper, jax.random.PRNGKey(1))
+    dist, _ = model.apply(runner.params, batch.obs)
+    per_step = np.asarray(kcs_loss(dist.mean[:, :3], batch.v_star))
+    expected = per_step[:5].mean() if until_goal else per_step.mean()
+    np.testing.assert_allclose(metrics["loss_kcs"], expected, rtol=1e-5)
 
 
 def _dataset(path, task="drawer", episode_steps=100, drop=()):
