@@ -65,20 +65,24 @@ def test_cql_losses_reach_only_their_own_parameters():
               "obs_norm": {"mean": jnp.zeros(25), "var": jnp.ones(25), "count": jnp.ones(())}}
     reward = jnp.ones(6)
 
-    def part(name, p):
-        return offline.cql_losses(p, batch, reward, key, cfg, 0.5, -7.0)[1][name]
+    def terms(p):
+        return offline.cql_losses(p, batch, reward, key, cfg, 0.5, -7.0)
 
-    grads = jax.grad(lambda p: offline.cql_losses(p, batch, reward, key, cfg, 0.5, -7.0)[0])(
-        params)
+    @jax.jit  # one program for every gradient (op by op, each would compile on its own)
+    def gradients(p):
+        critic_part = lambda q: (terms(q)[1]["loss_td"]  # noqa: E731
+                                 + 2 * cfg.cql_weight * (terms(q)[1]["cql_gap"] - cfg.target_gap))
+        return (jax.grad(lambda q: terms(q)[0])(p),
+                jax.grad(lambda q: terms(q)[1]["loss_actor"])(p),
+                jax.grad(critic_part)(p), terms(p)[1]["cql_gap"])
+
+    grads, actor_only, critic_only, gap = gradients(params)
     for name in ("target", "obs_norm"):
         assert all(np.all(g == 0) for g in jax.tree.leaves(grads[name])), name
-    actor_only = jax.grad(lambda p: part("loss_actor", p))(params)
     _assert_trees_close(grads["actor"], actor_only["actor"])
-    critic_only = jax.grad(lambda p: part("loss_td", p) + part("cql_gap", p) * 2 * cfg.cql_weight
-                           - 2 * cfg.cql_weight * cfg.target_gap)(params)
     _assert_trees_close(grads["critic"], critic_only["critic"])
     # The multiplier rises while the gap is above its target.
-    gap = float(part("cql_gap", params))
+    gap = float(gap)
     assert np.sign(grads["log_cql_multiplier"]) == -np.sign(gap - cfg.target_gap)
 
 

@@ -30,13 +30,17 @@ def _tiny():
 def test_outputs_under_vmap_and_label_round_trip():
     batch = _tiny()
     params = st.init(jax.random.PRNGKey(0), CFG)
-    out = jax.vmap(lambda x, i: st.apply(params, CFG, x, i))(batch["points"],
-                                                             batch["instruction"])
+
+    @jax.jit  # one program (op by op, each primitive would compile on its own)
+    def both(points, instruction):
+        return (jax.vmap(lambda x, i: st.apply(params, CFG, x, i))(points, instruction),
+                jax.vmap(lambda x: st.apply(params, CFG, x))(points))
+
+    out, blind = both(batch["points"], batch["instruction"])
     est = out.estimates
     num_concepts = len(dataset.CONCEPT_IDS)
     assert out.concept_logits.shape == (8, num_concepts)
     # Without the instruction the head still estimates, but does not identify.
-    blind = jax.vmap(lambda x: st.apply(params, CFG, x))(batch["points"])
     assert blind.concept_logits is None
     np.testing.assert_array_equal(blind.estimates, est)
     assert est.shape == (8, num_concepts, st.OUTPUTS)

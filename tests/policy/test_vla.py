@@ -71,8 +71,14 @@ def test_the_wrist_image_reaches_the_action():
     params = vla.init(jax.random.PRNGKey(3))
     obs = jax.tree.map(lambda x: x[0], _obs(SHAPES_WRIST, 1))
     moved = {**obs, "wrist_depth": obs["wrist_depth"] + 1.0}
-    assert not np.allclose(vla.apply(params, obs)[0].mean, vla.apply(params, moved)[0].mean)
-    grads = jax.grad(lambda p: vla.apply(p, obs)[0].mean.sum())(params)
+
+    @jax.jit  # one program (op by op, each primitive would compile on its own)
+    def means_and_grads(p):
+        grads = jax.grad(lambda q: vla.apply(q, obs)[0].mean.sum())(p)
+        return vla.apply(p, obs)[0].mean, vla.apply(p, moved)[0].mean, grads
+
+    still, shifted, grads = means_and_grads(params)
+    assert not np.allclose(still, shifted)
     assert float(jnp.abs(grads["wrist_patches"]["w"]).sum()) > 0
 
 
@@ -96,10 +102,15 @@ def test_action_expert_conditions_on_v_star_and_gradients_flow():
     params = vla.init(jax.random.PRNGKey(2))
     params["action"]["layer1"]["w"] = params["action"]["layer1"]["w"] * 100  # visible effect
     obs = jax.tree.map(lambda x: x[0], _obs(shapes, 1))
-    a, _, _ = vla.apply(params, obs, jnp.array([1.0, 0, 0]))
-    b, _, _ = vla.apply(params, obs, jnp.array([0.0, 1, 0]))
-    assert not np.allclose(a.mean, b.mean)
-    grads = jax.grad(lambda p: vla.apply(p, obs, jnp.ones(3))[0].mean.sum())(params)
+
+    @jax.jit  # one program (op by op, each primitive would compile on its own)
+    def means_and_grads(p):
+        grads = jax.grad(lambda q: vla.apply(q, obs, jnp.ones(3))[0].mean.sum())(p)
+        return (vla.apply(p, obs, jnp.array([1.0, 0, 0]))[0].mean,
+                vla.apply(p, obs, jnp.array([0.0, 1, 0]))[0].mean, grads)
+
+    a, b, grads = means_and_grads(params)
+    assert not np.allclose(a, b)
     assert float(jnp.abs(grads["patches"]["w"]).sum()) > 0
 
 
