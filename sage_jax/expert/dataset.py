@@ -7,6 +7,7 @@ with the concept id, P_s and P_k^0, and with the shared concept class and its ge
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -70,10 +71,9 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
     if category not in library.CATEGORIES:
         raise KeyError(f"unknown category '{category}'; allowed: {sorted(library.CATEGORIES)}")
     cfg = cfg or DatasetConfig()
-    env = tasks.make(category)  # each category's task (its opening task) has its name
     keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed),
                                                sorted(library.CATEGORIES).index(category)), num)
-    render = jax.jit(jax.vmap(lambda k: _instance(env, cfg, k)))
+    render = _renderer(category, cfg)
     padded = jnp.concatenate([keys, jnp.repeat(keys[-1:], -num % cfg.chunk, axis=0)])
     chunks = [jax.device_get(render(padded[i:i + cfg.chunk]))
               for i in range(0, padded.shape[0], cfg.chunk)]
@@ -81,6 +81,14 @@ def generate(category: str, num: int, seed: int, cfg: DatasetConfig | None = Non
     concept = library.CATEGORIES[category].concept
     out["concept"] = np.full(num, CONCEPT_IDS.index(concept), np.int32)
     return out
+
+
+@functools.cache
+def _renderer(category: str, cfg: DatasetConfig):
+    """jit(vmap(instance)) over keys [chunk, 2] for `category`'s env (each category's task,
+    its opening task, has its name), built once per process and configuration."""
+    env = tasks.make(category)
+    return jax.jit(jax.vmap(lambda k: _instance(env, cfg, k)))
 
 
 def generate_split(split: str, per_category: int, seed: int, cfg: DatasetConfig | None = None
