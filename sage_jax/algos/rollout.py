@@ -94,8 +94,7 @@ def kcs_targets(env: ArticulationEnv, state: State, until_goal: bool = False
 
 def kcs_gate(holding: jax.Array, reached: jax.Array, until_goal: bool) -> jax.Array:
     """Where L_kcs supervises: the held steps, with `until_goal` only those before the episode
-    has reached its goal (past it the motion is done, and an expert easing to a stop there
-    moves in no direction worth copying); [...] bool x2 -> [...] bool."""
+    has reached its goal (past it the task's motion is done); [...] bool x2 -> [...] bool."""
     return holding & ~reached if until_goal else holding
 
 
