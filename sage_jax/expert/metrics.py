@@ -21,12 +21,29 @@ def _norm(x: jax.Array) -> jax.Array:
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
 
 
+def _pick(x: jax.Array, index: jax.Array, axis: int) -> jax.Array:
+    """The entries of x at `index` (an argmin or argmax along `axis`), the gradient reaching
+    exactly those. jnp.min/max's gradient instead finds them by comparing x with the result,
+    and compiled at LLVM -O0 that made the class fit's gradient NaN."""
+    return jnp.squeeze(jnp.take_along_axis(x, jnp.expand_dims(index, axis), axis=axis), axis)
+
+
+def _min(x: jax.Array, axis: int) -> jax.Array:
+    """min along `axis` with a one-hot gradient (`_pick`)."""
+    return _pick(x, jnp.argmin(x, axis=axis), axis)
+
+
+def _max(x: jax.Array, axis: int) -> jax.Array:
+    """max along `axis` with a one-hot gradient (`_pick`)."""
+    return _pick(x, jnp.argmax(x, axis=axis), axis)
+
+
 def _surface_distance(kind: str, geom: GeomPose, points: jax.Array) -> jax.Array:
     """Unsigned distance of points [N, 3] (geom frame) to a box, capsule or sphere's surface."""
     if kind == "box":
         q = jnp.abs(points) - geom.size
         outside = _norm(jnp.maximum(q, 0.0))
-        return jnp.abs(outside + jnp.minimum(jnp.max(q, axis=-1), 0.0))
+        return jnp.abs(outside + jnp.minimum(_max(q, axis=-1), 0.0))
     if kind == "capsule":
         r, half = geom.size[0], geom.size[1]
         axis = points.at[:, :2].set(0.0).at[:, 2].set(jnp.clip(points[:, 2], -half, half))
@@ -49,7 +66,7 @@ def part_surface_distance(blueprint: Blueprint, params: Params, q: jax.Array,
             pos, quat = tf.compose(part.pos, part.quat, g.pos, g.quat)
             local = (points - pos) @ tf.quat_to_mat(quat)
             dists.append(_surface_distance(blueprint.geom_type(name), g, local))
-        per_part.append(jnp.min(jnp.stack(dists), axis=0))
+        per_part.append(_min(jnp.stack(dists), axis=0))
     return jnp.stack(per_part)[blueprint.target(params)]
 
 
@@ -62,4 +79,4 @@ def box_surface_distance(part: classes.GenericPart, revolute: jax.Array, q: jax.
     per_box = [_surface_distance("box", GeomPose(pos=c, quat=jnp.array([1.0, 0, 0, 0]), size=h),
                                  local - c)
                for c, h in zip(part.box_center, part.box_half, strict=True)]
-    return jnp.min(jnp.stack(per_box), axis=0)
+    return _min(jnp.stack(per_box), axis=0)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sage_jax.concepts import library
-from sage_jax.expert import dataset, fit
+from sage_jax.expert import dataset, fit, metrics
 from sage_jax.expert import structural as st
 
 MODEL = st.StructuralConfig()  # the fit reads the concept vocabulary and bounds, no weights
@@ -68,3 +68,12 @@ def test_class_fit_moves_the_generic_part_onto_its_points():
     after = distance(fitted, batch["concept_class"], centroid, batch["points"])
     assert bool(jnp.all(jnp.isfinite(after)))
     assert float(jnp.mean(after)) < 0.3 * float(jnp.mean(before))
+
+
+def test_the_surface_distance_s_min_sends_its_gradient_to_one_entry():
+    """A tie gets one entry's gradient (jnp.min's rule compares x with the result, which
+    compiled at LLVM -O0 matched no entry and made the class fit's gradient 0/0)."""
+    x = jnp.array([[1.0, 2.0], [1.0, 3.0], [4.0, 0.5]])
+    grad = jax.jit(jax.grad(lambda v: metrics._min(v, axis=0).sum()))(x)
+    np.testing.assert_array_equal(grad, [[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    np.testing.assert_array_equal(metrics._max(x, axis=-1), [2.0, 3.0, 4.0])
