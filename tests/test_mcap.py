@@ -1,33 +1,27 @@
 """MCAP rollout logs: record -> write -> read round trip, Foxglove schemas, clear errors on
 damaged files, and the trainer writing them without ever failing because of them."""
 
-import functools
-
-import jax
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from sage_jax import tasks
-from sage_jax.algos import demos, loop, record
+from sage_jax.algos import loop
 from sage_jax.io import mcap
+from tests.algos.episodes import expert_recording
 
 
-@functools.cache
 def _recording():
-    env = tasks.make("drawer", episode_steps=12)
-    rec = record.recorder(env, demos.expert_policy(demos.ScriptedExpert(env)))
-    return rec(jax.random.split(jax.random.PRNGKey(0), 2))
+    return expert_recording("drawer")
 
 
 def test_recording_holds_every_field_per_step_and_env():
     r = _recording()
-    assert r.num_envs == 2
+    assert r.num_envs == 4
     t, e = r.steps["tcp_pos"].shape[:2]
-    assert (t, e) == (11, 2)  # the episode less one step: no autoreset inside
+    assert (t, e) == (99, 4)  # the episode less one step: no autoreset inside
     for name, shape in {"tcp_quat": (4,), "action": (7,), "v_star": (3,), "grasp_pos": (6, 3),
                         "grasp_quat": (6, 4), "p_k": (), "reward": (), "phi_prog": (),
-                        "phi_afford": (), "success": ()}.items():
+                        "phi_afford": (), "success": (), "p_k_estimated": ()}.items():
         assert r.steps[name].shape == (t, e, *shape), name
     g = len(r.scene.names)
     assert r.steps["geom_pos"].shape == (t, e, g, 3) and r.scene.sizes.shape == (e, g, 3)
@@ -48,7 +42,7 @@ def test_write_then_read_gives_back_every_number(tmp_path):
             assert back[f"concept/{name}"].tolist() == value.tolist()
         else:
             np.testing.assert_allclose(back[f"concept/{name}"], value, rtol=1e-6)
-    np.testing.assert_allclose(back["time"][:, 0], np.arange(11) * 0.05)
+    np.testing.assert_allclose(back["time"][:, 0], np.arange(99) * 0.05)
 
 
 def test_log_uses_foxglove_scene_and_transform_schemas(tmp_path):
@@ -60,7 +54,7 @@ def test_log_uses_foxglove_scene_and_transform_schemas(tmp_path):
     assert topics["/tf"] == "foxglove.FrameTransforms"
     counts = summary.statistics.channel_message_counts
     by_topic = {summary.channels[c].topic: n for c, n in counts.items()}
-    assert by_topic["/env0/scene"] == by_topic["/env1/step"] == 11
+    assert by_topic["/env0/scene"] == by_topic["/env3/step"] == 99
 
 
 def test_a_capsule_becomes_a_cylinder_and_two_spheres_and_a_mesh_a_triangle_list():
@@ -96,4 +90,4 @@ def test_a_failing_rollout_log_does_not_stop_training(tmp_path, capsys):
     assert "rollout log" in capsys.readouterr().err and not (tmp_path / "x.mcap").exists()
     ok = lambda keys, params: _recording()
     loop.log_rollouts(ok, None, tmp_path / "r" / "y.mcap", 2, 0)
-    assert mcap.read(tmp_path / "r" / "y.mcap")["p_k"].shape == (11, 2)
+    assert mcap.read(tmp_path / "r" / "y.mcap")["p_k"].shape == (99, 4)

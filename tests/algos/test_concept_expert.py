@@ -92,15 +92,23 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     state = reset(jax.random.split(jax.random.PRNGKey(1), 2))
     info, points = state.info, state.obs["object_points"]
     fraction = jnp.array([0.25, 0.75])
-    for mode, expected in {"estimated": (False, False, True), "gt_k": (False, True, False),
-                           "gt_all": (True, True, False)}.items():
-        expert = ConceptExpert(expert_dir, env.blueprint.name, mode, TrackerConfig())
-        own, _ = jax.vmap(expert.instance)(points)
-        guide = jax.vmap(lambda o, f, i, e=expert: e.guide(env.blueprint, o, f, i))(
-            own, fraction, info)
+    expected = {"estimated": (False, False, True), "gt_k": (False, True, False),
+                "gt_all": (True, True, False)}
+    experts = {mode: ConceptExpert(expert_dir, env.blueprint.name, mode, TrackerConfig())
+               for mode in expected}
+
+    @jax.jit
+    def guides(points, info):  # one program for the three modes
+        def guide(expert):
+            own, _ = jax.vmap(expert.instance)(points)
+            return jax.vmap(lambda o, f, i: expert.guide(env.blueprint, o, f, i))(
+                own, fraction, info)
+        return {mode: guide(expert) for mode, expert in experts.items()}
+
+    for mode, guide in guides(points, info).items():
         same_p_s = np.allclose(guide.p_s.part_pos, info.p_s.part_pos, atol=1e-6)
         same_q0 = np.allclose(guide.q0, info.q0, atol=1e-6)
-        assert (same_p_s, same_q0, bool(jnp.all(guide.tracked))) == expected, mode
+        assert (same_p_s, same_q0, bool(jnp.all(guide.tracked))) == expected[mode], mode
         # Every mode carries the tracked P_k^t, placed in the guide's joint range.
         lo, hi = guide.p_s.joint_range[:, 0], guide.p_s.joint_range[:, 1]
         np.testing.assert_allclose(guide.q, lo + fraction * (hi - lo), rtol=1e-5, atol=1e-7)

@@ -7,6 +7,7 @@ import pytest
 
 from sage_jax import tasks
 from sage_jax.algos import demos
+from tests.algos.episodes import expert_recording
 
 
 @pytest.mark.heavy
@@ -30,23 +31,10 @@ def test_scripted_expert_succeeds_closing_its_fingers_once(name):
     instance, and its finger command changes about once an episode (closing on the handle),
     not each time the pull drifts the TCP a few millimetres or the part reaches its limit:
     that chatter is what no camera student can imitate."""
-    env = tasks.make(name)
-    expert = demos.ScriptedExpert(env)
-    keys = jax.random.split(jax.random.PRNGKey(22), 4)
-
-    @jax.jit
-    def finger_commands(keys):
-        def body(state, key):
-            label = jax.vmap(expert.act)(state)
-            noisy = label + 0.1 * jax.random.normal(key, label.shape)
-            nxt = jax.vmap(env.step)(state, noisy)
-            return nxt, (label[:, 6], nxt.metrics["episode_success"], nxt.metrics["blowup"])
-        steps = jax.random.split(keys[0], env.config.episode_steps)
-        return jax.lax.scan(body, jax.vmap(env.reset)(keys), steps)[1]
-
-    fingers, success, blowup = (np.asarray(x) for x in finger_commands(keys))
+    steps = expert_recording(name).steps
+    # The command is ±1 and the noise 0.1·N(0, 1): the recorded action's sign is the command.
+    fingers = np.sign(steps["action"][..., 6])
     changes = (np.diff(fingers, axis=0) != 0).sum(axis=0)
     assert changes.mean() <= 1.5, changes
-    # The last step's latched flag is the episode's success (the env resets right after).
-    assert success[-1].tolist() == [1.0, 1.0, 1.0, 1.0]
-    assert np.all(blowup == 0)
+    assert steps["episode_success"][-1].tolist() == [1.0, 1.0, 1.0, 1.0]  # latched
+    assert np.all(steps["blowup"] == 0)

@@ -38,7 +38,7 @@ def test_fit_brings_a_perturbed_instance_back_onto_its_points(category):
     # As far off as the head's estimates are (the fit's start): 8 % of each range, random signs.
     signs = jnp.sign(jax.random.normal(jax.random.PRNGKey(0), truth.shape))
     start = jnp.where(moved, jnp.clip(truth + 0.08 * signs, 0.0, 1.0), truth)
-    distance = jax.vmap(functools.partial(fit.concept_distance, MODEL, concept))
+    distance = jax.jit(jax.vmap(functools.partial(fit.concept_distance, MODEL, concept)))
     fitted = jax.jit(jax.vmap(lambda e, x: fit.fit_concept(MODEL, concept, e, x, FIT)))(
         start, batch["points"])
     before, after = distance(start, batch["points"]), distance(fitted, batch["points"])
@@ -49,19 +49,20 @@ def test_fit_brings_a_perturbed_instance_back_onto_its_points(category):
     assert bool(jnp.all((fitted >= 0) & (fitted <= 1)))
     np.testing.assert_array_equal(np.asarray(fitted)[:, ~real], np.asarray(start)[:, ~real])
 
+    @jax.jit
     def part_position_error(estimates):
         p_s = jax.vmap(lambda e: blueprint.structural_params(blueprint.unflatten(
             st.decode(MODEL, jnp.int32(concept), e))))(estimates)
-        return float(jnp.mean(jnp.linalg.norm(p_s.part_pos - batch["part_pos"], axis=-1)))
+        return jnp.mean(jnp.linalg.norm(p_s.part_pos - batch["part_pos"], axis=-1))
 
-    assert part_position_error(fitted) < 0.6 * part_position_error(start)
+    assert float(part_position_error(fitted)) < 0.6 * float(part_position_error(start))
 
 
 def test_class_fit_moves_the_generic_part_onto_its_points():
     batch = _batch("door")
     centroid = jnp.mean(batch["points"], axis=1)
     start = st.generic_targets(batch).at[:, 0:3].add(0.3)  # the joint origin 3 cm off per axis
-    distance = jax.vmap(fit.class_distance)
+    distance = jax.jit(jax.vmap(fit.class_distance))
     fitted = jax.jit(jax.vmap(functools.partial(fit.fit_class, fit=FIT)))(
         start, batch["concept_class"], centroid, batch["points"])
     before = distance(start, batch["concept_class"], centroid, batch["points"])

@@ -26,34 +26,36 @@ def _tiny_dataset():
 
 def _fit(params, inputs, truth, steps: int):
     """`steps` updates of the tracking loss with the trainer's optimiser (global-norm clip,
-    Adam with eps 1e-5); the fitted params and the first and last losses."""
+    Adam with eps 1e-5); the fitted params and the losses before the first and last updates."""
     def loss(p):
         logits = jax.vmap(lambda a, t, e: tracker.logit(p, CFG, a, t, e))(*inputs)
         return tracker.tracking_loss(logits, truth)[0]
 
     optimizer = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(3e-3, eps=1e-5))
-    opt_state = optimizer.init(params)
 
     @jax.jit
-    def step(p, s):
-        value, grads = jax.value_and_grad(loss)(p)
-        updates, s = optimizer.update(grads, s, p)
-        return optax.apply_updates(p, updates), s, value
+    def fit(p):  # the whole fit as one program
+        def step(carry, _):
+            p, s = carry
+            value, grads = jax.value_and_grad(loss)(p)
+            updates, s = optimizer.update(grads, s, p)
+            return (optax.apply_updates(p, updates), s), value
+        (p, _), values = jax.lax.scan(step, (p, optimizer.init(p)), None, length=steps)
+        return p, values[0], values[-1]
 
-    first = float(loss(params))
-    for _ in range(steps):
-        params, opt_state, value = step(params, opt_state)
-    return params, first, float(value)
+    params, first, last = fit(params)
+    return params, float(first), float(last)
 
 
-def _error(params, inputs, truth) -> float:
+@jax.jit
+def _error(params, inputs, truth) -> jax.Array:
     pred = jax.vmap(lambda a, t, e: tracker.apply(params, CFG, a, t, e))(*inputs)
-    return float(jnp.mean(jnp.abs(pred - truth)))
+    return jnp.mean(jnp.abs(pred - truth))
 
 
 def test_dynamic_head_shapes_under_vmap_and_it_overfits():
     params, inputs, truth = _tiny_dataset()
-    out = jax.vmap(lambda a, t, e: tracker.apply(params, CFG, a, t, e))(*inputs)
+    out = jax.jit(jax.vmap(lambda a, t, e: tracker.apply(params, CFG, a, t, e)))(*inputs)
     assert out.shape == (16,) and bool(jnp.all((out > 0) & (out < 1)))
     params, first, last = _fit(params, inputs, truth, 300)
     assert last < 0.05 * first and last < 1e-3

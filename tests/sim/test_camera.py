@@ -17,14 +17,15 @@ def test_depth_and_ids_match_mj_ray(name):
     env = tasks.make(name)
     camera = cam.Camera.from_model(env.mj_model, "front", 12, 10)
     scene = env.scene
-    params = env.blueprint.sample(jax.random.PRNGKey(11))
+    params = jax.jit(env.blueprint.sample)(jax.random.PRNGKey(11))
     layout = env.blueprint.layout(params)
     mj = mujoco.MjModel.from_xml_string(scene.instance_xml(layout))
     data = mujoco.MjData(mj)
     data.qpos[env._part_qadr] = 0.5 * mj.jnt_range[-1, 1]
     mujoco.mj_forward(mj, data)
     m = scene.fields(layout).apply(scene.mjx_model)
-    d = mjx.kinematics(m, mjx.make_data(m).replace(qpos=jnp.asarray(data.qpos, jnp.float32)))
+    d = jax.jit(mjx.kinematics)(m, mjx.make_data(m).replace(
+        qpos=jnp.asarray(data.qpos, jnp.float32)))
     dist, geom = jax.jit(camera.cast)(m, d)
     image = jax.jit(camera.render)(m, d)
     assert image["depth"].shape == (10, 12) and image["seg"].shape == (10, 12)
@@ -83,14 +84,15 @@ def test_wrist_camera_rides_on_the_hand_and_matches_mj_ray():
     camera = cam.Camera.from_model(env.mj_model, "wrist", 12, 10, env.blueprint.part_names)
     hand = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_BODY, "hand")
     assert camera.body == hand
-    params = env.blueprint.sample(jax.random.PRNGKey(5))
+    params = jax.jit(env.blueprint.sample)(jax.random.PRNGKey(5))
     layout = env.blueprint.layout(params)
     mj = mujoco.MjModel.from_xml_string(env.scene.instance_xml(layout))
     data = mujoco.MjData(mj)
     data.qpos[env._hand_qadr] = [0.15, 0.03, -0.08, 0.3, 0.2, 0.4]
     mujoco.mj_forward(mj, data)
     m = env.scene.fields(layout).apply(env.scene.mjx_model)
-    d = mjx.kinematics(m, mjx.make_data(m).replace(qpos=jnp.asarray(data.qpos, jnp.float32)))
+    d = jax.jit(mjx.kinematics)(m, mjx.make_data(m).replace(
+        qpos=jnp.asarray(data.qpos, jnp.float32)))
     cid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_CAMERA, "wrist")
     origin, forward, dirs = (np.asarray(x) for x in camera.pose(d))
     np.testing.assert_allclose(origin, data.cam_xpos[cid], atol=1e-5)
@@ -136,8 +138,9 @@ def test_patch_point_maps_rebuild_the_render_point_map():
 
     env = tasks.make("drawer", camera=True, camera_width=16, camera_height=16)
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    image = env.camera.render(state.info.fields.apply(env.mjx_model), state.data)
-    maps = np.asarray(patch_point_maps(env.camera, image["depth"], 8))  # [4, 64·3]
+    image = jax.jit(env.camera.render)(state.info.fields.apply(env.mjx_model), state.data)
+    maps = np.asarray(jax.jit(lambda depth: patch_point_maps(env.camera, depth, 8))(
+        image["depth"]))  # [4, 64·3]
     points = np.asarray(image["points"]) - env.camera.origin  # [16, 16, 3]
     hit = np.asarray(image["depth"]) > 0
     expected = np.where(hit[..., None], points, 0.0)
@@ -148,9 +151,9 @@ def test_patch_point_maps_rebuild_the_render_point_map():
 def test_segmentation_labels_only_the_target_part():
     env = tasks.make("storage_furniture")
     camera = cam.Camera.from_model(env.mj_model, "front", 48, 48, env.blueprint.part_names)
-    state = env.reset(jax.random.PRNGKey(1))
+    state = jax.jit(env.reset)(jax.random.PRNGKey(1))
     m = state.info.fields.apply(env.mjx_model)
-    d = mjx.kinematics(m, state.data)
+    d = jax.jit(mjx.kinematics)(m, state.data)
     render = jax.jit(camera.render)
     upper, door = (np.asarray(render(m, d, t)["seg"]) for t in (0, 2))
     target_labels = (cam.PART, cam.HANDLE)
