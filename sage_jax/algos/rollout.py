@@ -21,7 +21,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from sage_jax.guidance.guide import kcs_target
+from sage_jax.guidance.guide import guided_grasps, kcs_target
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import ArticulationEnv, State
 from sage_jax.types import PyTreeNode
@@ -81,14 +81,17 @@ def guided(guide: GuideFn | None, params: Any, state: State) -> State:
 def kcs_targets(env: ArticulationEnv, state: State, until_goal: bool = False
                 ) -> tuple[jax.Array, jax.Array]:
     """v*_t of each env's guide [B, 3] and the L_kcs mask [B]: whether the gripper holds the
-    part (moving along the joint is what the task needs there), with `until_goal` only until
-    the episode has first reached its goal (`kcs_gate`)."""
+    part as the guide sees it, at a grasp of the guide's G_set with the fingers closed (moving
+    along the joint is what the task needs there; an estimated guide reads no simulator state
+    but the gripper's own), with `until_goal` only until the episode has first reached its goal
+    (`kcs_gate`)."""
     def one(s: State) -> tuple[jax.Array, jax.Array]:
         tcp_pos, tcp_quat = env.tcp_pose(s.data)
         q = env.kinematic_params(s.data, s.info).q
+        grasps = guided_grasps(env.blueprint, s.info.guide, q)
         v_star = kcs_target(env.blueprint, env.task.goal_sign, s.info.guide, tcp_pos,
-                            tcp_quat, q)
-        return v_star, kcs_gate(env.holding(s.data, s.info), s.info.succeeded, until_goal)
+                            tcp_quat, q, grasps)
+        return v_star, kcs_gate(env.holds(grasps, s.data), s.info.succeeded, until_goal)
     return jax.vmap(one)(state)
 
 

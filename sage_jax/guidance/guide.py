@@ -47,10 +47,12 @@ def guided_grasps(blueprint: Blueprint, guide: Guide, q_sim: jax.Array) -> Grasp
 
 
 def kcs_target(blueprint: Blueprint, goal_sign: float, guide: Guide, tcp_pos: jax.Array,
-               tcp_quat: jax.Array, q_sim: jax.Array) -> jax.Array:
+               tcp_quat: jax.Array, q_sim: jax.Array, grasps: Grasps | None = None
+               ) -> jax.Array:
     """v*_t of the guide at its grasp nearest the TCP (the point the gripper holds), signed
-    toward the goal; [3]."""
-    grasp, _ = guided_grasps(blueprint, guide, q_sim).nearest(tcp_pos, tcp_quat)
+    toward the goal (`grasps`: the guide's G_set where already computed); [3]."""
+    grasps = guided_grasps(blueprint, guide, q_sim) if grasps is None else grasps
+    grasp, _ = grasps.nearest(tcp_pos, tcp_quat)
     return interaction_direction(guide.p_s, grasp, goal_sign)
 
 

@@ -396,10 +396,14 @@ class ArticulationEnv:
         return self.grasp_set(data, info).nearest(*self.tcp_pose(data))
 
     def holding(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
-        """Whether the gripper holds the part: TCP within `engage_distance` of a grasp of G_set
-        and the fingers closed below `grasp_opening` of their stroke; []."""
+        """Whether the gripper holds the part (the simulator's view: the true G_set); []."""
+        return self.holds(self.grasp_set(data, info), data)
+
+    def holds(self, grasps: Grasps, data: mjx.Data) -> jax.Array:
+        """Whether the gripper holds a part with grasp set `grasps` (world frame): TCP within
+        `engage_distance` of one of them and the fingers closed below `grasp_opening` of their
+        stroke; []."""
         tcp_pos, _ = self.tcp_pose(data)
-        grasps = self.grasp_set(data, info)
         near = jnp.min(jnp.sum((grasps.pos - tcp_pos) ** 2, axis=-1))
         return ((near < self.config.engage_distance ** 2)
                 & (self.gripper_opening(data) < self.config.grasp_opening))

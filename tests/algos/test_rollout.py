@@ -19,6 +19,36 @@ def test_the_reward_reads_the_guide_of_its_own_state():
     np.testing.assert_allclose(steps["p_k_estimated"], steps["p_k"], atol=1e-5)
 
 
+def test_the_kcs_mask_holds_where_the_guide_s_grasp_is(env_fns):
+    """At the true grasp with the fingers closed the simulator says the gripper holds the part;
+    L_kcs supervises there under the true guide, not under a guide whose object sits 5 cm off
+    (its G_set is elsewhere): the mask reads the guide, not the simulator's holding flag."""
+    env, reset, _ = env_fns("drawer")  # test_env's compiled reset
+    state = reset(jax.random.split(jax.random.PRNGKey(6), 4))
+
+    def grasping(s):
+        g_pos, _ = env.nearest_grasp(s.data, s.info)
+        qpos = s.data.qpos.at[env._hand_qadr[:3]].set(g_pos - env.tcp_home)
+        qpos = qpos.at[env._finger_qadr].set(0.2 * env._finger_open)
+        return s.replace(data=s.data.replace(qpos=qpos))
+
+    def shifted(s):
+        params = s.info.guide.params
+        params = {**params, "pose": {**params["pose"], "x": params["pose"]["x"] + 0.05}}
+        guide = s.info.guide.replace(params=params, p_s=env.blueprint.structural_params(params))
+        return s.replace(info=s.info.replace(guide=guide))
+
+    @jax.jit
+    def masks(state):
+        held = jax.vmap(grasping)(state)
+        return (jax.vmap(env.holding)(held.data, held.info), rollout.kcs_targets(env, held)[1],
+                rollout.kcs_targets(env, jax.vmap(shifted)(held))[1])
+
+    simulator, true_guide, off_guide = (np.asarray(m) for m in masks(state))
+    assert simulator.all() and true_guide.all()
+    assert not off_guide.any()
+
+
 class _AlwaysHolding:
     """An env whose gripper holds the part in every state (the rest is the wrapped env's)."""
 
@@ -28,7 +58,7 @@ class _AlwaysHolding:
     def __getattr__(self, name):
         return getattr(self._env, name)
 
-    def holding(self, data, info):
+    def holds(self, grasps, data):
         return jnp.bool_(True)
 
 
