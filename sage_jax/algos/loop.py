@@ -387,6 +387,18 @@ def finish_sweep(members: population.Population, rows: list[dict], run_dir: path
         plots.sweep_figures(run_dir)
 
 
+def sweep_summary(rows: list[dict], run_dir, size: int) -> str:
+    """A sweep's one-line summary: its iterations and the member whose latest measured success
+    (an iteration where no episode ended has none) is the highest."""
+    latest = {int(r["member"]): r for r in rows if r.get("success") is not None}
+    best = max(latest.values(), key=lambda r: r["success"], default=None)
+    iterations = int(rows[-1]["iteration"]) + 1 if rows else 0
+    member = "—" if best is None else int(best["member"])
+    success = "—" if best is None else f"{best['success']:.3f}"
+    return (f"run: {run_dir} | sweep of {size} members | iterations {iterations} | "
+            f"best member {member} success {success}")
+
+
 def cli(mapping: Mapping) -> str:
     """train.py: the run of a resolved Hydra config (with `resume=`, the saved config of that
     run, under this call's run keys max_iterations, devices and cache_dir); its one-line
@@ -419,12 +431,7 @@ def cli(mapping: Mapping) -> str:
                          f"stopped; what was written before is intact. Free space, then go on "
                          f"from the newest checkpoint: python train.py resume={run_dir}") from None
     if cfg.sweep.active:
-        last = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
-        best = max(last, key=lambda r: r.get("success") or 0.0, default={})
-        member = "—" if not best else int(best["member"])
-        return (f"run: {run_dir} | sweep of {cfg.sweep.size} members | iterations "
-                f"{int(last[0]['iteration']) + 1 if last else 0} | best member {member} "
-                f"success {best.get('success')}")
+        return sweep_summary(rows, run_dir, cfg.sweep.size)
     last = rows[-1] if rows else {}
     return (f"run: {run_dir} | iterations {len(rows)} | success {last.get('success')} | "
             f"reward {last.get('reward/reward')}")

@@ -94,6 +94,12 @@ class Trainer:
                                if cfg.sage.expert else None)
         fits_per_step = (max(1, int(cfg.sage.fit_share * cfg.num_envs))
                          if cfg.sage.fit_steps and cfg.sage.guidance != "gt_all" else 0)
+        if (self.concept_expert and self.concept_expert.held_out and fits_per_step
+                and fits_per_step < cfg.num_envs):
+            raise ValueError(
+                f"sage.fit_share={cfg.sage.fit_share}: the task's concept is held out of the "
+                "expert's pre-training, so an episode left unfitted would be guided by an "
+                "untrained estimate; set sage.fit_share=1 (every starting episode fitted)")
         # The teacher L_align aligns to: the expert's encoder, else random features.
         self.teacher_dim = (self.concept_expert.token_dim if self.concept_expert
                             else cfg.vla.dim)

@@ -35,11 +35,14 @@ class ConceptExpert:
             self.concept_id = self.cfg.concept_index(concept)
         except ValueError as e:
             raise ValueError(f"the concept expert in {directory}: {e}") from None
-        if concept not in st.TRAINED_CONCEPTS and mode != "gt_all":
+        # A held-out concept's head output is untrained: only its fit to the points guides.
+        self.held_out = concept not in st.TRAINED_CONCEPTS
+        if self.held_out and mode != "gt_all" and not fit_cfg.steps:
             raise ValueError(
                 f"the concept '{concept}' is held out of the concept expert's pre-training "
-                f"(trained: {list(st.TRAINED_CONCEPTS)}), so its estimate is untrained; train "
-                "a training category's task, or guide with sage.params=gt_all")
+                f"(trained: {list(st.TRAINED_CONCEPTS)}), so its estimate is untrained; fit "
+                "it to each episode's first frame (sage.fit_steps > 0 with sage.fit_share=1), "
+                "train a training category's task, or guide with sage.params=gt_all")
         self.mode = mode
         self.tracker_cfg = tracker_cfg
         self.fit_cfg = fit_cfg

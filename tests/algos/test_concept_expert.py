@@ -33,8 +33,8 @@ def expert_dir(tmp_path_factory):
     return str(directory)
 
 
-def _config(expert, params="auto", **sage):
-    return TrainConfig(num_envs=4, total_steps=4 * 5 * 2, warmup="none",
+def _config(expert, params="auto", task="drawer", **sage):
+    return TrainConfig(task=task, num_envs=4, total_steps=4 * 5 * 2, warmup="none",
                        env=EnvConfig(episode_steps=5, camera=True, camera_width=16,
                                      camera_height=16, object_points=64),
                        sage=SageConfig(expert=expert, params=params, **sage),
@@ -86,6 +86,7 @@ def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir)
 
 def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     from sage_jax.expert.concept_expert import ConceptExpert
+    from sage_jax.expert.fit import FitConfig
 
     env, reset, _ = env_fns("drawer", camera=True, camera_width=16, camera_height=16,
                             object_points=64)
@@ -116,6 +117,9 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
         ConceptExpert(expert_dir, "urdf_object", "estimated", TrackerConfig())
     with pytest.raises(ValueError, match="'bucket' is held out of the concept expert's"):
         ConceptExpert(expert_dir, "bucket", "gt_k", TrackerConfig())
+    # Fitted to the first frame, a held-out concept's instance may guide.
+    assert ConceptExpert(expert_dir, "bucket", "estimated", TrackerConfig(),
+                         FitConfig(steps=10)).held_out
     assert ConceptExpert(expert_dir, "bucket", "gt_all", TrackerConfig()).mode == "gt_all"
 
 
@@ -148,6 +152,31 @@ def test_the_guide_fits_each_episode_once_and_keeps_it(expert_dir):
     distance = jax.vmap(functools.partial(fit.concept_distance, expert.cfg, expert.concept_id))
     head, ours = np.asarray(distance(own, points)), np.asarray(distance(fitted, points))
     assert np.all(ours < 0.7 * head), (head, ours)
+
+
+@pytest.mark.heavy
+def test_a_held_out_task_runs_guided_by_its_fitted_instance(expert_dir):
+    """The bucket's concept is held out of pre-training: `sage.params=estimated` runs there
+    with every episode's instance fitted to its first frame (`sage.fit_share=1`), and the
+    guide's part lies on the points where the untrained head's does not."""
+    from sage_jax.expert import fit, metrics
+
+    cfg = _config(expert_dir, "estimated", task="bucket", fit_steps=50, fit_share=0.5)
+    with pytest.raises(ValueError, match="set sage.fit_share=1"):
+        Trainer(cfg)
+    trainer = Trainer(_config(expert_dir, "estimated", task="bucket", fit_steps=50,
+                              fit_share=1.0))
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    _, metrics_ = jax.jit(trainer.iteration)(runner)
+    assert np.isfinite(float(metrics_["loss_track"]))
+    first = runner.env_state  # guided at the reset
+    expert, points, info = trainer.concept_expert, first.obs["object_points"], first.info
+    head = jax.vmap(functools.partial(fit.concept_distance, expert.cfg, expert.concept_id))(
+        first.obs["object_estimate"], points)
+    guided = jax.vmap(lambda p, q, x: jnp.mean(metrics.part_surface_distance(
+        trainer.env.blueprint, p, q, x)))(info.guide.params, info.guide.q0, points)
+    assert np.all(np.asarray(guided) < 0.7 * np.asarray(head)), (head, guided)
+    assert bool(jnp.all(info.guide.tracked))
 
 
 def test_config_errors_name_what_the_expert_needs(expert_dir):

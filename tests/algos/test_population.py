@@ -160,3 +160,15 @@ def test_the_summary_reports_steps_to_success_with_intervals_over_seeds():
     assert first["vs_first"]["steps_to_80"] == {"mean": 0.0, "ci95": 0.0, "pairs": 2}
     table = population.table(summary)
     assert "| 0.2 | 2 | 0.067 ± 0.424 | — | 0/2 |" in table
+
+
+def test_the_one_line_summary_names_the_member_with_the_best_measured_success():
+    """PPO's last iteration often ends no episode (its success is None): the best member is
+    the one whose latest measured success is highest, not the last row's first member."""
+    rows = [{"iteration": 0, "member": 0, "success": 0.1},
+            {"iteration": 0, "member": 1, "success": 0.9},
+            {"iteration": 1, "member": 0, "success": None},
+            {"iteration": 1, "member": 1, "success": None}]
+    line = loop.sweep_summary(rows, "runs/x", 2)
+    assert line == "run: runs/x | sweep of 2 members | iterations 2 | best member 1 success 0.900"
+    assert loop.sweep_summary([], "runs/x", 2).endswith("best member — success —")
