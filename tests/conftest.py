@@ -11,12 +11,13 @@ import pytest
 
 CACHE = pathlib.Path(os.environ.get("SAGE_JAX_CACHE", pathlib.Path(__file__).parents[1] /
                                     ".jax_cache"))
-# The suite is compile-bound: LLVM's -O1 instead of -O2 compiled two compile-heavy files 20 %
-# faster from an empty cache (RESULTS.md, the suite's time; -O0 turns a fit's gradient into
-# NaN). XLA reads the flag when the backend starts, after this.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                               " --xla_backend_optimization_level=1").strip()
+# The suite is compile-bound (RESULTS.md, the suite's time): LLVM's -O1 instead of -O2, and
+# XLA's classic CPU emitters instead of its fusion emitters, which compile the env's step in
+# about half the time (23 -> 13 s) and run it as fast. XLA reads the flags when the backend
+# starts, after this.
+for flag in ("--xla_backend_optimization_level=1", "--xla_cpu_use_fusion_emitters=false"):
+    if flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {flag}".strip()
 jax.config.update("jax_compilation_cache_dir", str(CACHE))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
