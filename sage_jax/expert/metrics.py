@@ -96,6 +96,7 @@ def _box_samples(key: jax.Array, half: jax.Array, n: int) -> jax.Array:
 
 
 def _box_area(half: jax.Array) -> jax.Array:
+    """A box's surface area from its half-sizes [3]; []."""
     return 8.0 * (half[0] * half[1] + half[1] * half[2] + half[0] * half[2])
 
 
