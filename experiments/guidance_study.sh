@@ -2,7 +2,7 @@
 # The guidance study (docs/sweeps.md, "Choosing guidance on some tasks, testing it on others"):
 # choose the guided setting on CHOOSE_TASKS (GRPO from scratch, the sparse baseline and three
 # guided arms, zip sweeps), then test the choice against the sparse baseline on TEST_TASKS,
-# paired by seed, and print both tables. The sweeps of one phase run side by side (one GPU
+# paired by seed, beside the terminal-success sparse baseline, and print both tables. The sweeps of one phase run side by side (one GPU
 # holds them); each is stopped with SIGTERM (a checkpoint, its rows so far) at its phase's
 # deadline, seconds from the start. Logs and runs go under OUT.
 #
@@ -40,10 +40,17 @@ wait
 chosen=$($PY -m experiments.guidance_speedup choose "$OUT"/choose_*/) || exit 1
 echo "chosen: $chosen ($(elapsed) s)"
 $PY -m experiments.guidance_speedup table "$OUT"/choose_*/ | tee "$OUT/choose_table.md"
-export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $(echo $TEST_TASKS | wc -w))
+# Beside each test sweep, the second baseline: sparse with the terminal (latched) success
+# signal, the paper's binary success (TERMINAL=0 leaves it out).
+export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $(( $(echo $TEST_TASKS | wc -w) * (1 + ${TERMINAL:-1}) )))
 for t in $TEST_TASKS; do
   sweep "$t" "${TEST_ENVS:-3072}" "${TEST_STEPS:-8000000}" "${TEST_SEEDS:-3}" "test_$t" \
     "${TEST_END_S:-100000}" $chosen
+  if [ "${TERMINAL:-1}" = 1 ]; then
+    sweep "$t" $(( ${TEST_ENVS:-3072} / 2 )) "${TEST_STEPS:-8000000}" "${TEST_SEEDS:-3}" \
+      "test_${t}_terminal" "${TEST_END_S:-100000}" sage.reward.success=terminal \
+      "sweep.reward.lambda_shape=[0]" "sweep.sage.lambda_kcs=[0]"
+  fi
 done
 wait
 $PY -m experiments.guidance_speedup table "$OUT"/test_*/ | tee "$OUT/test_table.md"
