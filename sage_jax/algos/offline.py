@@ -196,13 +196,13 @@ def cql_losses(params: dict, batch: Transitions, reward: jax.Array, key: jax.Arr
     n, action_dim = batch.action.shape
     k = cfg.cql_samples
     uniform = jax.random.uniform(k_uniform, (k, n, action_dim), minval=-1.0, maxval=1.0)
-    repeat = lambda z: jnp.broadcast_to(z, (k, *z.shape))
+    repeat = lambda z, times=k: jnp.broadcast_to(z, (times, *z.shape))  # noqa: E731
     a_cur, lp_cur = actor(frozen, repeat(x)).sample_and_log_prob(k_cur)
     a_later, lp_later = actor(frozen, repeat(x_next)).sample_and_log_prob(k_later)
-    q_policy = jnp.concatenate([q_values(params["critic"], repeat(x), stop(a_cur)),
-                                q_values(params["critic"], repeat(x), stop(a_later))], axis=1)
-    gap = cql_penalty(q_data, q_values(params["critic"], repeat(x), uniform),
-                      action_dim * jnp.log(0.5), q_policy,
+    # Q at s of the uniform, π(s) and π(s') actions in one pass: [E, 3K, N].
+    q_sampled = q_values(params["critic"], repeat(x, 3 * k),
+                         jnp.concatenate([uniform, stop(a_cur), stop(a_later)]))
+    gap = cql_penalty(q_data, q_sampled[:, :k], action_dim * jnp.log(0.5), q_sampled[:, k:],
                       stop(jnp.concatenate([lp_cur, lp_later])))
     if cfg.lagrange:  # the multiplier rises while the gap exceeds target_gap
         multiplier = jnp.clip(jnp.exp(params["log_cql_multiplier"]), 0.0, 1e6)
