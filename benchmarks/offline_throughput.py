@@ -36,7 +36,7 @@ def random_transitions(n: int, obs_sizes: dict[str, int], action_dim: int,
     return offline.Transitions(obs=obs(), next_obs=obs(), action=jnp.tanh(f(action_dim)),
                                terminal=flag(0.0), final=flag(0.01), success=flag(0.2) * 1.0,
                                episode_success=flag(0.3) * 1.0, v_star=f(3),
-                               kcs_mask=flag(0.5), concept=concept)
+                               kcs_mask=flag(0.5), reached=flag(0.3), concept=concept)
 
 
 def update_rate(trainer: offline.OfflineTrainer, data: offline.Transitions, updates: int,
