@@ -2,9 +2,10 @@
 # The guidance study (docs/sweeps.md, "Choosing guidance on some tasks, testing it on others"):
 # choose the guided setting on CHOOSE_TASKS (GRPO from scratch, the sparse baseline and three
 # guided arms, zip sweeps), then test the choice against the sparse baseline on TEST_TASKS,
-# paired by seed, beside the terminal-success sparse baseline, and print both tables. The sweeps of one phase run side by side (one GPU
-# holds them); each is stopped with SIGTERM (a checkpoint, its rows so far) at its phase's
-# deadline, seconds from the start. Logs and runs go under OUT.
+# paired by seed, beside the terminal-success sparse baseline, and print both tables. The
+# sweeps of one phase run side by side (one GPU holds them); each is stopped with SIGTERM (a
+# checkpoint, its rows so far) at its phase's deadline, seconds from the start. Logs and runs
+# go under OUT.
 #
 #   OUT=runs/study bash experiments/guidance_study.sh
 #   CHOOSE_ENVS=64 CHOOSE_STEPS=12800 TEST_ENVS=48 TEST_STEPS=9600 bash experiments/guidance_study.sh  # a CPU smoke run
@@ -42,7 +43,8 @@ echo "chosen: $chosen ($(elapsed) s)"
 $PY -m experiments.guidance_speedup table "$OUT"/choose_*/ | tee "$OUT/choose_table.md"
 # Beside each test sweep, the second baseline: sparse with the terminal (latched) success
 # signal, the paper's binary success (TERMINAL=0 leaves it out).
-export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $(( $(echo $TEST_TASKS | wc -w) * (1 + ${TERMINAL:-1}) )))
+TEST_SWEEPS=$(( $(echo $TEST_TASKS | wc -w) * (1 + ${TERMINAL:-1}) ))
+export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $TEST_SWEEPS)
 for t in $TEST_TASKS; do
   sweep "$t" "${TEST_ENVS:-3072}" "${TEST_STEPS:-8000000}" "${TEST_SEEDS:-3}" "test_$t" \
     "${TEST_END_S:-100000}" $chosen

@@ -27,15 +27,20 @@ class FitConfig:
     learning_rate: float = 0.05
 
 
-def concept_distance(cfg: st.StructuralConfig, concept: int, estimate: jax.Array,
-                     points: jax.Array) -> jax.Array:
-    """Mean distance (m) from the points [N, 3] to the target part of `cfg.concepts[concept]`
-    rebuilt from its estimate [MAX_PARAMS + 1] (P_k^0 as a fraction of the estimated
-    range); []."""
+def rebuild(cfg: st.StructuralConfig, concept: int, estimate: jax.Array):
+    """The blueprint of `cfg.concepts[concept]`, the instance's parameters and its P_k^0 [] from
+    an estimate [MAX_PARAMS + 1] (P_k^0 as a fraction of the estimated range)."""
     blueprint = library.get(cfg.concepts[concept])
     params = blueprint.unflatten(st.decode(cfg, jnp.int32(concept), estimate))
     lo, hi = blueprint.structural_params(params).joint_range
-    q = lo + estimate[-1] * (hi - lo)
+    return blueprint, params, lo + estimate[-1] * (hi - lo)
+
+
+def concept_distance(cfg: st.StructuralConfig, concept: int, estimate: jax.Array,
+                     points: jax.Array) -> jax.Array:
+    """Mean distance (m) from the points [N, 3] to the target part of `cfg.concepts[concept]`
+    rebuilt from its estimate [MAX_PARAMS + 1] (`rebuild`); []."""
+    blueprint, params, q = rebuild(cfg, concept, estimate)
     return jnp.mean(metrics.part_surface_distance(blueprint, params, q, points))
 
 

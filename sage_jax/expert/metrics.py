@@ -84,6 +84,12 @@ def box_surface_distance(part: classes.GenericPart, revolute: jax.Array, q: jax.
     return _min(jnp.stack(per_box), axis=0)
 
 
+def _unit_directions(key: jax.Array, n: int) -> jax.Array:
+    """n unit vectors [n, 3] uniform on the sphere."""
+    d = jax.random.normal(key, (n, 3))
+    return d / jnp.linalg.norm(d, axis=-1, keepdims=True)
+
+
 def _box_samples(key: jax.Array, half: jax.Array, n: int) -> jax.Array:
     """n points [n, 3] uniform on a box's surface (half-sizes [3], its own frame)."""
     k_face, k_uv, k_side = jax.random.split(key, 3)
@@ -103,8 +109,7 @@ def _box_area(half: jax.Array) -> jax.Array:
 def _capsule_samples(key: jax.Array, radius: jax.Array, half: jax.Array, n: int) -> jax.Array:
     """n points [n, 3] uniform on a capsule's surface (axis z, its own frame)."""
     k_part, k_dir, k_z = jax.random.split(key, 3)
-    direction = jax.random.normal(k_dir, (n, 3))
-    direction = direction / jnp.linalg.norm(direction, axis=-1, keepdims=True)
+    direction = _unit_directions(k_dir, n)
     side = 4.0 * jnp.pi * radius * half
     on_side = jax.random.uniform(k_part, (n,)) < side / (side + 4.0 * jnp.pi * radius ** 2)
     ring = direction.at[:, 2].set(0.0)
@@ -124,9 +129,8 @@ def _geom_samples(key: jax.Array, kind: str, geom: GeomPose, n: int
         r, half = geom.size[0], geom.size[1]
         return _capsule_samples(key, r, half, n), 4.0 * jnp.pi * r * (half + r)
     if kind == "sphere":
-        d = jax.random.normal(key, (n, 3))
-        return geom.size[0] * d / jnp.linalg.norm(d, axis=-1, keepdims=True), (
-            4.0 * jnp.pi * geom.size[0] ** 2)
+        r = geom.size[0]
+        return r * _unit_directions(key, n), 4.0 * jnp.pi * r * r
     raise ValueError(f"no surface samples for geom type '{kind}'")
 
 

@@ -94,31 +94,22 @@ def _p_s_errors(model: st.StructuralConfig, concept: int, estimates: jax.Array,
                 p_s.part_pos - batch["part_pos"], axis=-1)))}
 
 
-def _two_sided_mm(model: st.StructuralConfig, concept: int, estimates: jax.Array,
-                  batch: dict[str, jax.Array]) -> float:
-    """The symmetric surface distance (mm; `metrics.two_sided_distance`, the mean of its two
-    directions) between the concept's part rebuilt from each estimate [B, MAX_PARAMS + 1] and
-    the instance's true part, averaged over the batch."""
-    blueprint = library.get(model.concepts[concept])
-
-    def one(estimate, true_params, true_q, key):
-        rebuilt = blueprint.unflatten(st.decode(model, jnp.int32(concept), estimate))
-        lo, hi = blueprint.structural_params(rebuilt).joint_range
-        to_rebuilt, to_truth = metrics.two_sided_distance(
-            key, blueprint, rebuilt, lo + estimate[-1] * (hi - lo),
-            blueprint.unflatten(true_params), true_q)
-        return 0.5 * (to_rebuilt + to_truth)
-
-    keys = jax.random.split(jax.random.PRNGKey(0), estimates.shape[0])
-    return 1000.0 * float(jnp.mean(jax.jit(jax.vmap(one))(estimates, batch["params"],
-                                                          batch["p_k0"], keys)))
+def _two_sided(model: st.StructuralConfig, concept: int, estimate: jax.Array,
+               true_params: jax.Array, true_q: jax.Array, key: jax.Array) -> jax.Array:
+    """The symmetric surface distance (m; `metrics.two_sided_distance`, the mean of its two
+    directions) between the concept's part rebuilt from an estimate [MAX_PARAMS + 1] and the
+    instance's true part (its free parameters [MAX_PARAMS] and P_k^0 []); []."""
+    blueprint, rebuilt, q = fit.rebuild(model, concept, estimate)
+    to_rebuilt, to_truth = metrics.two_sided_distance(
+        key, blueprint, rebuilt, q, blueprint.unflatten(true_params), true_q)
+    return 0.5 * (to_rebuilt + to_truth)
 
 
 def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array],
             fit_cfg: fit.FitConfig | None) -> dict:
     """Over clouds of one concept [B, N, 3]: concept identification accuracy, the mean surface
     distance (mm) from the points to its own blueprint rebuilt from its estimate, the two-sided
-    distance of that part to the true one (`_two_sided_mm`) and its P_s's errors; class
+    distance of that part to the true one (`_two_sided`) and its P_s's errors; class
     identification accuracy and the mean distance of the generic part rebuilt from the true
     class's estimate, and from the true generic P_s. With `fit_cfg`, the distances and errors
     again (`fit_*`) after fitting both to the points."""
@@ -128,6 +119,8 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array],
     own = out.estimates[:, concept_id]
     generic = st.row_of(out.generic, concept_class)
     distance = jax.jit(jax.vmap(functools.partial(fit.concept_distance, model, concept_id)))
+    two_sided = jax.jit(jax.vmap(functools.partial(_two_sided, model, concept_id)))
+    surface_keys = jax.random.split(jax.random.PRNGKey(0), points.shape[0])
     generic_distance = jax.jit(jax.vmap(fit.class_distance))
     truth = st.generic_labels(batch)
     floor = jax.vmap(lambda part, r, q0, x: jnp.mean(metrics.box_surface_distance(
@@ -139,7 +132,7 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array],
     mm = lambda d: 1000.0 * float(jnp.mean(d))  # noqa: E731
     scores = {"accuracy_pct": 100.0 * float(np.mean(identified == concept_id)),
               "distance_mm": mm(distance(own, points)),
-              "two_sided_mm": _two_sided_mm(model, concept_id, own, batch),
+              "two_sided_mm": mm(two_sided(own, batch["params"], batch["p_k0"], surface_keys)),
               **_p_s_errors(model, concept_id, own, batch),
               "class": "+".join(classes.CLASSES[i] for i in np.unique(true_classes)),
               "classes_predicted": {c: float(f)
@@ -155,7 +148,8 @@ def _scores(params, model: st.StructuralConfig, batch: dict[str, jax.Array],
     fitted_generic = jax.jit(jax.vmap(functools.partial(fit.fit_class, fit=fit_cfg)))(
         generic, concept_class, out.centroid, points)
     return {**scores, "fit_distance_mm": mm(distance(fitted, points)),
-            "fit_two_sided_mm": _two_sided_mm(model, concept_id, fitted, batch),
+            "fit_two_sided_mm": mm(two_sided(fitted, batch["params"], batch["p_k0"],
+                                             surface_keys)),
             **{f"fit_{k}": v for k, v in _p_s_errors(model, concept_id, fitted, batch).items()},
             "fit_class_distance_mm": mm(generic_distance(fitted_generic, concept_class,
                                                          out.centroid, points))}
