@@ -11,7 +11,9 @@ baseline (λ_shape = 0, λ_kcs = 0) and whose later settings are guided; a run o
 `choose` prints the guided setting with the lowest mean env steps to 80 % over every (run,
 seed) as `sweep.*` overrides; a seed that never got there counts its whole budget.
 `table` prints, per task, the steps to 80 % of each arm and the ratio guided / sparse per seed
-with its geometric mean and 95 % interval (t over the log ratios). A seed that did not reach
+with its geometric mean and 95 % interval (t over the log ratios), against the per-step
+baseline and against the stronger of the two baselines, and the target's line (that ratio's
+mean over the tasks where the stronger baseline reached 80 %). A seed that did not reach
 80 % counts its budget and is marked with ≥ in the table: a sparse seed cut at its budget makes
 the ratio an upper bound (the speed-up is at least that), a guided one a lower bound.
 """
@@ -95,8 +97,24 @@ def _cell(members: list[dict]) -> str:
     return " / ".join(f"{'' if m['reached'] else '≥'}{m['steps'] / 1e6:.2f}" for m in members)
 
 
+def stronger(sparse: list[dict], terminal: list[dict] | None) -> tuple[str, list[dict]]:
+    """The stronger sparse baseline of a task (fewer mean censored steps to 80 %): its name
+    and members."""
+    if terminal is None or np.mean([m["steps"] for m in sparse]) <= np.mean(
+            [m["steps"] for m in terminal]):
+        return "per step", sparse
+    return "terminal", terminal
+
+
+def _ratio_cell(arm: list[dict], base: list[dict]) -> str:
+    mean, lo, hi = ratio_interval([m["steps"] for m in arm], [m["steps"] for m in base])
+    return f"{mean:.2f} ({lo:.2f}–{hi:.2f})"
+
+
 def table(run_dirs: list[pathlib.Path]) -> str:
-    """Per task: steps to 80 % by arm and seed, and the paired ratio guided / sparse."""
+    """Per task: steps to 80 % by arm and seed, the paired ratio guided / sparse (per-step
+    success) and guided / the stronger sparse baseline; then the target's line: the mean of
+    that last ratio over the tasks where the stronger baseline reached 80 % on any seed."""
     zips, terminal = {}, {}
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
@@ -106,17 +124,30 @@ def table(run_dirs: list[pathlib.Path]) -> str:
         else:
             zips[cfg.task] = (cfg, members)
     head = ["task", "guided setting", "sparse (per step) M steps to 80 %, by seed",
-            "guided", "guided / sparse (geo. mean, 95 % CI)", "terminal sparse"]
+            "terminal sparse", "guided", "guided / sparse (geo. mean, 95 % CI)",
+            "guided / stronger sparse"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    measurable = []
     for task, (cfg, members) in zips.items():
         seeds = cfg.sweep.seeds
         sparse = members[:seeds]
+        name, base = stronger(sparse, terminal.get(task))
         for start in range(seeds, len(members), seeds):
             arm = members[start: start + seeds]
-            mean, lo, hi = ratio_interval([m["steps"] for m in arm], [m["steps"] for m in sparse])
             out.append(f"| {task} | {setting_label(arm[0]['values'])} | {_cell(sparse)} | "
-                       f"{_cell(arm)} | {mean:.2f} ({lo:.2f}–{hi:.2f}) | "
-                       f"{_cell(terminal[task]) if task in terminal else '—'} |")
+                       f"{_cell(terminal[task]) if task in terminal else '—'} | "
+                       f"{_cell(arm)} | {_ratio_cell(arm, sparse)} | "
+                       f"{_ratio_cell(arm, base)} ({name}) |")
+            if any(m["reached"] for m in base):
+                measurable.append((task, ratio_interval([m["steps"] for m in arm],
+                                                        [m["steps"] for m in base])[0]))
+    if measurable:
+        out.append(f"\nguided / stronger sparse over the {len(measurable)} task(s) where it "
+                   f"reached 80 % ({', '.join(t for t, _ in measurable)}): mean "
+                   f"{np.mean([r for _, r in measurable]):.2f} (target ≤ 0.33)")
+    else:
+        out.append("\nno task where a sparse baseline reached 80 %: the ≤ 1/3 target has "
+                   "nothing to be measured on")
     return "\n".join(out)
 
 

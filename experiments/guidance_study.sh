@@ -5,9 +5,11 @@
 # paired by seed, beside the terminal-success sparse baseline, and print both tables. The
 # sweeps of one phase run side by side (one GPU holds them); each is stopped with SIGTERM (a
 # checkpoint, its rows so far) at its phase's deadline, seconds from the start. Logs and runs
-# go under OUT.
+# go under OUT. CHOSEN (the choose phase's printed overrides) skips that phase and tests the
+# given setting; a task may be an imported folder, `urdf:<folder>`.
 #
 #   OUT=runs/study bash experiments/guidance_study.sh
+#   CHOSEN="sweep.reward.lambda_shape=[0,5] ..." TEST_TASKS="laptop urdf:assets/cab" bash experiments/guidance_study.sh
 #   CHOOSE_ENVS=64 CHOOSE_STEPS=12800 TEST_ENVS=48 TEST_STEPS=9600 bash experiments/guidance_study.sh  # a CPU smoke run
 set -u
 PY=${PYTHON:-python}
@@ -32,25 +34,32 @@ sweep() {
     run_dir="$OUT/$name" "$@" > "$OUT/$name.log" 2>&1 &
 }
 
-export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $(echo $CHOOSE_TASKS | wc -w))
-for t in $CHOOSE_TASKS; do
-  sweep "$t" "${CHOOSE_ENVS:-4096}" "${CHOOSE_STEPS:-8000000}" "${CHOOSE_SEEDS:-2}" \
-    "choose_$t" "${CHOOSE_END_S:-100000}" $ARMS
-done
-wait
-chosen=$($PY -m experiments.guidance_speedup choose "$OUT"/choose_*/) || exit 1
-echo "chosen: $chosen ($(elapsed) s)"
-$PY -m experiments.guidance_speedup table "$OUT"/choose_*/ | tee "$OUT/choose_table.md"
+# run_name TASK: a run directory's name for a task (an imported folder by its last component)
+run_name() { local t=${1#urdf:}; echo "${t##*/}"; }
+
+if [ -n "${CHOSEN:-}" ]; then
+  chosen=$CHOSEN
+else
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $(echo $CHOOSE_TASKS | wc -w))
+  for t in $CHOOSE_TASKS; do
+    sweep "$t" "${CHOOSE_ENVS:-4096}" "${CHOOSE_STEPS:-8000000}" "${CHOOSE_SEEDS:-2}" \
+      "choose_$(run_name "$t")" "${CHOOSE_END_S:-100000}" $ARMS
+  done
+  wait
+  chosen=$($PY -m experiments.guidance_speedup choose "$OUT"/choose_*/) || exit 1
+  echo "chosen: $chosen ($(elapsed) s)"
+  $PY -m experiments.guidance_speedup table "$OUT"/choose_*/ | tee "$OUT/choose_table.md"
+fi
 # Beside each test sweep, the second baseline: sparse with the terminal (latched) success
 # signal, the paper's binary success (TERMINAL=0 leaves it out).
 TEST_SWEEPS=$(( $(echo $TEST_TASKS | wc -w) * (1 + ${TERMINAL:-1}) ))
 export XLA_PYTHON_CLIENT_MEM_FRACTION=$(share $TEST_SWEEPS)
 for t in $TEST_TASKS; do
-  sweep "$t" "${TEST_ENVS:-3072}" "${TEST_STEPS:-8000000}" "${TEST_SEEDS:-3}" "test_$t" \
+  sweep "$t" "${TEST_ENVS:-3072}" "${TEST_STEPS:-8000000}" "${TEST_SEEDS:-3}" "test_$(run_name "$t")" \
     "${TEST_END_S:-100000}" $chosen
   if [ "${TERMINAL:-1}" = 1 ]; then
     sweep "$t" $(( ${TEST_ENVS:-3072} / 2 )) "${TEST_STEPS:-8000000}" "${TEST_SEEDS:-3}" \
-      "test_${t}_terminal" "${TEST_END_S:-100000}" sage.reward.success=terminal \
+      "test_$(run_name "$t")_terminal" "${TEST_END_S:-100000}" sage.reward.success=terminal \
       "sweep.reward.lambda_shape=[0]" "sweep.sage.lambda_kcs=[0]"
   fi
 done

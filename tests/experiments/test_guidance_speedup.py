@@ -56,5 +56,20 @@ def test_the_ratio_is_paired_by_seed_and_marks_cut_seeds(tmp_path):
     mean, lo, hi = guidance_speedup.ratio_interval([1e6, 2e6], [4e6, 10e6])
     assert mean == pytest.approx(math.sqrt(0.25 * 0.2))
     assert lo < mean < hi
-    assert (f"| laptop | lambda_shape=5, lambda_kcs=0.5 | 4.00 / ≥10.00 | 1.00 / 2.00 | "
-            f"{mean:.2f} ({lo:.2f}–{hi:.2f}) | ≥10.00 / 8.00 |") in table
+    # the terminal baseline (≥10 / 8: mean 9 M) is weaker than the per-step one (7 M)
+    cell = f"{mean:.2f} ({lo:.2f}–{hi:.2f})"
+    assert (f"| laptop | lambda_shape=5, lambda_kcs=0.5 | 4.00 / ≥10.00 | ≥10.00 / 8.00 | "
+            f"1.00 / 2.00 | {cell} | {cell} (per step) |") in table
+    assert f"over the 1 task(s) where it reached 80 % (laptop): mean {mean:.2f}" in table
+
+
+def test_the_target_takes_the_stronger_baseline_and_only_tasks_it_finished(tmp_path):
+    zip2 = ZIP[:3] + ["sweep.reward.lambda_shape=[0,5]", "sweep.sage.lambda_kcs=[0,0.5]"]
+    never = _run(tmp_path / "a", "laptop", zip2, [None, None, 1e6, 1e6])
+    term = _run(tmp_path / "b", "laptop", ["sweep.seeds=2", "num_envs=64",
+                                            "sage.reward.success=terminal"], [4e6, 2e6])
+    table = guidance_speedup.table([never, term])
+    assert "(terminal) |" in table  # 3 M mean against the per-step 10 M
+    assert f"mean {math.sqrt(0.25 * 0.5):.2f}" in table
+    alone = guidance_speedup.table([_run(tmp_path / "c", "bucket", zip2, [None, None, 1e6, None])])
+    assert "nothing to be measured on" in alone
