@@ -9,6 +9,7 @@ trainers (`brax.training.agents.ppo.train`, `sac.train`):
 
     batched = sage_brax.BatchedTaskEnv.make("drawer")          # our autoreset (wrap_env=False)
     ppo.train(batched, wrap_env=False, episode_length=batched.episode_length, ...)
+    sac.train(batched, wrap_env_fn=sage_brax.keep_batched, episode_length=..., ...)
 
 Two ways, because brax's AutoResetWrapper restarts every env from its *first* state: with its
 wrappers each env sees one object for the whole run. `BatchedTaskEnv` keeps the project's
@@ -19,6 +20,8 @@ array; with the camera a dict `{"state", "pixels/depth", "pixels/seg"}` (brax's 
 networks read `pixels/` keys). Metrics: every reward term of the step, `episode_success`
 (latched) and `final_success` (the latched success on an episode's last step, so its
 per-episode sum — brax's `eval/episode_final_success` — is the success rate).
+brax 0.14.2's SAC fails on `wrap_env=False` (an unbound `rng`); `wrap_env_fn=keep_batched`
+takes the wrapping path with the batched env left as it is, for PPO and SAC alike.
 
 brax is never imported by the rest of the package. brax 0.14 still calls
 `jax.device_put_replicated`, which jax 0.10 removed; `install_jax_compat()` (run on import)
@@ -70,6 +73,14 @@ def brax_observation(env: ArticulationEnv, obs: dict[str, jax.Array]) -> Any:
 def _metrics(metrics: dict[str, jax.Array], episode_over: jax.Array) -> dict[str, jax.Array]:
     """The step's metrics with `final_success`: the latched success where the episode ends."""
     return {**metrics, "final_success": metrics["episode_success"] * episode_over}
+
+
+def keep_batched(env: BatchedTaskEnv, **_: Any) -> BatchedTaskEnv:
+    """brax's `wrap_env_fn` that leaves a `BatchedTaskEnv` unwrapped (its episode length,
+    action repeat and randomisation arguments are the env's own business)."""
+    if not isinstance(env, BatchedTaskEnv):
+        raise TypeError(f"keep_batched takes a BatchedTaskEnv, not {type(env).__name__}")
+    return env
 
 
 class TaskEnv(brax_base.Env):

@@ -97,10 +97,11 @@ def _ppo(env, progress):
 def _sac(env, progress):
     from brax.training.agents.sac import train as sac
 
-    return sac.train(env, wrap_env=False, num_timesteps=256, episode_length=env.episode_length,
-                     num_envs=8, batch_size=16, min_replay_size=64, max_replay_size=512,
-                     grad_updates_per_step=1, num_evals=2, num_eval_envs=8,
-                     normalize_observations=True, progress_fn=progress, seed=0)
+    return sac.train(env, wrap_env_fn=sage_brax.keep_batched, num_timesteps=256,
+                     episode_length=env.episode_length, num_envs=8, batch_size=16,
+                     min_replay_size=64, max_replay_size=512, grad_updates_per_step=1,
+                     num_evals=2, num_eval_envs=8, normalize_observations=True,
+                     progress_fn=progress, seed=0)
 
 
 @pytest.mark.heavy
