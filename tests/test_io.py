@@ -9,31 +9,33 @@ from sage_jax.io import checkpoint, plots, tensorboard
 from sage_jax.io.metrics import MetricsLog
 
 
-def test_crc32c_known_vector():
-    assert tensorboard.crc32c(b"123456789") == 0xE3069283
+def _read_events(path):
+    """The Event protos of an event file, each record's length and data CRCs checked."""
+    from tensorboardX.proto import event_pb2
+    from tensorboardX.record_writer import masked_crc32c
 
-
-def _read_records(path):
     data = path.read_bytes()
     out, i = [], 0
     while i < len(data):
         (n,) = struct.unpack("<Q", data[i:i + 8])
-        assert struct.unpack("<I", data[i + 8:i + 12])[0] == tensorboard._masked(data[i:i + 8])
+        assert struct.unpack("<I", data[i + 8:i + 12])[0] == masked_crc32c(data[i:i + 8])
         body = data[i + 12:i + 12 + n]
-        assert struct.unpack("<I", data[i + 12 + n:i + 16 + n])[0] == tensorboard._masked(body)
-        out.append(body)
+        assert struct.unpack("<I", data[i + 12 + n:i + 16 + n])[0] == masked_crc32c(body)
+        event = event_pb2.Event()
+        event.ParseFromString(body)
+        out.append(event)
         i += 16 + n
     return out
 
 
-def test_scalar_writer_frames_events(tmp_path):
+def test_scalar_writer_writes_events_tensorboard_reads(tmp_path):
     w = tensorboard.ScalarWriter(tmp_path)
     w.write(7, {"success": 0.5, "skipped": None})
-    records = _read_records(w.path)
-    assert len(records) == 2 and b"brain.Event:2" in records[0]
-    event = records[1]
-    assert b"success" in event and struct.pack("<f", 0.5) in event
-    assert b"\x10\x07" in event  # field 2 (step), varint 7
+    w.write(8, {"success": 0.75})
+    version, *scalars = _read_events(w.path)  # on disk already: no close needed
+    assert version.file_version == "brain.Event:2"
+    assert [(e.step, e.summary.value[0].tag, e.summary.value[0].simple_value)
+            for e in scalars] == [(7, "success", 0.5), (8, "success", 0.75)]
 
 
 def test_checkpoint_errors_are_clear(tmp_path):

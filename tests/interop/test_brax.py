@@ -2,6 +2,8 @@
 (the project's autoreset) for `wrap_env=False`, with the episode bookkeeping brax's trainers
 read, and brax's PPO training on it."""
 
+import pathlib
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -114,3 +116,25 @@ def test_brax_trainers_run_on_the_batched_env_and_report_its_metrics(train):
     assert 0.0 <= metrics["eval/episode_final_success"] <= 1.0
     assert metrics["eval/avg_episode_length"] == pytest.approx(8.0)
     assert np.isfinite(metrics["eval/episode_reward"])
+
+
+def test_the_batched_step_is_the_envs_own_step(batched):
+    env, reset, step = batched
+    state = reset(jax.random.split(jax.random.PRNGKey(3), 2))
+    action = jnp.full((2, 7), 0.3)
+    ours = jax.jit(jax.vmap(env.env.step))(state.pipeline_state, action)
+    out = step(state, action)
+    for a, b in zip(jax.tree.leaves(out.pipeline_state), jax.tree.leaves(ours), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(out.reward, ours.reward)
+    np.testing.assert_array_equal(out.obs, sage_brax.state_features(ours.obs))
+
+
+def test_the_core_never_imports_brax():
+    import subprocess
+    import sys
+
+    code = ("import sys, sage_jax.tasks, sage_jax.algos.loop, sage_jax.algos.trainers, train; "
+            "sys.exit('brax' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], cwd=pathlib.Path(__file__).parents[2]
+                          ).returncode == 0
