@@ -17,7 +17,7 @@ LAYERS = {
     "tasks": 3,
     "policy": 4, "expert": 4,
     "algos": 5,
-    "demo": 6, "data": 6,
+    "demo": 6, "data": 6, "interop": 6,
 }
 # Modules only the trainer's layer may import (the env's state and internals); the dataset
 # recorder reads the env's state as the trainer's rollout recorder does.

@@ -39,7 +39,6 @@ from brax.envs import base as brax_base
 
 from sage_jax import tasks
 from sage_jax.policy.state_policy import state_features
-from sage_jax.sim.env import ArticulationEnv
 
 
 def _device_put_replicated(x: Any, devices: list) -> Any:
@@ -60,7 +59,7 @@ def install_jax_compat() -> None:
 install_jax_compat()
 
 
-def brax_observation(env: ArticulationEnv, obs: dict[str, jax.Array]) -> Any:
+def brax_observation(env: tasks.ArticulationEnv, obs: dict[str, jax.Array]) -> Any:
     """A project observation as brax's: the state [..., 25], or with the camera
     {"state", "pixels/depth" [..., H, W, 1], "pixels/seg" [..., H, W, 1]}."""
     state = state_features(obs)
@@ -88,7 +87,7 @@ class TaskEnv(brax_base.Env):
     its own and no time limit (brax's EpisodeWrapper sets it, `episode_length`); `done` is the
     task's termination (success with `terminate_on_success`, or a physics blow-up)."""
 
-    def __init__(self, env: ArticulationEnv):
+    def __init__(self, env: tasks.ArticulationEnv):
         self.env = env
 
     @classmethod
