@@ -30,7 +30,7 @@ def _read_events(path):
 
 def test_scalar_writer_writes_events_tensorboard_reads(tmp_path):
     w = tensorboard.ScalarWriter(tmp_path)
-    w.write(7, {"success": 0.5, "skipped": None})
+    w.write(7, {"success": 0.5, "skipped": None, "no_episode": float("nan")})
     w.write(8, {"success": 0.75})
     version, *scalars = _read_events(w.path)  # on disk already: no close needed
     assert version.file_version == "brain.Event:2"

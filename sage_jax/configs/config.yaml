@@ -20,6 +20,7 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   start_jitter: 0.03
   solver_iterations: 2
   ls_iterations: 6
+  contacts: minimal  # or full: the whole hand against every object geom, parts against each other
   camera: false
   camera_width: 32
   camera_height: 32

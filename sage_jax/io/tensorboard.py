@@ -3,6 +3,7 @@ TensorBoard reads like its own): its protos, framing and CRCs, written synchrono
 
 from __future__ import annotations
 
+import math
 import os
 import pathlib
 import time
@@ -24,10 +25,11 @@ class ScalarWriter:
         self.path = pathlib.Path(self._events._file_name)
 
     def write(self, step: int, scalars: dict[str, float | None]) -> None:
-        """One iteration's scalars at `step` (None values skipped)."""
+        """One iteration's scalars at `step`; None and non-finite values (an iteration where no
+        episode ended has no success) are left out, a gap in TensorBoard's curve."""
         now = time.time()
         for tag, value in scalars.items():
-            if value is not None:
+            if value is not None and math.isfinite(value):
                 self._events.write_event(event_pb2.Event(
                     wall_time=now, step=step, summary=scalar(tag, float(value))))
         self._events.flush()

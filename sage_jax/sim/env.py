@@ -101,6 +101,7 @@ class EnvConfig:
     start_jitter: float = 0.03
     solver_iterations: int = 2
     ls_iterations: int = 6
+    contacts: str = "minimal"  # or full: the whole hand against every object geom (mjcf.CONTACTS)
     camera: bool = False
     camera_width: int = 32
     camera_height: int = 32
@@ -123,6 +124,9 @@ class EnvConfig:
                              f"sim_dt ({self.sim_dt})")
         if self.episode_steps < 1:
             raise ValueError(f"episode_steps must be >= 1, got {self.episode_steps}")
+        if self.contacts not in mjcf.CONTACTS:
+            raise ValueError(f"contacts '{self.contacts}' unknown; allowed: "
+                             f"{', '.join(mjcf.CONTACTS)}")
         if self.wrist_camera and not self.camera:
             raise ValueError("wrist_camera needs camera=true (the front camera gives the "
                              "concept expert its first-frame points)")
@@ -182,7 +186,8 @@ class ArticulationEnv:
             raise ValueError(f"task '{task.name}' gives {len(task.instructions)} instructions "
                              f"for {len(self.blueprint.parts)} parts")
         self.scene = mjcf.build(self.blueprint, self.config.solver_iterations,
-                                self.config.ls_iterations, self.config.sim_dt)
+                                self.config.ls_iterations, self.config.sim_dt,
+                                self.config.contacts)
         mj = self.scene.mj_model
         self.mj_model = mj
         self.mjx_model = self.scene.mjx_model

@@ -77,6 +77,34 @@ def compose(template: str | ET.Element) -> ET.Element:
     return root
 
 
+CONTACTS = ("minimal", "full")
+HAND_GEOMS = ("palm", "wrist", "finger_left", "finger_right")
+# Contact bits: 2 = the hand against the object, 4 = object geoms of different bodies against
+# each other (MuJoCo skips a body and its parent: a part and the carcass it hangs from).
+_HAND_BIT, _PART_BIT = 2, 4
+
+
+def with_contacts(root: ET.Element, contacts: str) -> ET.Element:
+    """The scene tree with its contact pairs: `minimal`, as the templates say (the fingers
+    against the touchable geoms: handle and front panel); `full`, the whole hand (palm, wrist,
+    fingers) against every object geom, and the object's parts against each other."""
+    if contacts not in CONTACTS:
+        raise MJCFError(f"contacts '{contacts}' unknown; allowed: {', '.join(CONTACTS)}")
+    if contacts == "minimal":
+        return root
+    root = ET.fromstring(ET.tostring(root))
+    for geom in root.iter("geom"):
+        if geom.get("name") in HAND_GEOMS:
+            geom.set("contype", str(_HAND_BIT))
+            geom.set("condim", "3")
+            geom.set("friction", "1.2 0.005 0.0001")
+        elif geom.get("class") in ("object", "touchable"):
+            geom.set("contype", str(_PART_BIT))
+            geom.set("conaffinity", str(_HAND_BIT | _PART_BIT))
+            geom.set("condim", "3")
+    return root
+
+
 def _fmt(values) -> str:
     return " ".join(f"{float(v):.9g}" for v in np.asarray(values).ravel())
 
@@ -194,9 +222,10 @@ def _mid_params(blueprint: Blueprint):
 
 @functools.cache
 def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
-          timestep: float = 0.01) -> SceneModel:
-    """Compile the topology of `blueprint` with its mid-range instance as the nominal model."""
-    tree = compose(blueprint.template)
+          timestep: float = 0.01, contacts: str = "minimal") -> SceneModel:
+    """Compile the topology of `blueprint` with its mid-range instance as the nominal model,
+    with the contact pairs `contacts` names (`with_contacts`)."""
+    tree = with_contacts(compose(blueprint.template), contacts)
     nominal = blueprint.layout(_mid_params(blueprint))
     mj = compile_xml(write_layout(tree, nominal))
     mj.opt.iterations = iterations
