@@ -3,6 +3,7 @@ test it on others against the sparse baseline, paired by seed.
 
     python -m experiments.guidance_speedup choose RUN_DIR...
     python -m experiments.guidance_speedup table RUN_DIR...
+    python -m experiments.guidance_speedup figure RUN_DIR... --out DIR
 
 Each RUN_DIR is a `train.py` sweep (`sweep.grid=zip`) whose first setting is the sparse
 baseline (λ_shape = 0, λ_kcs = 0) and whose later settings are guided; a run of
@@ -13,7 +14,9 @@ seed) as `sweep.*` overrides; a seed that never got there counts its whole budge
 `table` prints, per task, the steps to 80 % of each arm and the ratio guided / sparse per seed
 with its geometric mean and 95 % interval (t over the log ratios), against the per-step
 baseline and against the stronger of the two baselines, and the target's line (that ratio's
-mean over the tasks where the stronger baseline reached 80 %). A seed that did not reach
+mean over the tasks where the stronger baseline reached 80 %). `figure` draws one PNG per task
+(`<task>.png`): success against env steps of each arm and of the terminal baseline, the mean
+over seeds with a min–max band. A seed that did not reach
 80 % counts its budget and is marked with ≥ in the table: a sparse seed cut at its budget makes
 the ratio an upper bound (the speed-up is at least that), a guided one a lower bound.
 """
@@ -28,6 +31,7 @@ import sys
 
 import numpy as np
 
+from sage_jax import tasks
 from sage_jax.algos import config, population
 from sage_jax.io.metrics import MetricsLog, mean_ci95, setting_label, steps_to
 
@@ -98,10 +102,15 @@ def _cell(members: list[dict]) -> str:
 
 
 def stronger(sparse: list[dict], terminal: list[dict] | None) -> tuple[str, list[dict]]:
-    """The stronger sparse baseline of a task (fewer mean censored steps to 80 %): its name
-    and members."""
-    if terminal is None or np.mean([m["steps"] for m in sparse]) <= np.mean(
-            [m["steps"] for m in terminal]):
+    """The stronger sparse baseline of a task, its name and members: the one that reached
+    80 % on more seeds, then the one with fewer mean steps to it; the per-step one where
+    neither reached it (their budgets are not a measure of strength)."""
+    def rank(members):
+        reached = [m["steps"] for m in members if m["reached"]]
+        return -len(reached), np.mean(reached) if reached else 0.0
+
+    if terminal is None or not any(m["reached"] for m in sparse + terminal) or \
+            rank(sparse) <= rank(terminal):
         return "per step", sparse
     return "terminal", terminal
 
@@ -151,11 +160,44 @@ def table(run_dirs: list[pathlib.Path]) -> str:
     return "\n".join(out)
 
 
+def member_runs(cfg: config.TrainConfig, rows: list[dict]) -> dict[str, list[list[dict]]]:
+    """A sweep's rows per setting label (the sparse baseline named as such), one list per
+    member."""
+    terminal = cfg.sage.reward.success == "terminal"
+    groups: dict[str, list[list[dict]]] = {}
+    for m, (_, values) in enumerate(cfg.sweep.members(cfg.seed)):
+        label = ("sparse, terminal success" if terminal else
+                 f"guided: {setting_label(values)}" if is_guided(values) else
+                 "sparse, per-step success")
+        own = rows if cfg.sweep.size == 1 else population.member_rows(rows, m)
+        groups.setdefault(label, []).append(own)
+    return groups
+
+
+def figures(run_dirs: list[pathlib.Path], out: pathlib.Path) -> list[pathlib.Path]:
+    """One PNG per task: every arm's success against env steps (plots.compare_runs)."""
+    from sage_jax.io import plots
+
+    by_task: dict[str, dict[str, list[list[dict]]]] = {}
+    for run_dir in run_dirs:
+        cfg, rows = load(run_dir)
+        by_task.setdefault(cfg.task, {}).update(member_runs(cfg, rows))
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for task, groups in by_task.items():
+        path = out / f"{task.removeprefix(tasks.URDF_PREFIX).rstrip('/').split('/')[-1]}.png"
+        plots.compare_runs(groups, path, f"{task}: GRPO from scratch")
+        paths.append(path)
+    return paths
+
+
 def main(argv: list[str] | None = None) -> None:
     """The command line: `choose` or `table` over run dirs."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("command", choices=("choose", "table"))
+    parser.add_argument("command", choices=("choose", "table", "figure"))
     parser.add_argument("runs", nargs="+", type=pathlib.Path)
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."),
+                        help="figure: the folder for the PNGs")
     args = parser.parse_args(argv)
     runs = [r for r in args.runs if (r / "config.json").is_file()]
     missing = sorted(set(args.runs) - set(runs))
@@ -167,6 +209,9 @@ def main(argv: list[str] | None = None) -> None:
             print(f"# {setting_label(values)}: mean {mean / 1e6:.2f} M over {count}",
                   file=sys.stderr)
         print(overrides(best))
+    elif args.command == "figure":
+        for path in figures(runs, args.out):
+            print(path)
     else:
         print(table(runs))
 

@@ -56,7 +56,7 @@ def test_the_ratio_is_paired_by_seed_and_marks_cut_seeds(tmp_path):
     mean, lo, hi = guidance_speedup.ratio_interval([1e6, 2e6], [4e6, 10e6])
     assert mean == pytest.approx(math.sqrt(0.25 * 0.2))
     assert lo < mean < hi
-    # the terminal baseline (≥10 / 8: mean 9 M) is weaker than the per-step one (7 M)
+    # both baselines reached 80 % on one seed, the per-step one sooner (4 M against 8 M)
     cell = f"{mean:.2f} ({lo:.2f}–{hi:.2f})"
     assert (f"| laptop | lambda_shape=5, lambda_kcs=0.5 | 4.00 / ≥10.00 | ≥10.00 / 8.00 | "
             f"1.00 / 2.00 | {cell} | {cell} (per step) |") in table
@@ -69,7 +69,29 @@ def test_the_target_takes_the_stronger_baseline_and_only_tasks_it_finished(tmp_p
     term = _run(tmp_path / "b", "laptop", ["sweep.seeds=2", "num_envs=64",
                                             "sage.reward.success=terminal"], [4e6, 2e6])
     table = guidance_speedup.table([never, term])
-    assert "(terminal) |" in table  # 3 M mean against the per-step 10 M
+    assert "(terminal) |" in table  # it reached 80 % on two seeds, the per-step one on none
     assert f"mean {math.sqrt(0.25 * 0.5):.2f}" in table
     alone = guidance_speedup.table([_run(tmp_path / "c", "bucket", zip2, [None, None, 1e6, None])])
     assert "nothing to be measured on" in alone
+    # neither baseline reached it: the per-step one is the reference, whatever the budgets
+    cut = _run(tmp_path / "d", "kettle", ["sweep.seeds=2", "num_envs=64",
+                                           "sage.reward.success=terminal"], [None, None])
+    both = guidance_speedup.table([_run(tmp_path / "e", "kettle", zip2, [None, None, 1e6, 1e6]),
+                                   cut])
+    assert "(per step) |" in both and "nothing to be measured on" in both
+
+
+def test_a_figure_per_task_holds_every_arm(tmp_path, monkeypatch):
+    zip2 = ZIP[:3] + ["sweep.reward.lambda_shape=[0,5]", "sweep.sage.lambda_kcs=[0,0.5]"]
+    run = _run(tmp_path / "a", "laptop", zip2, [None, None, 1e6, 2e6])
+    term = _run(tmp_path / "b", "laptop", ["sweep.seeds=2", "num_envs=64",
+                                           "sage.reward.success=terminal"], [None, None])
+    drawn = {}
+    monkeypatch.setattr("sage_jax.io.plots.compare_runs",
+                        lambda groups, path, title: drawn.update({path.name: groups}))
+    guidance_speedup.figures([run, term], tmp_path / "fig")
+    groups = drawn["laptop.png"]
+    assert sorted(groups) == ["guided: lambda_shape=5, lambda_kcs=0.5",
+                              "sparse, per-step success", "sparse, terminal success"]
+    assert [len(runs) for _, runs in sorted(groups.items())] == [2, 2, 2]
+    assert all(len(rows) == 10 for runs in groups.values() for rows in runs)
