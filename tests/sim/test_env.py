@@ -201,3 +201,41 @@ def test_storage_furniture_acts_on_the_part_its_instruction_names():
     state = jax.jit(jax.vmap(fixed.reset))(jax.random.split(jax.random.PRNGKey(9), 4))
     assert np.all(np.asarray(state.info.target) == 2)
     assert fixed.task.instructions[2] == "open the cabinet door"
+
+
+def _press_onto_carcass_top(contacts: str) -> float:
+    """Height [m] of the TCP over the carcass top's upper face after steering the hand 15 cm
+    above its centre, then 5 cm below its upper face."""
+    import mujoco
+
+    env = tasks.make("drawer", contacts=contacts, start_jitter=0.0)
+    top = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "carcass_top")
+
+    @jax.jit
+    def run(key):
+        state = env.step(env.reset(key), jnp.zeros(7))  # kinematics of the reset pose
+        surface = state.data.geom_xpos[top] + jnp.array([0.0, 0.0, 1.0]) * \
+            state.info.fields.geom_size[top, 2]
+
+        def steer(state, target):
+            toward = (target - env.tcp_pose(state.data)[0]) / env.config.max_delta_pos
+            return env.step(state, jnp.zeros(7).at[:3].set(jnp.clip(toward, -1, 1))), None
+
+        above, into = surface + jnp.array([0.0, 0.0, 0.15]), surface - jnp.array([0.0, 0.0, 0.05])
+        targets = jnp.concatenate([jnp.tile(above, (25, 1)), jnp.tile(into, (15, 1))])
+        state, _ = jax.lax.scan(steer, state, targets)
+        return env.tcp_pose(state.data)[0][2] - surface[2]
+
+    return float(run(jax.random.PRNGKey(0)))
+
+
+def test_full_contacts_stop_the_hand_at_the_carcass():
+    # minimal contacts: only the fingers against handle and front panel, so the hand sinks
+    # through the carcass top; full: it rests on it
+    assert _press_onto_carcass_top("minimal") < -0.03
+    assert _press_onto_carcass_top("full") > 0.0
+
+
+def test_unknown_contacts_are_named():
+    with pytest.raises(ValueError, match="contacts 'all' unknown; allowed: minimal, full"):
+        tasks.make("drawer", contacts="all")
