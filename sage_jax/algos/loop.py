@@ -275,6 +275,11 @@ class Preemption:
         for s, handler in self._previous.items():
             signal.signal(s, handler)
 
+    def install(self) -> Preemption:
+        """Catch the signals from now until the process ends: a command line's whole life, so a
+        signal that comes after training, while the run finishes, lets it finish (exit 0)."""
+        return self.__enter__()
+
     def _handle(self, signum: int, frame) -> None:
         if self.signal is not None:
             os._exit(128 + signum)
@@ -289,77 +294,80 @@ def _due(every: int, done: int, marks: tuple[int, ...]) -> bool:
 
 
 def run(cfg: TrainConfig, run_dir: str | os.PathLike | None = None, progress: bool = True,
-        plot: bool = True) -> list[dict]:
+        plot: bool = True, preemption: Preemption | None = None) -> list[dict]:
     """Train (`cfg.run` says how the run is kept); returns the metric rows. A resumed run's
     rows equal an uninterrupted run's, on any number of devices. Checkpoints every
     `checkpoint_every` iterations, at the warm-up's end and at the end; every
     `rollout_log_every` iterations (and at the end) `rollout_log_envs` fresh envs are rolled
     out with the mean action into `rollouts/iteration_<n>.mcap` (the last one also as a GIF when
     MUJOCO_GL names an offscreen backend); `plot` draws the learning curve at the end. A
-    SIGTERM or SIGINT stops it after the iteration in flight, with a checkpoint (`Preemption`).
+    SIGTERM or SIGINT stops it after the iteration in flight, with a checkpoint (`Preemption`:
+    the caller's, when it holds the signals for longer than the training, as train.py does).
     Only process 0 writes files, holding the run directory's lock (a second run there is
     refused: `io.lock`)."""
     run_dir = pathlib.Path(run_dir or run_dir_of(cfg))
     with lock.hold(run_dir) if distributed.is_main_process() else contextlib.nullcontext():
-        return _train(cfg, run_dir, progress, plot)
+        with contextlib.nullcontext(preemption) if preemption else Preemption() as held:
+            return _train(cfg, run_dir, progress, plot, held)
 
 
-def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool) -> list[dict]:
-    """`run`'s body, in a run directory this process may write."""
-    with Preemption() as preemption:  # from the start: a signal while compiling waits too
-        session = start(cfg, run_dir)
-        trainer, run_cfg = session.trainer, cfg.run
-        total = trainer.total_iterations
-        stop = total if run_cfg.max_iterations is None else min(total, run_cfg.max_iterations)
-        bar = tqdm(range(session.iteration, stop), initial=session.iteration, total=total,
-                   disable=not (progress and session.main), desc=f"{cfg.task}/{cfg.algo.name}")
-        stopped_early = False
-        for _ in bar:
-            rows = iterate(session)
-            for row in rows:
-                _write(session, row)
-            row = rows[0]
-            phase = f"sft β={row['sft_beta']:.2f}" if row["warmup"] else cfg.algo.name
-            bar.set_postfix(phase=phase, sps=f"{len(rows) * row['steps_per_s']:.0f}",
-                            success=f"{_mean(rows, 'success'):.2f}",
-                            reward=f"{_mean(rows, 'reward/reward'):.3f}")
-            done = session.iteration
-            due = _due(run_cfg.checkpoint_every, done, (trainer.sft_iterations, total))
-            if due or preemption.signal is not None:
+def _train(cfg: TrainConfig, run_dir: pathlib.Path, progress: bool, plot: bool,
+           preemption: Preemption) -> list[dict]:
+    """`run`'s body, in a run directory this process may write; a signal that came before the
+    first iteration (while compiling) stops it after that one."""
+    session = start(cfg, run_dir)
+    trainer, run_cfg = session.trainer, cfg.run
+    total = trainer.total_iterations
+    stop = total if run_cfg.max_iterations is None else min(total, run_cfg.max_iterations)
+    bar = tqdm(range(session.iteration, stop), initial=session.iteration, total=total,
+               disable=not (progress and session.main), desc=f"{cfg.task}/{cfg.algo.name}")
+    stopped_early = False
+    for _ in bar:
+        rows = iterate(session)
+        for row in rows:
+            _write(session, row)
+        row = rows[0]
+        phase = f"sft β={row['sft_beta']:.2f}" if row["warmup"] else cfg.algo.name
+        bar.set_postfix(phase=phase, sps=f"{len(rows) * row['steps_per_s']:.0f}",
+                        success=f"{_mean(rows, 'success'):.2f}",
+                        reward=f"{_mean(rows, 'reward/reward'):.3f}")
+        done = session.iteration
+        due = _due(run_cfg.checkpoint_every, done, (trainer.sft_iterations, total))
+        if due or preemption.signal is not None:
+            save_checkpoint(session)
+        if preemption.signal is not None:
+            bar.close()
+            print(f"{signal.Signals(preemption.signal).name}: stopped after iteration "
+                  f"{done} with a checkpoint; continue with: python train.py "
+                  f"resume={run_dir}", flush=True)
+            break
+        if _all_reached(rows, run_cfg.stop_at_success):
+            if not due:
                 save_checkpoint(session)
-            if preemption.signal is not None:
-                bar.close()
-                print(f"{signal.Signals(preemption.signal).name}: stopped after iteration "
-                      f"{done} with a checkpoint; continue with: python train.py "
-                      f"resume={run_dir}", flush=True)
-                break
-            if _all_reached(rows, run_cfg.stop_at_success):
-                if not due:
-                    save_checkpoint(session)
-                bar.close()
-                print(f"every member's success is >= {run_cfg.stop_at_success} after iteration "
-                      f"{done}: stopped (stop_at_success)", flush=True)
-                stopped_early = True
-                break
-            if (session.main and session.population is None
-                    and _due(run_cfg.rollout_log_every, done, (total,))):
-                session.record = session.record or recorder_of(trainer)
-                log_rollouts(session.record, session.runner.params,
-                             run_dir / "rollouts" / f"iteration_{done:06d}.mcap",
-                             run_cfg.rollout_log_envs, cfg.seed,
-                             trainer.env if done == total else None)
-        if not session.main:
-            return []
-        rows = session.log.read()
-        finished = session.iteration == total or stopped_early
-        if session.population is not None and rows:
-            finish_sweep(session.population, rows, run_dir, plot and finished)
-        elif plot and rows and finished:
-            from sage_jax.io import plots  # matplotlib only where a figure is drawn
+            bar.close()
+            print(f"every member's success is >= {run_cfg.stop_at_success} after iteration "
+                  f"{done}: stopped (stop_at_success)", flush=True)
+            stopped_early = True
+            break
+        if (session.main and session.population is None
+                and _due(run_cfg.rollout_log_every, done, (total,))):
+            session.record = session.record or recorder_of(trainer)
+            log_rollouts(session.record, session.runner.params,
+                         run_dir / "rollouts" / f"iteration_{done:06d}.mcap",
+                         run_cfg.rollout_log_envs, cfg.seed,
+                         trainer.env if done == total else None)
+    if not session.main:
+        return []
+    rows = session.log.read()
+    finished = session.iteration == total or stopped_early
+    if session.population is not None and rows:
+        finish_sweep(session.population, rows, run_dir, plot and finished)
+    elif plot and rows and finished:
+        from sage_jax.io import plots  # matplotlib only where a figure is drawn
 
-            plots.learning_curve(rows, run_dir / "learning_curve.png",
-                                 f"{cfg.task} / {cfg.algo.name}")
-        return rows  # a signal while finishing: the run is whole, it ends as it would
+        plots.learning_curve(rows, run_dir / "learning_curve.png",
+                             f"{cfg.task} / {cfg.algo.name}")
+    return rows  # a signal while finishing: the run is whole, it ends as it would
 
 
 def _all_reached(rows: list[dict], threshold: float | None) -> bool:
@@ -399,11 +407,11 @@ def sweep_summary(rows: list[dict], run_dir, size: int) -> str:
             f"best member {member} success {success}")
 
 
-def cli(mapping: Mapping) -> str:
+def cli(mapping: Mapping, preemption: Preemption | None = None) -> str:
     """train.py: the run of a resolved Hydra config (with `resume=`, the saved config of that
     run, under this call's run keys max_iterations, devices and cache_dir); its one-line
     summary. A bad key or value, an unusable checkpoint or a failed write (a full disk) exits
-    with its message."""
+    with its message. `preemption`: signals held by the caller (`run`'s)."""
     mapping = dict(mapping)
     resume = mapping.get("resume")
     if resume:
@@ -418,7 +426,7 @@ def cli(mapping: Mapping) -> str:
         use_compilation_cache(cfg.run.cache_dir)
         run_dir = run_dir_of(cfg)
         print(f"devices: {jax.device_count()} × {jax.devices()[0].device_kind}")
-        rows = run(cfg, run_dir)
+        rows = run(cfg, run_dir, preemption=preemption)
     except ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
     except lock.RunLockError as e:
