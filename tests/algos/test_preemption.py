@@ -42,6 +42,22 @@ def test_a_first_signal_is_held_and_a_second_exits_at_once():
     assert "SIGTERM: stopping after this iteration" in done.stderr
 
 
+def test_installed_handlers_hold_a_signal_to_the_process_end():
+    # train.py installs them for its whole life: a signal after training, while the run
+    # writes its summary, lets it finish with status 0 (restored handlers would kill it: -15)
+    script = ("import os, signal, time\n"
+              "from sage_jax.algos.loop import Preemption\n"
+              "with Preemption():\n"
+              "    pass\n"
+              "p = Preemption().install()\n"
+              "os.kill(os.getpid(), signal.SIGTERM)\n"
+              "time.sleep(0.2)\n"
+              "print('finished', p.signal == signal.SIGTERM, flush=True)\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT)
+    assert (done.returncode, done.stdout.splitlines()) == (0, ["finished True"])
+
+
 @pytest.mark.heavy
 def test_sigterm_stops_a_run_with_a_checkpoint_and_it_resumes(tmp_path):
     run_dir = tmp_path / "run"
