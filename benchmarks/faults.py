@@ -126,7 +126,7 @@ def summary(rows: list[dict]) -> dict:
             "term_checkpoint_at_stop": sum(r["checkpoint_at_stop"] for r in terms)}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kills", type=int, default=50)
     parser.add_argument("--in-write", type=int, default=10,
@@ -136,7 +136,7 @@ def main() -> None:
     parser.add_argument("--out", type=pathlib.Path, required=True, help="scratch run dirs")
     parser.add_argument("--cache", default=str(ROOT / ".jax_cache"))
     parser.add_argument("--json", default=None)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     rng = random.Random(args.seed)
     shutil.rmtree(args.out, ignore_errors=True)
     train(args.out / "warm", cache=args.cache).wait()  # compiles into the cache
@@ -159,6 +159,7 @@ def main() -> None:
                   "rows": rows}
         report.save(result, args.json)  # after every case: a cut benchmark keeps its rows
     print(json.dumps({k: v for k, v in result.items() if k != "rows"}))
+    return result
 
 
 def _cpu() -> str:
