@@ -155,22 +155,11 @@ def main(argv: list[str] | None = None) -> dict:
         if i < args.terms:
             report.emit(rows, {"i": i, **term_once(args.out / f"term_{i}", length, rng,
                                                    args.cache)})
-        result = {"run": RUN, "reference_seconds": length, "cpu": _cpu(), **summary(rows),
-                  "rows": rows}
+        result = {"run": RUN, "reference_seconds": length, "cpu": report.cpu_model(),
+                  **summary(rows), "rows": rows}
         report.save(result, args.json)  # after every case: a cut benchmark keeps its rows
     print(json.dumps({k: v for k, v in result.items() if k != "rows"}))
     return result
-
-
-def _cpu() -> str:
-    """The CPU model (from /proc/cpuinfo), for the figures' machine."""
-    try:
-        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return os.uname().machine
 
 
 if __name__ == "__main__":

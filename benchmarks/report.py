@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import pathlib
 
 
@@ -16,3 +17,14 @@ def save(rows: list[dict] | dict, path: str | None) -> None:
     """Write `rows` to `path` as indented JSON, where a path is given (a `--json` flag)."""
     if path:
         pathlib.Path(path).write_text(json.dumps(rows, indent=1))
+
+
+def cpu_model() -> str:
+    """The CPU model (from /proc/cpuinfo), for the figures' machine."""
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return os.uname().machine

@@ -36,7 +36,6 @@ import jax
 import numpy as np
 
 from benchmarks import report
-from benchmarks.faults import _cpu
 from sage_jax.algos import config, loop
 from sage_jax.algos.trainer import Trainer
 from sage_jax.io import checkpoint
@@ -224,7 +223,7 @@ def main(argv: list[str] | None = None) -> dict:
             for site in SITES:
                 rows.append(full_disk_case(site, runner, record, runner.params,
                                            scratch / "run", rng))
-    result = {"run": RUN, "cases": args.cases, "seed": args.seed, "cpu": _cpu(),
+    result = {"run": RUN, "cases": args.cases, "seed": args.seed, "cpu": report.cpu_model(),
               **summary(rows), "rows": rows}
     report.save(result, args.json)
     print({k: v for k, v in result.items() if k != "rows"})

@@ -115,8 +115,13 @@ def stronger(sparse: list[dict], terminal: list[dict] | None) -> tuple[str, list
     return "terminal", terminal
 
 
-def _ratio_cell(arm: list[dict], base: list[dict]) -> str:
-    mean, lo, hi = ratio_interval([m["steps"] for m in arm], [m["steps"] for m in base])
+def _paired_ratio(arm: list[dict], base: list[dict]) -> tuple[float, float, float]:
+    """`ratio_interval` of an arm's steps to 80 % against a baseline's, seed by seed."""
+    return ratio_interval([m["steps"] for m in arm], [m["steps"] for m in base])
+
+
+def _ratio_cell(ratio: tuple[float, float, float]) -> str:
+    mean, lo, hi = ratio
     return f"{mean:.2f} ({lo:.2f}–{hi:.2f})"
 
 
@@ -143,13 +148,13 @@ def table(run_dirs: list[pathlib.Path]) -> str:
         name, base = stronger(sparse, terminal.get(task))
         for start in range(seeds, len(members), seeds):
             arm = members[start: start + seeds]
+            against_base = _paired_ratio(arm, base)
             out.append(f"| {task} | {setting_label(arm[0]['values'])} | {_cell(sparse)} | "
                        f"{_cell(terminal[task]) if task in terminal else '—'} | "
-                       f"{_cell(arm)} | {_ratio_cell(arm, sparse)} | "
-                       f"{_ratio_cell(arm, base)} ({name}) |")
+                       f"{_cell(arm)} | {_ratio_cell(_paired_ratio(arm, sparse))} | "
+                       f"{_ratio_cell(against_base)} ({name}) |")
             if any(m["reached"] for m in base):
-                measurable.append((task, ratio_interval([m["steps"] for m in arm],
-                                                        [m["steps"] for m in base])[0]))
+                measurable.append((task, against_base[0]))
     if measurable:
         out.append(f"\nguided / stronger sparse over the {len(measurable)} task(s) where it "
                    f"reached 80 % ({', '.join(t for t, _ in measurable)}): mean "

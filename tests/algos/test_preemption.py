@@ -17,6 +17,12 @@ from sage_jax.io import checkpoint
 ROOT = pathlib.Path(__file__).parents[2]
 
 
+def _python(script: str) -> subprocess.CompletedProcess:
+    """`script` run by a fresh interpreter in the repository (its own signal handlers)."""
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT)
+
+
 def test_the_handlers_are_installed_only_inside_and_restored():
     before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     with Preemption() as preemption:
@@ -35,8 +41,7 @@ def test_a_first_signal_is_held_and_a_second_exits_at_once():
               "    os.kill(os.getpid(), signal.SIGINT)\n"
               "    time.sleep(30)\n"
               "    print('not reached')\n")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
+    done = _python(script)
     assert done.stdout.splitlines() == ["held True"]
     assert done.returncode == 128 + signal.SIGINT
     assert "SIGTERM: stopping after this iteration" in done.stderr
@@ -53,8 +58,7 @@ def test_installed_handlers_hold_a_signal_to_the_process_end():
               "os.kill(os.getpid(), signal.SIGTERM)\n"
               "time.sleep(0.2)\n"
               "print('finished', p.signal == signal.SIGTERM, flush=True)\n")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
+    done = _python(script)
     assert (done.returncode, done.stdout.splitlines()) == (0, ["finished True"])
 
 
