@@ -7,7 +7,9 @@ test it on others against the sparse baseline, paired by seed.
 
 Each RUN_DIR is a `train.py` sweep (`sweep.grid=zip`) whose first setting is the sparse
 baseline (λ_shape = 0, λ_kcs = 0) and whose later settings are guided; a run of
-`sage.reward.success=terminal` (the paper's binary success) is read as a second baseline.
+`sage.reward.success=terminal` (the paper's binary success) is read as a second baseline, and a
+sweep with no guided setting as the per-step baseline continued: of two runs of one baseline
+the longer is used (table and figure).
 
 `choose` prints the guided setting with the lowest mean env steps to 80 % over every (run,
 seed) as `sweep.*` overrides; a seed that never got there counts its whole budget.
@@ -125,28 +127,47 @@ def _ratio_cell(ratio: tuple[float, float, float]) -> str:
     return f"{mean:.2f} ({lo:.2f}–{hi:.2f})"
 
 
+def _longest(candidates: list[list[dict]]) -> list[dict]:
+    """Of several runs of one baseline (the same seeds), the one with the largest budget."""
+    return max(candidates, key=lambda members: max(m["steps"] for m in members))
+
+
+def baselines_and_arms(run_dirs: list[pathlib.Path]
+                       ) -> tuple[dict[str, list[dict]], dict[str, list[dict]], dict]:
+    """Per task, the per-step sparse baseline, the terminal one and (seeds, guided members):
+    a baseline run on its own (a sweep with no guided setting) replaces the zip's first
+    setting where it ran longer, so a sparse baseline can be continued past the guided arm's
+    budget."""
+    sparse, terminal, guided = {}, {}, {}
+    for run_dir in run_dirs:
+        cfg, rows = load(run_dir)
+        members = member_steps(cfg, rows)
+        seeds = cfg.sweep.seeds
+        if cfg.sage.reward.success == "terminal":
+            terminal.setdefault(cfg.task, []).append(members)
+        elif any(is_guided(m["values"]) for m in members):
+            sparse.setdefault(cfg.task, []).append(members[:seeds])
+            guided[cfg.task] = (seeds, members[seeds:])
+        else:
+            sparse.setdefault(cfg.task, []).append(members)
+    return ({t: _longest(c) for t, c in sparse.items()},
+            {t: _longest(c) for t, c in terminal.items()}, guided)
+
+
 def table(run_dirs: list[pathlib.Path]) -> str:
     """Per task: steps to 80 % by arm and seed, the paired ratio guided / sparse (per-step
     success) and guided / the stronger sparse baseline; then the target's line: the mean of
     that last ratio over the tasks where the stronger baseline reached 80 % on any seed."""
-    zips, terminal = {}, {}
-    for run_dir in run_dirs:
-        cfg, rows = load(run_dir)
-        members = member_steps(cfg, rows)
-        if cfg.sage.reward.success == "terminal":
-            terminal[cfg.task] = members
-        else:
-            zips[cfg.task] = (cfg, members)
+    sparse_by_task, terminal, guided = baselines_and_arms(run_dirs)
     head = ["task", "guided setting", "sparse (per step) M steps to 80 %, by seed",
             "terminal sparse", "guided", "guided / sparse (geo. mean, 95 % CI)",
             "guided / stronger sparse"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     measurable = []
-    for task, (cfg, members) in zips.items():
-        seeds = cfg.sweep.seeds
-        sparse = members[:seeds]
+    for task, (seeds, members) in guided.items():
+        sparse = sparse_by_task[task]
         name, base = stronger(sparse, terminal.get(task))
-        for start in range(seeds, len(members), seeds):
+        for start in range(0, len(members), seeds):
             arm = members[start: start + seeds]
             against_base = _paired_ratio(arm, base)
             out.append(f"| {task} | {setting_label(arm[0]['values'])} | {_cell(sparse)} | "
@@ -179,6 +200,11 @@ def member_runs(cfg: config.TrainConfig, rows: list[dict]) -> dict[str, list[lis
     return groups
 
 
+def _budget(runs: list[list[dict]]) -> float:
+    """The env steps of a group's longest member."""
+    return max((rows[-1]["env_steps"] for rows in runs if rows), default=0.0)
+
+
 def figures(run_dirs: list[pathlib.Path], out: pathlib.Path) -> list[pathlib.Path]:
     """One PNG per task: every arm's success against env steps (plots.compare_runs)."""
     from sage_jax.io import plots
@@ -186,7 +212,10 @@ def figures(run_dirs: list[pathlib.Path], out: pathlib.Path) -> list[pathlib.Pat
     by_task: dict[str, dict[str, list[list[dict]]]] = {}
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
-        by_task.setdefault(cfg.task, {}).update(member_runs(cfg, rows))
+        groups = by_task.setdefault(cfg.task, {})
+        for label, runs in member_runs(cfg, rows).items():
+            if label not in groups or _budget(runs) > _budget(groups[label]):
+                groups[label] = runs
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for task, groups in by_task.items():
