@@ -19,13 +19,19 @@
       <geom conaffinity="2" condim="3" friction="1.2 0.005 0.0001" density="300"
             rgba="0.55 0.43 0.30 1"/>
     </default>
+    <!-- Free objects (bit 8): against the fingers, each other, the table and the floor. -->
+    <default class="graspable">
+      <geom contype="8" conaffinity="10" condim="3" friction="1.2 0.005 0.0001" density="400"
+            rgba="0.35 0.55 0.75 1"/>
+    </default>
   </default>
   <asset>
     <material name="matte" rgba="0.5 0.5 0.5 1"/>
   </asset>
   <worldbody>
     <light name="sun" pos="0 0 2" dir="0.2 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="2 2 0.05" material="matte"/>
+    <geom name="floor" type="plane" size="2 2 0.05" material="matte" conaffinity="8"
+          condim="3"/>
     <!-- Looks from behind and above the gripper at the object (front faces -x). -->
     <camera name="front" pos="-0.3 0 0.8" xyaxes="0 -1 0 0.559 0 0.829" fovy="50"/>
   </worldbody>

@@ -86,6 +86,18 @@ class KinematicParams(PyTreeNode):
     q: jax.Array
 
 
+def sample_params(key: jax.Array, ranges: RangeTree) -> Params:
+    """Free parameters drawn uniformly from `ranges` (group -> name -> (lo, hi))."""
+    flat = [(g, n, r) for g, group in ranges.items() for n, r in group.items()]
+    lo = jnp.asarray([r[0] for _, _, r in flat], jnp.float32)
+    hi = jnp.asarray([r[1] for _, _, r in flat], jnp.float32)
+    u = lo + (hi - lo) * jax.random.uniform(key, (len(flat),), jnp.float32)
+    out: Params = {g: {} for g in ranges}
+    for i, (g, n, _) in enumerate(flat):
+        out[g][n] = u[i]
+    return out
+
+
 class ParameterError(ValueError):
     """A free parameter outside what its concept allows, or an unknown one."""
 
@@ -220,15 +232,7 @@ class Blueprint:
     # ---- free parameters -------------------------------------------------------------------
     def sample(self, key: jax.Array, ranges: RangeTree | None = None) -> Params:
         """Draw one instance's free parameters uniformly from `ranges` (default: the full ones)."""
-        ranges = self.param_ranges if ranges is None else ranges
-        flat = [(g, n, r) for g, group in ranges.items() for n, r in group.items()]
-        lo = jnp.asarray([r[0] for _, _, r in flat], jnp.float32)
-        hi = jnp.asarray([r[1] for _, _, r in flat], jnp.float32)
-        u = lo + (hi - lo) * jax.random.uniform(key, (len(flat),), jnp.float32)
-        out: Params = {g: {} for g in ranges}
-        for i, (g, n, _) in enumerate(flat):
-            out[g][n] = u[i]
-        return out
+        return sample_params(key, self.param_ranges if ranges is None else ranges)
 
     def narrow(self, overrides: Mapping[str, Mapping[str, object]]) -> RangeTree:
         """The sampling ranges with `overrides` (group -> name -> value or (lo, hi)) applied.

@@ -19,6 +19,7 @@ import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts.blueprints import Blueprint, Layout
+from sage_jax.concepts.free_objects import TABLE, FreeObject
 from sage_jax.types import PyTreeNode
 
 MJCF_DIR = pathlib.Path(__file__).resolve().parents[2] / "mjcf"
@@ -67,13 +68,36 @@ def _merge(scene: ET.Element, part: ET.Element) -> None:
         target.extend(list(section))
 
 
-def compose(template: str | ET.Element) -> ET.Element:
-    """The scene, the gripper and the object merged into one MJCF tree; `template` names a file
-    in mjcf/ or is the object's MJCF tree itself (an imported object)."""
+def compose(*templates: str | ET.Element) -> ET.Element:
+    """The scene, the gripper and the objects merged into one MJCF tree; each template names a
+    file in mjcf/ or is an MJCF tree itself (an imported object, `free_objects_template`)."""
     root = _read(MJCF_DIR / "scene.xml")
     _merge(root, _read(MJCF_DIR / "gripper.xml"))
-    _merge(root, template if isinstance(template, ET.Element)
-           else _read(MJCF_DIR / f"{template}.xml"))
+    for template in templates:
+        _merge(root, template if isinstance(template, ET.Element)
+               else _read(MJCF_DIR / f"{template}.xml"))
+    return root
+
+
+def free_objects_template(objects: tuple[FreeObject, ...]) -> ET.Element:
+    """An MJCF tree holding the table and one body per free object (a free joint
+    `<name>_joint`, box geoms `<name>_<suffix>` of class "graspable"); poses and sizes are
+    placeholders that `write_layout` fills from each object's `layout`."""
+    root = ET.Element("mujoco", model="free_objects")
+    world = ET.SubElement(root, "worldbody")
+    t = TABLE
+    ET.SubElement(world, "geom", name="table", type="box", conaffinity="8", condim="3",
+                  pos=_fmt([t["x"], t["y"], 0.5 * t["top"]]),
+                  size=_fmt([t["half_x"], t["half_y"], 0.5 * t["top"]]),
+                  rgba="0.6 0.6 0.58 1")
+    for obj in objects:
+        body = ET.SubElement(world, "body", name=obj.name)
+        ET.SubElement(body, "freejoint", name=f"{obj.name}_joint")
+        probe = obj.sample(jax.random.PRNGKey(0))
+        for suffix in obj.geoms(probe):
+            ET.SubElement(body, "geom", name=f"{obj.name}_{suffix}", type="box",
+                          size="0.01 0.01 0.01")
+            body[-1].set("class", "graspable")
     return root
 
 
@@ -215,7 +239,8 @@ class SceneModel:
         return ET.tostring(write_layout(self.tree, layout), encoding="unicode")
 
 
-def _mid_params(blueprint: Blueprint):
+def mid_params(blueprint: Blueprint):
+    """The free parameters at the middle of every range (the nominal instance)."""
     return {g: {n: jnp.float32(0.5 * (lo + hi)) for n, (lo, hi) in group.items()}
             for g, group in blueprint.param_ranges.items()}
 
@@ -226,7 +251,7 @@ def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
     """Compile the topology of `blueprint` with its mid-range instance as the nominal model,
     with the contact pairs `contacts` names (`with_contacts`)."""
     tree = with_contacts(compose(blueprint.template), contacts)
-    nominal = blueprint.layout(_mid_params(blueprint))
+    nominal = blueprint.layout(mid_params(blueprint))
     mj = compile_xml(write_layout(tree, nominal))
     mj.opt.iterations = iterations
     mj.opt.ls_iterations = ls_iterations

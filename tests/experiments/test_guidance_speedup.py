@@ -95,3 +95,19 @@ def test_a_figure_per_task_holds_every_arm(tmp_path, monkeypatch):
                               "sparse, per-step success", "sparse, terminal success"]
     assert [len(runs) for _, runs in sorted(groups.items())] == [2, 2, 2]
     assert all(len(rows) == 10 for runs in groups.values() for rows in runs)
+
+
+def test_a_longer_baseline_run_replaces_the_zips_sparse_setting(tmp_path):
+    zip2 = ZIP[:3] + ["sweep.reward.lambda_shape=[0,5]", "sweep.sage.lambda_kcs=[0,0.5]"]
+    short = _run(tmp_path / "a", "window", zip2, [None, None, 1e6, 2e6])  # sparse cut at 10 M
+    longer = _run(tmp_path / "b", "window", ["sweep.seeds=2", "num_envs=64",
+                                             "sweep.reward.lambda_shape=[0]"], [None, 4e6])
+    rows = [json.loads(line) for line in (longer / "metrics.jsonl").read_text().splitlines()]
+    more = [{**r, "iteration": r["iteration"] + 10, "env_steps": r["env_steps"] + 10e6,
+             "success": 0.9 if r["member"] == 1 else 0.1} for r in rows]
+    (longer / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows + more))
+    table = guidance_speedup.table([short, longer])
+    # seed 0 never reached 80 % in the longer run's 20 M, seed 1 did at 4 M
+    assert "| window | lambda_shape=5, lambda_kcs=0.5 | ≥20.00 / 4.00 | — | 1.00 / 2.00 |" in table
+    assert f"mean {math.sqrt(1 / 20 * 2 / 4):.2f} (target ≤ 0.33)" in table
+    assert "window" in guidance_speedup.table([longer, short])  # order does not matter
