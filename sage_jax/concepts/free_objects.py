@@ -59,7 +59,7 @@ class FreeObject:
         return 0.5 * self.extent(p)[0]
 
     def extent(self, p: Params) -> jax.Array:
-        """Half extents of the object's bounding box [3] (x, y; z the full height / 2)."""
+        """Half extents of the object's bounding box in the object frame; [3]."""
         lo = jnp.stack([g.pos - g.size for g in self.geoms(p).values()]).min(axis=0)
         hi = jnp.stack([g.pos + g.size for g in self.geoms(p).values()]).max(axis=0)
         return 0.5 * (hi - lo)

@@ -95,9 +95,8 @@ def free_objects_template(objects: tuple[FreeObject, ...]) -> ET.Element:
         ET.SubElement(body, "freejoint", name=f"{obj.name}_joint")
         probe = obj.sample(jax.random.PRNGKey(0))
         for suffix in obj.geoms(probe):
-            ET.SubElement(body, "geom", name=f"{obj.name}_{suffix}", type="box",
-                          size="0.01 0.01 0.01")
-            body[-1].set("class", "graspable")
+            ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}", "class": "graspable",
+                                         "type": "box", "size": "0.01 0.01 0.01"})
     return root
 
 
