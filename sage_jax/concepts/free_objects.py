@@ -58,16 +58,22 @@ class FreeObject:
         """How far along +x past the object's near face the TCP sits in a grasp; []."""
         return 0.5 * self.extent(p)[0]
 
-    def extent(self, p: Params) -> jax.Array:
-        """Half extents of the object's bounding box in the object frame; [3]."""
+    def bounds(self, p: Params) -> tuple[jax.Array, jax.Array]:
+        """The object's bounding box in the object frame: lowest and highest corner [3], [3]."""
         lo = jnp.stack([g.pos - g.size for g in self.geoms(p).values()]).min(axis=0)
         hi = jnp.stack([g.pos + g.size for g in self.geoms(p).values()]).max(axis=0)
+        return lo, hi
+
+    def extent(self, p: Params) -> jax.Array:
+        """Half extents of the object's bounding box; [3]."""
+        lo, hi = self.bounds(p)
         return 0.5 * (hi - lo)
 
     def grasps(self, p: Params) -> Grasps:
-        """G_set in the object frame: the side grasps from the near (−x) face; [2, 3], [2, 4]."""
-        pos = jnp.stack([-self.extent(p)[0] + self.grasp_depth(p), 0.0 * self.grasp_height(p),
-                         self.grasp_height(p)])
+        """G_set in the object frame: the side grasps from the near (−x) face, centred on the
+        object's y; [2, 3], [2, 4]."""
+        near = self.bounds(p)[0][0]
+        pos = jnp.stack([near + self.grasp_depth(p), 0.0 * near, self.grasp_height(p)])
         return Grasps(pos=jnp.stack([pos, pos]),
                       quat=jnp.asarray(_SIDE_GRASP_QUATS, jnp.float32))
 
