@@ -28,14 +28,14 @@ def scene(objects: tuple[str, ...], iterations: int, ls_iterations: int) -> mjx.
     """The drawer scene's nominal instance with `objects` side by side on the table."""
     drawer = library.get("prismatic_drawer")
     free = tuple(fo.FREE_OBJECTS[name] for name in objects)
-    tree = mjcf.compose(drawer.template, mjcf.free_objects_template(free))
-    tree = mjcf.write_layout(tree, drawer.layout(mjcf.mid_params(drawer)))
+    params = []
     for i, obj in enumerate(free):
         p = obj.sample(jax.random.PRNGKey(i))
         p["pose"]["x"], p["pose"]["y"] = jnp.float32(0.3), jnp.float32(-0.3 + 0.16 * i)
-        tree = mjcf.write_layout(tree, obj.layout(p))
-    mj = mjcf.compile_xml(tree)
-    mj.opt.iterations, mj.opt.ls_iterations = iterations, ls_iterations
+        params.append(p)
+    mj = mjcf.free_object_model(free, tuple(params), (drawer.template,),
+                                (drawer.layout(mjcf.mid_params(drawer)),), iterations,
+                                ls_iterations)
     return mjx.put_model(mj)
 
 

@@ -18,8 +18,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from sage_jax.concepts.blueprints import Blueprint, Layout
-from sage_jax.concepts.free_objects import TABLE, FreeObject
+from sage_jax.concepts.blueprints import Blueprint, Layout, Params
+from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
 from sage_jax.types import PyTreeNode
 
 MJCF_DIR = pathlib.Path(__file__).resolve().parents[2] / "mjcf"
@@ -98,6 +98,22 @@ def free_objects_template(objects: tuple[FreeObject, ...]) -> ET.Element:
             ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}", "class": "graspable",
                                          "type": "box", "size": "0.01 0.01 0.01"})
     return root
+
+
+def free_object_model(objects: tuple[FreeObject, ...], params: tuple[Params, ...],
+                      templates: tuple[str | ET.Element, ...] = (),
+                      layouts: tuple[Layout, ...] = (),
+                      iterations: int = SOLVER["solver_iterations"],
+                      ls_iterations: int = SOLVER["ls_iterations"],
+                      timestep: float = 0.01) -> mujoco.MjModel:
+    """One compiled instance: `templates` laid out by `layouts` and `objects` at `params` on
+    the table, with the given solver (by default the one free objects need)."""
+    tree = compose(*templates, free_objects_template(objects))
+    for layout in (*layouts, *(o.layout(p) for o, p in zip(objects, params, strict=True))):
+        tree = write_layout(tree, layout)
+    mj = compile_xml(tree)
+    mj.opt.iterations, mj.opt.ls_iterations, mj.opt.timestep = iterations, ls_iterations, timestep
+    return mj
 
 
 CONTACTS = ("minimal", "full")

@@ -17,15 +17,9 @@ CONTROL_DT, STEP = 0.05, 0.02      # a waypoint plan moves the TCP ≤ 2 cm per 
 KINDS = sorted(fo.FREE_OBJECTS)
 
 
-def _model(objects, params, iterations=fo.SOLVER["solver_iterations"], timestep=0.01):
+def _model(objects, params, iterations=fo.SOLVER["solver_iterations"]):
     """The scene with `objects` laid out at `params`, compiled for C MuJoCo."""
-    tree = mjcf.compose(mjcf.free_objects_template(tuple(objects)))
-    for obj, p in zip(objects, params, strict=True):
-        tree = mjcf.write_layout(tree, obj.layout(p))
-    mj = mjcf.compile_xml(tree)
-    mj.opt.iterations, mj.opt.ls_iterations = iterations, fo.SOLVER["ls_iterations"]
-    mj.opt.timestep = timestep
-    return mj
+    return mjcf.free_object_model(tuple(objects), tuple(params), iterations=iterations)
 
 
 def _free_qadr(mj, obj):
