@@ -1,9 +1,11 @@
-"""Env throughput: control-steps/s of the `drawer` env (reset/step/autoreset, random actions)
-beside bare `mjx.step` physics replaying the same actuator targets on the same model with the
-same substeps, in the same run; with and without the camera.
+"""Env throughput: control-steps/s of a task's env (default `drawer`; reset/step/autoreset,
+random actions) beside bare `mjx.step` physics replaying the same actuator targets on the same
+model with the same substeps, in the same run; with and without the camera (staged tasks:
+without).
 
     python -m benchmarks.env_throughput --batch 64 256 1024           # CPU
     python -m benchmarks.env_throughput --batch 4096 16384 32768      # GPU
+    python -m benchmarks.env_throughput --tasks drawer pick_can move_near --camera off
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, nargs="+", default=[64, 256, 1024])
     parser.add_argument("--steps", type=int, default=20, help="control steps per timed call")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--tasks", nargs="+", default=["drawer"])
     parser.add_argument("--camera", choices=["off", "on", "both"], default="both")
     parser.add_argument("--json", default=None, help="write the rows to this file")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
@@ -103,14 +106,17 @@ def main() -> None:
     overrides = {k: type_value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     rows = []
     cams = {"off": [False], "on": [True], "both": [False, True]}[args.camera]
-    for camera in cams:
-        env = tasks.make("drawer", camera=camera, **overrides)
+    for name, camera in ((n, c) for n in args.tasks for c in cams):
+        if camera and name in tasks.STAGED_TASKS:
+            continue  # no camera on staged tasks yet
+        env = tasks.make(name, camera=camera, **overrides)
         for batch in args.batch:
             full, ctrls, start = env_rate(env, batch, args.steps, args.repeats)
             bare = physics_rate(env, start, ctrls, args.repeats)
-            row = {"device": device, "camera": camera, "batch": batch, **overrides,
-                   "substeps": env.config.substeps, "env_steps_per_s": round(full),
-                   "physics_steps_per_s": round(bare), "ratio": round(full / bare, 3)}
+            row = {"device": device, "task": name, "camera": camera, "batch": batch,
+                   **overrides, "substeps": env.config.substeps,
+                   "env_steps_per_s": round(full), "physics_steps_per_s": round(bare),
+                   "ratio": round(full / bare, 3)}
             report.emit(rows, row)
     report.save(rows, args.json)
 

@@ -28,7 +28,7 @@ def run(task_names: list[str], num_envs: int, seed: int) -> list[dict]:
     for name in task_names:
         env = tasks.make(name)
         keys = jax.random.split(jax.random.PRNGKey(seed), num_envs)
-        for policy, fn in (("scripted expert", demos.expert_policy(demos.ScriptedExpert(env))),
+        for policy, fn in (("scripted expert", demos.expert_policy(demos.scripted_expert(env))),
                            ("random", demos.random_policy(env))):
             rollout = demos.episode_rollout(env, fn)
             jax.block_until_ready(rollout(keys))  # compile

@@ -40,7 +40,8 @@ VOCABULARY = (
     "the", "a", "drawer", "door", "microwave", "laptop", "lid", "faucet", "lever", "pot",
     "kitchen", "bucket", "handle", "cabinet", "storage", "furniture", "upper", "lower",
     "middle", "top", "bottom", "left", "right", "first", "second", "third", "part",
-    "raise", "window", "sash", "kettle",
+    "raise", "window", "sash", "kettle", "pick", "can", "cube", "move", "near", "place",
+    "put", "into", "on", "bowl", "stapler",
 )
 _INDEX = {w: i for i, w in enumerate(VOCABULARY)}
 

@@ -1,5 +1,6 @@
 """The task registry: `make(name, **overrides)` builds a task's env with its concept reward,
-`names()` lists them."""
+`names()` lists them: one articulated part to move (`TASKS`) or stages on free objects
+(`STAGED_TASKS`)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ import re
 from typing import Any
 
 from sage_jax.concepts import library
-from sage_jax.guidance.rewards import ConceptReward, RewardConfig
+from sage_jax.concepts.free_objects import FREE_OBJECTS
+from sage_jax.guidance.rewards import ConceptReward, RewardConfig, StagedReward
 from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
+from sage_jax.sim.staged import Carry, Lift, Place, StagedEnv, StagedTask
 
 
 def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sign: float = 1.0,
@@ -36,6 +39,19 @@ TASKS: dict[str, Task] = {t.name: t for t in (
 )}
 
 
+_CUBE, _CAN = FREE_OBJECTS["cube"], FREE_OBJECTS["can"]
+STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
+    StagedTask("pick_can", (_CAN,), (Lift(0, height=0.08),), "pick up the can"),
+    # The can stands behind the cube, so the cube is carried along its grasp's approach (the
+    # fingers, closing across it, do not lead); carried to 9 cm of the can, set down in 11.
+    StagedTask("move_near", (_CUBE, _CAN),
+               (Lift(0), Carry(0, near=1, within=0.09), Place(0, near=1, within=0.11)),
+               "move the cube near the can",
+               placements={"cube": {"x": (0.32, 0.37), "y": (-0.05, 0.05)},
+                           "can": {"x": (0.5, 0.56), "y": (-0.05, 0.05)}}),
+)}
+
+
 class TaskError(ValueError):
     """An unknown task or override."""
 
@@ -45,11 +61,11 @@ URDF_PREFIX = "urdf:"
 
 def names() -> list[str]:
     """Registered task names."""
-    return sorted(TASKS)
+    return sorted({**TASKS, **STAGED_TASKS})
 
 
 def make(name: str, params: dict | None = None, reward: dict | RewardConfig | None = None,
-         tracking: bool = False, **overrides: Any) -> ArticulationEnv:
+         tracking: bool = False, **overrides: Any) -> ArticulationEnv | StagedEnv:
     """The env of task `name`.
 
     `params`: group -> name -> value or (lo, hi), narrowing the object's free-parameter ranges;
@@ -60,6 +76,8 @@ def make(name: str, params: dict | None = None, reward: dict | RewardConfig | No
     if name.startswith(URDF_PREFIX):
         return make_urdf(name[len(URDF_PREFIX):], params=params, reward=reward,
                          tracking=tracking, **overrides)
+    if name in STAGED_TASKS:
+        return _staged_env(STAGED_TASKS[name], params, reward, tracking, overrides)
     if name not in TASKS:
         raise TaskError(f"unknown task '{name}'; allowed: {names()} or {URDF_PREFIX}<folder>")
     return _env(TASKS[name], params, reward, tracking, overrides)
@@ -82,20 +100,45 @@ def make_urdf(folder: str, instruction: str = "open the part", goal_sign: float 
                              f"{str(e).splitlines()[0]}") from e
 
 
-def _env(task: Task, params: dict | None, reward: dict | RewardConfig | None, tracking: bool,
-         overrides: dict[str, Any]) -> ArticulationEnv:
-    """The env of `task` with its settings checked (unknown names raise TaskError)."""
+def _env_config(task_name: str, overrides: dict[str, Any]) -> EnvConfig:
+    """The EnvConfig of `overrides` (unknown names raise TaskError)."""
     allowed = {f.name for f in dataclasses.fields(EnvConfig)}
     unknown = sorted(set(overrides) - allowed)
     if unknown:
-        raise TaskError(f"unknown env setting(s) {unknown} for task '{task.name}'; allowed: "
+        raise TaskError(f"unknown env setting(s) {unknown} for task '{task_name}'; allowed: "
                         f"{sorted(allowed)}")
+    return EnvConfig(**overrides)
+
+
+def _reward_config(reward: dict | RewardConfig | None) -> RewardConfig:
+    """RewardConfig of a dict of its fields (unknown names raise TaskError)."""
     if isinstance(reward, dict):
         reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}
         bad = sorted(set(reward) - reward_fields)
         if bad:
             raise TaskError(f"unknown reward setting(s) {bad}; allowed: {sorted(reward_fields)}")
-        reward = RewardConfig(**reward)
-    reward_fn = ConceptReward(task.blueprint, task.goal_sign, reward or RewardConfig(), tracking)
+        return RewardConfig(**reward)
+    return reward or RewardConfig()
+
+
+def _env(task: Task, params: dict | None, reward: dict | RewardConfig | None, tracking: bool,
+         overrides: dict[str, Any]) -> ArticulationEnv:
+    """The env of `task` with its settings checked."""
+    config = _env_config(task.name, overrides)
+    reward_fn = ConceptReward(task.blueprint, task.goal_sign, _reward_config(reward), tracking)
     ranges = task.blueprint.narrow(params or {})
-    return ArticulationEnv(task, reward_fn, EnvConfig(**overrides), ranges)
+    return ArticulationEnv(task, reward_fn, config, ranges)
+
+
+def _staged_env(task: StagedTask, params: dict | None, reward: dict | RewardConfig | None,
+                tracking: bool, overrides: dict[str, Any]) -> StagedEnv:
+    """The env of a staged task with its settings checked; object parameter narrowing and the
+    concept expert's tracking are for articulated parts only."""
+    if params:
+        raise TaskError(f"task '{task.name}' is staged on free objects: params narrowing "
+                        "applies to articulated parts only")
+    if tracking:
+        raise TaskError(f"task '{task.name}' is staged on free objects: the concept expert "
+                        "(sage.expert) estimates articulated parts only")
+    config = _env_config(task.name, overrides)
+    return StagedEnv(task, StagedReward(len(task.stages), _reward_config(reward)), config)

@@ -15,8 +15,10 @@ import jax.numpy as jnp
 from sage_jax.algos import rollout
 from sage_jax.algos.rollout import GuideFn, Policy
 from sage_jax.concepts import transforms as tf
+from sage_jax.concepts.assets import Grasps
 from sage_jax.concepts.blueprints import interaction_direction
 from sage_jax.sim.env import ArticulationEnv, State
+from sage_jax.sim.staged import StagedEnv, StagedState
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,31 +50,15 @@ class ScriptedExpert:
     def act(self, state: State) -> jax.Array:
         """The 7-D action for one env state; [7]."""
         env, info, data = self.env, state.info, state.data
-        tcp_pos, tcp_quat = env.tcp_pose(data)
         g_pos, g_quat = env.nearest_grasp(data, info)
-        approach = tf.quat_to_mat(g_quat)[:, 0]
-        rot = tf.quat_to_axis_angle(tf.quat_mul(g_quat, tf.quat_conj(tcp_quat)))
-        offset = tcp_pos - g_pos
-        lateral = jnp.linalg.norm(offset - jnp.dot(offset, approach) * approach)
-        misalignment = jnp.maximum(lateral / self.funnel_radius,
-                                   jnp.linalg.norm(rot) / self.funnel_angle)
-        standoff = self.pregrasp_distance * jnp.clip(misalignment, 0.0, 1.0)
-        holding = env.holding(data, info)
-        close = holding | (jnp.linalg.norm(offset) < self.close_radius)
         v_star = interaction_direction(info.p_s, g_pos, env.task.goal_sign)
-        cfg = env.config
         speed = jnp.where(info.p_s.revolute,
-                          jnp.minimum(self.pull_speed, self.turn_fraction * cfg.max_delta_rot
+                          jnp.minimum(self.pull_speed, self.turn_fraction
+                                      * env.config.max_delta_rot
                                       * _distance_to_axis(info.p_s, g_pos)),
                           self.pull_speed) * self._ease(state)
-        target = jnp.where(holding,
-                           tcp_pos + speed * v_star + self.hold_gain * (g_pos - tcp_pos),
-                           g_pos - standoff * approach)
-        return jnp.concatenate([
-            jnp.clip((target - tcp_pos) / cfg.max_delta_pos, -1.0, 1.0),
-            jnp.clip(rot / cfg.max_delta_rot, -1.0, 1.0),
-            jnp.where(close, 1.0, -1.0)[None],
-        ])
+        return reach_then_move(self, env, data, g_pos, g_quat, env.holding(data, info),
+                               speed * v_star)
 
     def _ease(self, state: State) -> jax.Array:
         """1 while the part is farther than `ease_fraction` of its range from the goal end, falling
@@ -82,6 +68,80 @@ class ScriptedExpert:
         q = self.env.kinematic_params(state.data, state.info).q
         left = (hi - q if self.env.task.goal_sign > 0 else q - lo) / (hi - lo)
         return jnp.clip(left / self.ease_fraction, 0.0, 1.0)
+
+
+def reach_then_move(expert, env, data, g_pos: jax.Array, g_quat: jax.Array,
+                    holding: jax.Array, step: jax.Array,
+                    release: jax.Array | bool = False) -> jax.Array:
+    """The expert's rule (`ScriptedExpert`'s gains): approach the grasp (g_pos [3], g_quat [4])
+    down the funnel and close on it; while `holding`, move the TCP by `step` [3] (kept on
+    the grasp by `hold_gain`); `release` opens the fingers; [7]."""
+    tcp_pos, tcp_quat = env.tcp_pose(data)
+    approach = tf.quat_to_mat(g_quat)[:, 0]
+    rot = tf.quat_to_axis_angle(tf.quat_mul(g_quat, tf.quat_conj(tcp_quat)))
+    offset = tcp_pos - g_pos
+    lateral = jnp.linalg.norm(offset - jnp.dot(offset, approach) * approach)
+    misalignment = jnp.maximum(lateral / expert.funnel_radius,
+                               jnp.linalg.norm(rot) / expert.funnel_angle)
+    standoff = expert.pregrasp_distance * jnp.clip(misalignment, 0.0, 1.0)
+    close = (holding | (jnp.linalg.norm(offset) < expert.close_radius)) & ~release
+    target = jnp.where(holding, tcp_pos + step + expert.hold_gain * (g_pos - tcp_pos),
+                       g_pos - standoff * approach)
+    return _action(env, target - tcp_pos, rot, close)
+
+
+def _action(env, move: jax.Array, rot: jax.Array, close: jax.Array) -> jax.Array:
+    """The 7-D action of a TCP move [3] (m), a rotation [3] (axis-angle, rad) and the
+    fingers' state [] (True: shut); [7]."""
+    cfg = env.config
+    return jnp.concatenate([jnp.clip(move / cfg.max_delta_pos, -1.0, 1.0),
+                            jnp.clip(rot / cfg.max_delta_rot, -1.0, 1.0),
+                            jnp.where(close, 1.0, -1.0)[None]])
+
+
+@dataclasses.dataclass(frozen=True)
+class StagedExpert:
+    """The scripted expert of a staged task (`StagedEnv`): each stage with `ScriptedExpert`'s
+    rule on the stage's object and v* (`reach_then_move`), slowing over the last
+    `ease_fraction` of a stage's progress (to `min_ease` of `pull_speed`), opening the
+    fingers where the stage releases and, once every stage is done, holding the object
+    `overshoot` m past the last goal, or rising clear of it where the last stage let it go."""
+
+    env: StagedEnv
+    pregrasp_distance: float = 0.07
+    funnel_radius: float = 0.02
+    funnel_angle: float = 0.2
+    close_radius: float = 0.012
+    pull_speed: float = 0.02
+    hold_gain: float = 0.0  # a held free object moves with the hand: following its grasp
+    # would follow its slip down
+    ease_fraction: float = 0.3
+    min_ease: float = 0.25
+    overshoot: float = 0.01
+
+    def act(self, state: StagedState) -> jax.Array:
+        """The 7-D action for one env state; [7]."""
+        env, info, data = self.env, state.info, state.data
+        view = env.view(data, info)
+        values = env.stage_values(view, info.stage)
+        g_pos, g_quat = Grasps(pos=values["grasp_pos"], quat=values["grasp_quat"]).nearest(
+            *env.tcp_pose(data))
+        ease = jnp.clip((1.0 - values["progress"]) / self.ease_fraction, self.min_ease, 1.0)
+        # Done: keep the object at the last goal (an action of 0 would let the hand sag under
+        # its load, the targets being relative to the measured pose), `overshoot` past it.
+        hold = jnp.clip(values["goal"] + self.overshoot * values["v_star"]
+                        - view.pos[values["obj"]], -self.pull_speed, self.pull_speed)
+        done = info.stage >= env.num_stages
+        step = jnp.where(done, hold, self.pull_speed * ease * values["v_star"])
+        act = reach_then_move(self, env, data, g_pos, g_quat, view.held[values["obj"]], step,
+                              values["releases"])
+        rise = _action(env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
+        return jnp.where(done & values["releases"], rise, act)  # let go: clear the object
+
+
+def scripted_expert(env: ArticulationEnv | StagedEnv) -> ScriptedExpert | StagedExpert:
+    """The scripted expert of an env's task."""
+    return StagedExpert(env) if isinstance(env, StagedEnv) else ScriptedExpert(env)
 
 
 def _distance_to_axis(p_s, point: jax.Array) -> jax.Array:
@@ -121,7 +181,7 @@ def run_expert(env: ArticulationEnv, keys: jax.Array, num_steps: int | None = No
                expert: ScriptedExpert | None = None) -> tuple[State, dict[str, jax.Array]]:
     """Roll the expert out on B envs (one per key) for one episode; returns the final state and
     per-step metrics [T, B]."""
-    policy = expert_policy(expert or ScriptedExpert(env))
+    policy = expert_policy(expert or scripted_expert(env))
     return episode_rollout(env, policy, num_steps)(keys)
 
 

@@ -516,6 +516,6 @@ def acting_policy(task: str = "drawer", reference: str = "expert",
         return (trainer.env, rollout.mean_action(trainer.apply), params,
                 f"{trainer.cfg.algo.name} iteration {step}", trainer.guide)
     env = tasks.make(task)
-    policy = (demos.expert_policy(demos.ScriptedExpert(env)) if reference == "expert"
+    policy = (demos.expert_policy(demos.scripted_expert(env)) if reference == "expert"
               else demos.random_policy(env))
     return env, policy, None, reference, None

@@ -16,6 +16,7 @@ from sage_jax.algos.rollout import GuideFn, Policy, kcs_targets
 from sage_jax.concepts import transforms as tf
 from sage_jax.io import mcap, video
 from sage_jax.sim.env import ArticulationEnv, State
+from sage_jax.sim.staged import StagedEnv
 
 _TYPES = {mujoco.mjtGeom.mjGEOM_BOX: mcap.BOX, mujoco.mjtGeom.mjGEOM_SPHERE: mcap.SPHERE,
           mujoco.mjtGeom.mjGEOM_CAPSULE: mcap.CAPSULE, mujoco.mjtGeom.mjGEOM_MESH: mcap.MESH}
@@ -35,9 +36,11 @@ def _step_record(env: ArticulationEnv, action: jax.Array, post: State, geoms: np
     model = info.fields.apply(env.mjx_model)
     kin = mjx.kinematics(model, data)
     tracked = {"p_k_estimated": info.guide.q} if "tracking_error" in post.metrics else {}
+    p_k = (env.stage_values(env.view(data, info), info.stage)["progress"]
+           if isinstance(env, StagedEnv) else env.kinematic_params(data, info).q)
     return {
         "tcp_pos": tcp_pos, "tcp_quat": tcp_quat, "action": action,
-        "p_k": env.kinematic_params(data, info).q, "qpos": data.qpos,
+        "p_k": p_k, "qpos": data.qpos,
         "grasp_pos": grasps.pos, "grasp_quat": grasps.quat,
         **post.metrics, **tracked,
         "geom_pos": kin.geom_xpos[geoms],
@@ -65,8 +68,7 @@ def recorder(env: ArticulationEnv, policy: Policy, num_steps: int | None = None,
         state = rollout.start(env, keys, params, guide)
         _, steps, _ = rollout.run(env, policy, params, state, keys[0], num_steps, guide,
                                   record_step)
-        info = state.info
-        return steps.record, info.p_s, info.target, info.fields.geom_size[:, geoms]
+        return steps.record, state.info, state.info.fields.geom_size[:, geoms]
 
     mj = env.mj_model
     meshes = {}
@@ -81,12 +83,8 @@ def recorder(env: ArticulationEnv, policy: Policy, num_steps: int | None = None,
     types = tuple(_TYPES[mujoco.mjtGeom(int(mj.geom_type[g]))] for g in geoms)
 
     def record(keys: jax.Array, params=None) -> mcap.Recording:
-        steps, p_s, target, sizes = jax.device_get(run(keys, params))
-        concept = {"axis_origin": p_s.axis_origin, "axis_dir": p_s.axis_dir,
-                   "joint_range": p_s.joint_range, "revolute": p_s.revolute,
-                   "part_pos": p_s.part_pos, "part_quat": p_s.part_quat,
-                   "part_extents": p_s.part_extents, "target": target,
-                   "instruction": np.asarray(env.task.instructions)[target]}
+        steps, info, sizes = jax.device_get(run(keys, params))
+        concept = _concept(env, info)
         scene = mcap.Scene(names=names, types=types, rgba=mj.geom_rgba[geoms].copy(),
                            sizes=np.asarray(sizes), meshes=meshes)
         return mcap.Recording(control_dt=env.config.control_dt,
@@ -97,12 +95,26 @@ def recorder(env: ArticulationEnv, policy: Policy, num_steps: int | None = None,
     return record
 
 
+def _concept(env, info) -> dict[str, np.ndarray]:
+    """What a log keeps of each episode's concept: the target part's P_s and instruction, or,
+    on a staged task, where its objects stood and the instruction; {name: [B, ...]}."""
+    if isinstance(env, StagedEnv):
+        return {"object_start": info.start,
+                "instruction": np.asarray(env.task.instructions * len(info.start))}
+    p_s = info.p_s
+    return {"axis_origin": p_s.axis_origin, "axis_dir": p_s.axis_dir,
+            "joint_range": p_s.joint_range, "revolute": p_s.revolute,
+            "part_pos": p_s.part_pos, "part_quat": p_s.part_quat,
+            "part_extents": p_s.part_extents, "target": info.target,
+            "instruction": np.asarray(env.task.instructions)[info.target]}
+
+
 def write_video(env: ArticulationEnv, keys: jax.Array, recording: mcap.Recording,
                 path, width: int = 160, height: int = 120):
     """A GIF of a recording (made from `keys`) with the envs side by side, each drawn from its
     own instance's MJCF (io/video.py says which OpenGL backend it needs); returns the path."""
     params = jax.device_get(jax.vmap(env.reset)(keys).info.params)
-    models = [mujoco.MjModel.from_xml_string(env.scene.instance_xml(env.blueprint.layout(
+    models = [mujoco.MjModel.from_xml_string(env.scene.instance_xml(env.instance_layout(
         jax.tree.map(lambda x, e=e: x[e], params)))) for e in range(len(keys))]
     frames = video.render(models, recording.steps["qpos"], width, height)
     return video.write_gif(path, frames, 1.0 / env.config.control_dt)

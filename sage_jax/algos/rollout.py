@@ -24,6 +24,7 @@ import jax.numpy as jnp
 from sage_jax.guidance.guide import guided_grasps, kcs_target
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import ArticulationEnv, State
+from sage_jax.sim.staged import StagedEnv
 from sage_jax.types import PyTreeNode
 
 # (params, batched observations) -> (action distribution [B, A], value [B])
@@ -86,6 +87,9 @@ def kcs_targets(env: ArticulationEnv, state: State, until_goal: bool = False
     but the gripper's own), with `until_goal` only until the episode has first reached its goal
     (`kcs_gate`)."""
     def one(s: State) -> tuple[jax.Array, jax.Array]:
+        if isinstance(env, StagedEnv):  # the active stage's v* and whether its object is held
+            v_star, holding = env.kcs_target(s.data, s.info)
+            return v_star, kcs_gate(holding, s.info.succeeded, until_goal)
         tcp_pos, tcp_quat = env.tcp_pose(s.data)
         q = env.kinematic_params(s.data, s.info).q
         grasps = guided_grasps(env.blueprint, s.info.guide, q)

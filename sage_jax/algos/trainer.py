@@ -13,7 +13,7 @@ import optax
 from sage_jax import tasks
 from sage_jax.algos import distributed, grpo, ppo, rollout, sft
 from sage_jax.algos.config import PPOConfig, TrainConfig, hyper_of
-from sage_jax.algos.demos import ScriptedExpert
+from sage_jax.algos.demos import scripted_expert
 from sage_jax.algos.gae import gae
 from sage_jax.expert import alignment, tracker
 from sage_jax.expert.concept_expert import ConceptExpert
@@ -77,7 +77,7 @@ class Trainer:
         self.optimizer = adam(a.learning_rate, a.max_grad_norm, updates if a.anneal_lr else None)
         # Same optimiser structure, so one RunnerState fits both phases.
         self.sft_optimizer = adam(cfg.sft.learning_rate, cfg.sft.max_grad_norm)
-        self.expert = ScriptedExpert(self.env)
+        self.expert = scripted_expert(self.env)
         sizes = self.env.observation_size
         self.obs_dim = obs_dim = sum(sizes[k][0] for k in state_policy.STATE_KEYS)
         if cfg.policy.kind == "vla":

@@ -18,7 +18,7 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   max_delta_pos: 0.03
   max_delta_rot: 0.15
   start_jitter: 0.03
-  solver_iterations: 2
+  solver_iterations: null  # the task's: 2 for an articulated part, 4 with free objects
   ls_iterations: 6
   contacts: minimal  # or full: the whole hand against every object geom, parts against each other
   camera: false

@@ -20,6 +20,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from sage_jax.concepts.assets import Grasps
 from sage_jax.concepts.blueprints import Blueprint, Params, StructuralParams
 from sage_jax.concepts.transforms import pose_distance
 from sage_jax.guidance.guide import Guide, guided_grasps, guided_q, tracking_error, true_guide
@@ -211,3 +212,40 @@ class ConceptReward:
         if self.log_tracking:
             terms["tracking_error"] = tracking_error(guide, q_sim, joint_range)
         return terms
+
+
+def staged_phi(stage: jax.Array, phi: jax.Array, num_stages: int) -> jax.Array:
+    """φ of a K-stage task: (k + φ_k) / K, the done stages counting in full, so finishing a
+    stage never lowers R_AC and R_AC keeps the range of a one-stage task; [], [] -> []."""
+    return (stage.astype(phi.dtype) + jnp.where(stage < num_stages, phi, 0.0)) / num_stages
+
+
+@dataclasses.dataclass(frozen=True)
+class StagedReward:
+    """The reward function of a staged task (`StagedEnv`): φ_prog of the active stage's
+    progress (1 at its goal, which enters as the half-range goal of `progress_term` so σ
+    means what it does for a joint), φ_afford to its object's grasps, both as `staged_phi`;
+    the rest as `ConceptReward`."""
+
+    num_stages: int
+    config: RewardConfig = RewardConfig()
+    gamma: float = 1.0
+
+    @property
+    def uses_potential(self) -> bool:
+        return self.config.mode == "concept" and self.config.shaping == "potential"
+
+    def __call__(self, stage: jax.Array, progress: jax.Array, tcp_pos: jax.Array,
+                 tcp_quat: jax.Array, grasps: Grasps, success: jax.Array,
+                 episode: EpisodeContext) -> dict[str, jax.Array]:
+        """The terms of one state: the stage index [], its progress [], TCP pose [3], [4],
+        its object's G_set [K, 3], [K, 4], success [] and the episode's context."""
+        cfg = self.config
+        prog = progress_term(cfg, 0.5 * progress, 1.0)
+        afford = phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho, cfg.w_p,
+                            cfg.w_q)
+        indicator = success if cfg.success == "step" else (
+            episode.final & (episode.succeeded | success))
+        return combined_terms(cfg, staged_phi(stage, prog, self.num_stages),
+                              staged_phi(stage, afford, self.num_stages), success, indicator,
+                              episode.potential, self.gamma)

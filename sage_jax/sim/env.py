@@ -33,17 +33,22 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import Grasps
-from sage_jax.concepts.blueprints import Blueprint, KinematicParams, Params, StructuralParams
+from sage_jax.concepts.blueprints import (
+    Blueprint,
+    KinematicParams,
+    Layout,
+    Params,
+    StructuralParams,
+)
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
+from sage_jax.sim.hand import Hand
 from sage_jax.types import EpisodeContext, PyTreeNode
 
-HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "hand_pitch", "hand_roll")
-FINGER_JOINTS = ("finger_left", "finger_right")
 SUCCESS_MODES = ("half_range", "absolute")
+ARTICULATED_SOLVER_ITERATIONS = 2
 
 
 class RewardFn(Protocol):
@@ -99,7 +104,8 @@ class EnvConfig:
     max_delta_pos: float = 0.03
     max_delta_rot: float = 0.15
     start_jitter: float = 0.03
-    solver_iterations: int = 2
+    solver_iterations: int | None = None  # None: the task's (ARTICULATED_SOLVER_ITERATIONS,
+    # or free_objects.SOLVER's with free objects: a pinched box needs more)
     ls_iterations: int = 6
     contacts: str = "minimal"  # or full: the whole hand against every object geom (mjcf.CONTACTS)
     camera: bool = False
@@ -124,6 +130,9 @@ class EnvConfig:
                              f"sim_dt ({self.sim_dt})")
         if self.episode_steps < 1:
             raise ValueError(f"episode_steps must be >= 1, got {self.episode_steps}")
+        if self.solver_iterations is not None and self.solver_iterations < 1:
+            raise ValueError(f"solver_iterations must be >= 1 or null (the task's), got "
+                             f"{self.solver_iterations}")
         if self.contacts not in mjcf.CONTACTS:
             raise ValueError(f"contacts '{self.contacts}' unknown; allowed: "
                              f"{', '.join(mjcf.CONTACTS)}")
@@ -168,10 +177,6 @@ class State(PyTreeNode):
     info: EpisodeInfo
 
 
-def _wrap_angle(x: jax.Array) -> jax.Array:
-    return jnp.mod(x + jnp.pi, 2 * jnp.pi) - jnp.pi
-
-
 class ArticulationEnv:
     """One task on one concept topology; names are resolved to ids once, here."""
 
@@ -185,26 +190,16 @@ class ArticulationEnv:
         if len(task.instructions) != len(self.blueprint.parts):
             raise ValueError(f"task '{task.name}' gives {len(task.instructions)} instructions "
                              f"for {len(self.blueprint.parts)} parts")
-        self.scene = mjcf.build(self.blueprint, self.config.solver_iterations,
+        self.scene = mjcf.build(self.blueprint,
+                                self.config.solver_iterations or ARTICULATED_SOLVER_ITERATIONS,
                                 self.config.ls_iterations, self.config.sim_dt,
                                 self.config.contacts)
         mj = self.scene.mj_model
         self.mj_model = mj
         self.mjx_model = self.scene.mjx_model
+        self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
-        self._hand_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in HAND_JOINTS])
-        self._hand_vadr = np.array([mj.jnt_dofadr[jid(n)] for n in HAND_JOINTS])
-        self._finger_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in FINGER_JOINTS])
         self._part_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in self.blueprint.joint_names])
-        self._hand_lo = mj.jnt_range[[jid(n) for n in HAND_JOINTS], 0].astype(np.float32)
-        self._hand_hi = mj.jnt_range[[jid(n) for n in HAND_JOINTS], 1].astype(np.float32)
-        self._finger_open = float(mj.jnt_range[jid("finger_left"), 1])
-        hand = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "hand")
-        site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "tcp")
-        # The hinges pivot about the TCP, so TCP = home + slide joint values.
-        self.tcp_home = (mj.body_pos[hand] + mj.site_pos[site]).astype(np.float32)
-        self._ctrl_home = np.zeros(mj.nu, np.float32)
-        self._ctrl_home[-2:] = self._finger_open
         self._data0 = mjx.make_data(mj)
         camera = lambda name: cam.Camera.from_model(mj, name, self.config.camera_width,
                                                     self.config.camera_height,
@@ -244,10 +239,8 @@ class ArticulationEnv:
             q0 = p_s.joint_range[0] + frac * (p_s.joint_range[1] - p_s.joint_range[0])
             jitter = self.config.start_jitter * jax.random.uniform(k_hand, (3,), jnp.float32,
                                                                    -1.0, 1.0)
-            qpos = self._data0.qpos.at[jnp.asarray(self._part_qadr)[target]].set(q0)
-            qpos = qpos.at[self._hand_qadr[:3]].set(jitter)
-            qpos = qpos.at[self._finger_qadr].set(self._finger_open)
-            ctrl = jnp.asarray(self._ctrl_home).at[:3].set(jitter)
+            qpos, ctrl = self.hand.start(
+                self._data0.qpos.at[jnp.asarray(self._part_qadr)[target]].set(q0), jitter)
             guide = self.reward.initial_guide(params, p_s, q0)
             n = self.config.object_points if self.camera is not None else 0
             info = EpisodeInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
@@ -308,7 +301,7 @@ class ArticulationEnv:
         info = state.info
         model = info.fields.apply(self.mjx_model)
         with jax.named_scope("control"):
-            ctrl = self._control(state.data.qpos, action)
+            ctrl = self.hand.control(state.data.qpos, action)
         with jax.named_scope("physics"):
             data = state.data.replace(ctrl=ctrl)
             data = jax.lax.fori_loop(0, self.config.substeps,
@@ -363,29 +356,14 @@ class ArticulationEnv:
         first = self.reward_terms(data, info)["potential"]
         return info.replace(potential=jnp.where(new, first, info.potential))
 
-    def _control(self, qpos: jax.Array, action: jax.Array) -> jax.Array:
-        """Actuator targets from a 7-D action and the current joint positions; [nu]."""
-        cfg = self.config
-        a = jnp.clip(jnp.nan_to_num(action, nan=0.0, posinf=0.0, neginf=0.0), -1.0, 1.0)
-        hand = qpos[self._hand_qadr]
-        pos = hand[:3] + cfg.max_delta_pos * a[:3]
-        rot = tf.quat_to_mat(tf.axis_angle_to_quat(cfg.max_delta_rot * a[3:6]))
-        euler = tf.mat_to_euler_zyx(rot @ tf.euler_zyx_to_mat(hand[3], hand[4], hand[5]))
-        euler = hand[3:] + _wrap_angle(euler - hand[3:])  # the nearest equivalent angles
-        target = jnp.clip(jnp.concatenate([pos, euler]), self._hand_lo, self._hand_hi)
-        finger = jnp.where(a[6] > 0.0, 0.0, self._finger_open)
-        return jnp.concatenate([target, jnp.stack([finger, finger])])
-
     # ---- observation & reward ----------------------------------------------------------------
     def tcp_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
         """TCP position [3] and orientation quaternion [4], from the joint positions."""
-        hand = data.qpos[self._hand_qadr]
-        return (jnp.asarray(self.tcp_home) + hand[:3],
-                tf.euler_zyx_to_quat(hand[3], hand[4], hand[5]))
+        return self.hand.tcp_pose(data)
 
     def gripper_opening(self, data: mjx.Data) -> jax.Array:
         """Finger opening as a fraction of the stroke (1 open, 0 shut); []."""
-        return jnp.mean(data.qpos[self._finger_qadr]) / self._finger_open
+        return self.hand.opening(data)
 
     def kinematic_params(self, data: mjx.Data, info: EpisodeInfo) -> KinematicParams:
         """Ground-truth P_k^t of the target part from the simulator."""
@@ -408,9 +386,7 @@ class ArticulationEnv:
         """Whether the gripper holds a part with grasp set `grasps` (world frame): TCP within
         `engage_distance` of one of them and the fingers closed below `grasp_opening` of their
         stroke; []."""
-        tcp_pos, _ = self.tcp_pose(data)
-        near = jnp.min(jnp.sum((grasps.pos - tcp_pos) ** 2, axis=-1))
-        return ((near < self.config.engage_distance ** 2)
+        return (self.hand.near(grasps.pos, data, self.config.engage_distance)
                 & (self.gripper_opening(data) < self.config.grasp_opening))
 
     def success(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:
@@ -446,13 +422,9 @@ class ArticulationEnv:
         object_points [N, 3] (the target part's points in the episode's first frame); with the
         wrist camera also wrist_depth [H, W], wrist_seg [H, W]."""
         with jax.named_scope("observe"):
-            tcp_pos, tcp_quat = self.tcp_pose(data)
-            rot = tf.quat_to_mat(tcp_quat)
-            opening = self.gripper_opening(data)
-            vel = data.qvel[self._hand_vadr[:3]]
+            tcp_pos, _ = self.tcp_pose(data)
             elapsed = info.step.astype(jnp.float32) / self.config.episode_steps
-            proprio = jnp.concatenate([tcp_pos, rot[:, :2].T.reshape(-1), opening[None], vel,
-                                       elapsed[None]])
+            proprio = self.hand.proprio(data, elapsed)
             p_s = info.p_s
             span = p_s.joint_range[1] - p_s.joint_range[0]
             q = self.kinematic_params(data, info).q
@@ -481,6 +453,10 @@ class ArticulationEnv:
         model = state.info.fields.apply(self.mjx_model)
         image = camera.render(model, mjx.kinematics(model, state.data), state.info.target)
         return cam.part_point_cloud(key, image["points"], image["seg"], num_points, noise_std)
+
+    def instance_layout(self, params: Params) -> Layout:
+        """The layout of one instance's free parameters (for its MJCF: `scene.instance_xml`)."""
+        return self.blueprint.layout(params)
 
     @property
     def observation_size(self) -> dict[str, tuple[int, ...]]:

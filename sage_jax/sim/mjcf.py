@@ -212,9 +212,9 @@ def _rbound(geom_type: np.ndarray, size: jax.Array) -> jax.Array:
 @dataclasses.dataclass(frozen=True)
 class SceneModel:
     """A compiled topology: the C model (nominal instance), its MJX model, and name -> id maps
-    for the elements the blueprint writes."""
+    for the elements the layouts write (`blueprint` None for a scene of free objects)."""
 
-    blueprint: Blueprint
+    blueprint: Blueprint | None
     tree: ET.Element
     mj_model: mujoco.MjModel
     mjx_model: mjx.Model
@@ -254,19 +254,22 @@ class SceneModel:
         return ET.tostring(write_layout(self.tree, layout), encoding="unicode")
 
 
-def mid_params(blueprint: Blueprint):
+def mid_params(blueprint: Blueprint | FreeObject) -> Params:
     """The free parameters at the middle of every range (the nominal instance)."""
     return {g: {n: jnp.float32(0.5 * (lo + hi)) for n, (lo, hi) in group.items()}
             for g, group in blueprint.param_ranges.items()}
 
 
-@functools.cache
-def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
-          timestep: float = 0.01, contacts: str = "minimal") -> SceneModel:
-    """Compile the topology of `blueprint` with its mid-range instance as the nominal model,
-    with the contact pairs `contacts` names (`with_contacts`)."""
-    tree = with_contacts(compose(blueprint.template), contacts)
-    nominal = blueprint.layout(mid_params(blueprint))
+def merge_layouts(layouts) -> Layout:
+    """One layout holding every element of `layouts` (disjoint names)."""
+    return Layout(bodies={k: v for lay in layouts for k, v in lay.bodies.items()},
+                  geoms={k: v for lay in layouts for k, v in lay.geoms.items()},
+                  joints={k: v for lay in layouts for k, v in lay.joints.items()})
+
+
+def _scene_model(tree: ET.Element, nominal: Layout, blueprint: Blueprint | None,
+                 iterations: int, ls_iterations: int, timestep: float) -> SceneModel:
+    """Compile `tree` laid out at the nominal instance, with its solver and timestep."""
     mj = compile_xml(write_layout(tree, nominal))
     mj.opt.iterations = iterations
     mj.opt.ls_iterations = ls_iterations
@@ -282,3 +285,24 @@ def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
         joint_ids=_ids(mj, mujoco.mjtObj.mjOBJ_JOINT, names[2]),
         layout_names=names,
     )
+
+
+@functools.cache
+def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
+          timestep: float = 0.01, contacts: str = "minimal") -> SceneModel:
+    """Compile the topology of `blueprint` with its mid-range instance as the nominal model,
+    with the contact pairs `contacts` names (`with_contacts`)."""
+    tree = with_contacts(compose(blueprint.template), contacts)
+    return _scene_model(tree, blueprint.layout(mid_params(blueprint)), blueprint, iterations,
+                        ls_iterations, timestep)
+
+
+@functools.cache
+def build_free(objects: tuple[FreeObject, ...], iterations: int = SOLVER["solver_iterations"],
+               ls_iterations: int = SOLVER["ls_iterations"], timestep: float = 0.01
+               ) -> SceneModel:
+    """Compile the table and free `objects` (`free_objects_template`) at their mid-range
+    sizes; per-env sizes are `SceneModel.fields` of the objects' merged layouts."""
+    nominal = merge_layouts([o.layout(mid_params(o)) for o in objects])
+    return _scene_model(compose(free_objects_template(objects)), nominal, None, iterations,
+                        ls_iterations, timestep)

@@ -28,8 +28,8 @@ def test_the_kcs_mask_holds_where_the_guide_s_grasp_is(env_fns):
 
     def grasping(s):
         g_pos, _ = env.nearest_grasp(s.data, s.info)
-        qpos = s.data.qpos.at[env._hand_qadr[:3]].set(g_pos - env.tcp_home)
-        qpos = qpos.at[env._finger_qadr].set(0.2 * env._finger_open)
+        qpos = s.data.qpos.at[env.hand.qadr[:3]].set(g_pos - env.hand.tcp_home)
+        qpos = qpos.at[env.hand.finger_qadr].set(0.2 * env.hand.finger_open)
         return s.replace(data=s.data.replace(qpos=qpos))
 
     def shifted(s):

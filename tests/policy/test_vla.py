@@ -47,7 +47,7 @@ def test_tokenizer_pads_and_marks_unknown_words():
 
 
 def test_every_task_instruction_is_in_the_vocabulary():
-    for task in tasks.TASKS.values():
+    for task in (*tasks.TASKS.values(), *tasks.STAGED_TASKS.values()):
         for text in task.instructions:
             assert observation.UNK not in observation.tokenize(text), (task.name, text)
 

@@ -88,7 +88,7 @@ def test_wrist_camera_rides_on_the_hand_and_matches_mj_ray():
     layout = env.blueprint.layout(params)
     mj = mujoco.MjModel.from_xml_string(env.scene.instance_xml(layout))
     data = mujoco.MjData(mj)
-    data.qpos[env._hand_qadr] = [0.15, 0.03, -0.08, 0.3, 0.2, 0.4]
+    data.qpos[env.hand.qadr] = [0.15, 0.03, -0.08, 0.3, 0.2, 0.4]
     mujoco.mj_forward(mj, data)
     m = env.scene.fields(layout).apply(env.scene.mjx_model)
     d = jax.jit(mjx.kinematics)(m, mjx.make_data(m).replace(

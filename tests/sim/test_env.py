@@ -40,7 +40,8 @@ def test_reset_and_step_under_vmap(env_fns, name):
     for _ in range(3):
         state = step(state, actions)
     sizes = env.observation_size
-    assert set(sizes) == {"proprio", "privileged", "instruction"}
+    staged = {"stage"} if name in tasks.STAGED_TASKS else set()
+    assert set(sizes) == {"proprio", "privileged", "instruction", *staged}
     for k, shape in sizes.items():
         assert state.obs[k].shape == (batch, *shape)
     assert state.reward.shape == (batch,) and state.done.shape == (batch,)
@@ -89,7 +90,8 @@ def test_keys_give_distinct_objects_and_same_key_same_trajectory(env_fns, name):
     np.testing.assert_array_equal(q1, q2)
     sizes = np.asarray(s1.info.fields.geom_size)
     assert len({sizes[i].tobytes() for i in range(4)}) == 4
-    origins = np.asarray(s1.info.p_s.axis_origin)
+    origins = np.asarray(s1.info.start if name in tasks.STAGED_TASKS
+                         else s1.info.p_s.axis_origin)  # where the objects stand / hinge
     assert len({np.round(o, 6).tobytes() for o in origins}) == 4
 
 
@@ -147,11 +149,11 @@ def test_sparse_reward_is_the_success_indicator(env_fns):
 def test_gripper_action_is_binary():
     env = tasks.make("drawer")
     qpos = jnp.asarray(env._data0.qpos)
-    finger = lambda a: np.asarray(env._control(qpos, jnp.zeros(7).at[6].set(a)))[-2:]
+    finger = lambda a: np.asarray(env.hand.control(qpos, jnp.zeros(7).at[6].set(a)))[-2:]
     np.testing.assert_allclose(finger(0.2), 0.0)
     np.testing.assert_allclose(finger(1.0), 0.0)
-    np.testing.assert_allclose(finger(-0.2), env._finger_open)
-    np.testing.assert_allclose(finger(0.0), env._finger_open)
+    np.testing.assert_allclose(finger(-0.2), env.hand.finger_open)
+    np.testing.assert_allclose(finger(0.0), env.hand.finger_open)
 
 
 def test_observation_holds_the_nearest_grasp_and_the_episode_clock(env_fns):
@@ -170,13 +172,13 @@ def test_holding_needs_the_grasp_and_closed_fingers(env_fns):
     env, reset, _ = env_fns("drawer")
     state = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(6), 4)))
     g_pos, _ = env.nearest_grasp(state.data, state.info)
-    at_grasp = state.data.qpos.at[env._hand_qadr[:3]].set(g_pos - env.tcp_home)
-    closed = at_grasp.at[env._finger_qadr].set(0.2 * env._finger_open)
+    at_grasp = state.data.qpos.at[env.hand.qadr[:3]].set(g_pos - env.hand.tcp_home)
+    closed = at_grasp.at[env.hand.finger_qadr].set(0.2 * env.hand.finger_open)
     holding = lambda qpos: bool(env.holding(state.data.replace(qpos=qpos), state.info))
     assert not holding(state.data.qpos)  # start pose: open and away
     assert not holding(at_grasp)  # at the grasp, fingers open
     assert holding(closed)
-    assert not holding(state.data.qpos.at[env._finger_qadr].set(0.0))  # closed, away
+    assert not holding(state.data.qpos.at[env.hand.finger_qadr].set(0.0))  # closed, away
 
 
 def test_storage_furniture_acts_on_the_part_its_instruction_names():

@@ -1,0 +1,454 @@
+"""Multi-stage tasks on free objects: `StagedEnv`, with the interface of `ArticulationEnv`
+(`reset`, `step` = `advance` + `conclude` + `autoreset`, the same 7-D action and proprio).
+
+A task is a sequence of stages, each on one of the task's objects, with a progress coordinate
+(its ΔP_k, a fraction that is 1 at the stage's goal), a direction v* for the held object, a
+goal point and a test. The active stage index k advances (and never falls back) when its test
+holds; the task succeeds at a step when every stage has been done and the last test holds
+there. The reward follows the active stage (guidance/rewards.py's `StagedReward`); the stage
+index is in the observation.
+
+Stages:
+- `Lift(obj, height)`: grasp the object and raise it `height` m; P_k its rise, v* up;
+  done when it is that high and held.
+- `Carry(obj, near, within)`: carry it, held, until its centre is within `within` m of
+  object `near`'s (horizontally); P_k the fall of that distance from the episode's start,
+  v* toward `near`.
+- `Place(obj, near, within, height)`: set it down (P_k its descent from `height`, v* down)
+  and let go; done when it rests on the table, is no longer held and is still within
+  `within` of `near`.
+
+An object is held when the TCP is within `engage_distance` of one of its grasps with the
+fingers commanded shut and still apart (closed on something: an empty grip shuts them).
+Objects keep the mass of their mid-range size (mass is not a per-instance field).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from sage_jax.concepts.assets import Grasps
+from sage_jax.concepts.blueprints import Layout, Params, RangeTree
+from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
+from sage_jax.observation import ACTION_SIZE
+from sage_jax.sim import mjcf
+from sage_jax.sim.env import EnvConfig
+from sage_jax.sim.hand import Hand
+from sage_jax.types import EpisodeContext, PyTreeNode
+
+UP = (0.0, 0.0, 1.0)
+# Fingers commanded shut but further apart than this fraction of their stroke hold something.
+HELD_OPENING = 0.15
+# An object rests on the table when its bottom is within this of the table's top (m).
+REST_TOLERANCE = 0.01
+
+
+class ObjectsView(PyTreeNode):
+    """What stages read of one env: each object's position [n, 3] (its bottom's centre) and
+    quaternion [n, 4], its position at the episode's start [n, 3], its world grasps
+    [n, K, 3], [n, K, 4] and whether the gripper holds it [n]."""
+
+    pos: jax.Array
+    quat: jax.Array
+    start: jax.Array
+    grasps: Grasps
+    held: jax.Array
+
+
+def _flat_distance(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Horizontal distance between two points [3], [3]; []."""
+    return jnp.linalg.norm(a[:2] - b[:2])
+
+
+@dataclasses.dataclass(frozen=True)
+class Lift:
+    """Grasp object `obj` (an index into the task's objects) and raise it `height` m."""
+
+    obj: int
+    height: float = 0.08
+
+    def progress(self, v: ObjectsView) -> jax.Array:
+        return (v.pos[self.obj, 2] - v.start[self.obj, 2]) / self.height
+
+    def direction(self, v: ObjectsView) -> jax.Array:
+        return jnp.asarray(UP, jnp.float32)
+
+    def goal(self, v: ObjectsView) -> jax.Array:
+        return v.start[self.obj] + jnp.asarray(UP) * self.height
+
+    def done(self, v: ObjectsView) -> jax.Array:
+        return (self.progress(v) >= 1.0) & v.held[self.obj]
+
+    def releases(self, v: ObjectsView) -> jax.Array:
+        return jnp.zeros((), bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class Carry:
+    """Carry object `obj`, held, until its centre is within `within` m of object `near`'s."""
+
+    obj: int
+    near: int
+    within: float = 0.09
+
+    def progress(self, v: ObjectsView) -> jax.Array:
+        d0 = _flat_distance(v.start[self.obj], v.start[self.near])
+        d = _flat_distance(v.pos[self.obj], v.pos[self.near])
+        return (d0 - d) / jnp.maximum(d0 - self.within, 1e-3)
+
+    def direction(self, v: ObjectsView) -> jax.Array:
+        to = (v.pos[self.near] - v.pos[self.obj]).at[2].set(0.0)
+        return to / jnp.maximum(jnp.linalg.norm(to), 1e-6)
+
+    def goal(self, v: ObjectsView) -> jax.Array:
+        return v.pos[self.near].at[2].set(v.pos[self.obj, 2])
+
+    def done(self, v: ObjectsView) -> jax.Array:
+        near = _flat_distance(v.pos[self.obj], v.pos[self.near]) <= self.within
+        return near & v.held[self.obj]
+
+    def releases(self, v: ObjectsView) -> jax.Array:
+        return jnp.zeros((), bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class Place:
+    """Set object `obj` down from `height` m and let go, within `within` m of object `near`."""
+
+    obj: int
+    near: int
+    within: float = 0.09
+    height: float = 0.08
+
+    def progress(self, v: ObjectsView) -> jax.Array:
+        return 1.0 - (v.pos[self.obj, 2] - v.start[self.obj, 2]) / self.height
+
+    def direction(self, v: ObjectsView) -> jax.Array:
+        return -jnp.asarray(UP, jnp.float32)
+
+    def goal(self, v: ObjectsView) -> jax.Array:
+        return v.pos[self.obj].at[2].set(v.start[self.obj, 2])
+
+    def resting(self, v: ObjectsView) -> jax.Array:
+        return v.pos[self.obj, 2] - TABLE["top"] < REST_TOLERANCE
+
+    def done(self, v: ObjectsView) -> jax.Array:
+        near = _flat_distance(v.pos[self.obj], v.pos[self.near]) <= self.within
+        return self.resting(v) & ~v.held[self.obj] & near
+
+    def releases(self, v: ObjectsView) -> jax.Array:
+        """Whether the object is down and the fingers should open; []."""
+        return self.resting(v)
+
+
+Stage = Lift | Carry | Place
+
+
+@dataclasses.dataclass(frozen=True)
+class StagedTask:
+    """A task of `stages` on free `objects`; `placements` narrows objects' pose ranges
+    (object name -> pose name -> (lo, hi)) so that they start apart."""
+
+    name: str
+    objects: tuple[FreeObject, ...]
+    stages: tuple[Stage, ...]
+    instruction: str
+    placements: Mapping[str, Mapping[str, tuple[float, float]]] = dataclasses.field(
+        default_factory=dict)
+
+    @property
+    def instructions(self) -> tuple[str, ...]:
+        """One instruction naming the whole task."""
+        return (self.instruction,)
+
+    def ranges(self, obj: FreeObject) -> RangeTree:
+        """The object's parameter ranges with this task's placement."""
+        return {**obj.param_ranges,
+                "pose": {**obj.param_ranges["pose"], **self.placements.get(obj.name, {})}}
+
+
+class StagedInfo(PyTreeNode):
+    """Per-env episode bookkeeping: rng [2], step [] int32, each object's free parameters, the
+    model fields, the objects' start positions [n, 3], the active stage [] int32, the latched
+    success flag [] and Φ of the current state [] (potential shaping, else 0)."""
+
+    rng: jax.Array
+    step: jax.Array
+    params: tuple[Params, ...]
+    fields: mjcf.ModelFields
+    start: jax.Array
+    stage: jax.Array
+    succeeded: jax.Array
+    potential: jax.Array
+
+
+class StagedState(PyTreeNode):
+    """Env state of one instance (batched with vmap by the caller)."""
+
+    data: mjx.Data
+    obs: dict[str, jax.Array]
+    reward: jax.Array
+    done: jax.Array
+    truncated: jax.Array
+    metrics: dict[str, jax.Array]
+    info: StagedInfo
+
+
+def _select(values: list, index: jax.Array):
+    """values[index] of a list of equally shaped pytrees, under jit."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs)[index], *values)
+
+
+class StagedEnv:
+    """A staged task's env; the free objects' scene is compiled once, sizes vary per env."""
+
+    camera = None
+    wrist_camera = None
+
+    def __init__(self, task: StagedTask, reward, config: EnvConfig | None = None):
+        self.task = task
+        self.reward = reward
+        self.config = config or EnvConfig()
+        if self.config.camera:
+            raise ValueError(f"task '{task.name}': the camera is not supported on staged "
+                             "tasks yet (env.camera=false)")
+        iterations = self.config.solver_iterations or SOLVER["solver_iterations"]
+        self.scene = mjcf.build_free(task.objects, iterations,
+                                     self.config.ls_iterations, self.config.sim_dt)
+        mj = self.mj_model = self.scene.mj_model
+        self.mjx_model = self.scene.mjx_model
+        self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
+        jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
+        self._object_qadr = np.array([mj.jnt_qposadr[jid(f"{o.name}_joint")]
+                                      for o in task.objects])
+        self._data0 = mjx.make_data(mj)
+
+    def with_reward(self, reward) -> StagedEnv:
+        """The same env (model and ids shared) with another reward function."""
+        env = object.__new__(StagedEnv)
+        env.__dict__.update(self.__dict__)
+        env.reward = reward
+        return env
+
+    @property
+    def num_stages(self) -> int:
+        return len(self.task.stages)
+
+    # ---- reset -----------------------------------------------------------------------------
+    def reset(self, rng: jax.Array) -> StagedState:
+        """New random objects at rest on the table and a jittered gripper pose."""
+        info, qpos, ctrl = self._new_episode(rng)
+        data = self._start(self._data0, qpos, ctrl, jnp.ones((), bool))
+        info = self._first_potential(data, info, jnp.ones((), bool))
+        zero = jnp.zeros((), jnp.float32)
+        return StagedState(data=data, obs=self._observe(data, info), reward=zero,
+                           done=jnp.zeros((), bool), truncated=jnp.zeros((), bool),
+                           metrics=self._metric_template(data, info), info=info)
+
+    def _new_episode(self, rng: jax.Array) -> tuple[StagedInfo, jax.Array, jax.Array]:
+        """Sample the objects and the start state: its info, qpos [nq] and ctrl [nu]."""
+        with jax.named_scope("reset"):
+            rng, k_hand, *k_obj = jax.random.split(rng, 2 + len(self.task.objects))
+            objects = self.task.objects
+            params = tuple(o.sample(k, self.task.ranges(o)) for o, k in zip(objects, k_obj,
+                                                                            strict=True))
+            layouts = [o.layout(p) for o, p in zip(objects, params, strict=True)]
+            fields = self.scene.fields(mjcf.merge_layouts(layouts))
+            poses = [o.rest_pose(p) for o, p in zip(objects, params, strict=True)]
+            qpos = self._data0.qpos
+            for adr, pose in zip(self._object_qadr, poses, strict=True):
+                qpos = qpos.at[adr:adr + 7].set(jnp.concatenate([pose.pos, pose.quat]))
+            jitter = self.config.start_jitter * jax.random.uniform(k_hand, (3,), jnp.float32,
+                                                                   -1.0, 1.0)
+            qpos, ctrl = self.hand.start(qpos, jitter)
+            info = StagedInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
+                              fields=fields, start=jnp.stack([p.pos for p in poses]),
+                              stage=jnp.zeros((), jnp.int32), succeeded=jnp.zeros((), bool),
+                              potential=jnp.zeros((), jnp.float32))
+            return info, qpos, ctrl
+
+    def _start(self, data: mjx.Data, qpos: jax.Array, ctrl: jax.Array, new: jax.Array
+               ) -> mjx.Data:
+        """Where `new`, the data restarted at qpos/ctrl at rest."""
+        pick = lambda a, b: jnp.where(new, a, b)
+        return data.replace(
+            qpos=pick(qpos, data.qpos), qvel=pick(jnp.zeros_like(data.qvel), data.qvel),
+            ctrl=pick(ctrl, data.ctrl), act=pick(jnp.zeros_like(data.act), data.act),
+            qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
+            time=pick(jnp.zeros_like(data.time), data.time))
+
+    # ---- the objects and the stages --------------------------------------------------------
+    def view(self, data: mjx.Data, info: StagedInfo) -> ObjectsView:
+        """The objects as the stages read them."""
+        pos = jnp.stack([data.qpos[a:a + 3] for a in self._object_qadr])
+        quat = jnp.stack([data.qpos[a + 3:a + 7] for a in self._object_qadr])
+        grasps = [o.world_grasps(p, pos[i], quat[i])
+                  for i, (o, p) in enumerate(zip(self.task.objects, info.params, strict=True))]
+        grasps = Grasps(pos=jnp.stack([g.pos for g in grasps]),
+                        quat=jnp.stack([g.quat for g in grasps]))
+        closed_on = self.hand.closing(data) & (self.hand.opening(data) > HELD_OPENING)
+        held = jnp.stack([self.hand.near(g, data, self.config.engage_distance)
+                          for g in grasps.pos]) & closed_on
+        return ObjectsView(pos=pos, quat=quat, start=info.start, grasps=grasps, held=held)
+
+    def stage_values(self, view: ObjectsView, stage: jax.Array) -> dict[str, jax.Array]:
+        """The active stage's progress [] (1 at its goal), v* [3], goal point [3], test [],
+        release flag [], its object's index [] and grasps [K, 3], [K, 4]; past the last
+        stage, the last stage's."""
+        values = [{"progress": s.progress(view), "v_star": s.direction(view),
+                   "goal": s.goal(view), "done": s.done(view), "releases": s.releases(view),
+                   "grasp_pos": view.grasps.pos[s.obj], "grasp_quat": view.grasps.quat[s.obj],
+                   "obj": jnp.asarray(s.obj, jnp.int32)}
+                  for s in self.task.stages]
+        return _select(values, jnp.minimum(stage, self.num_stages - 1))
+
+    def advance_stage(self, stage: jax.Array, view: ObjectsView) -> jax.Array:
+        """The stage index after this state: the next where the active stage's test holds
+        (at most one stage per step; the index never falls back); [] int32."""
+        done = self.stage_values(view, stage)["done"] & (stage < self.num_stages)
+        return stage + done.astype(jnp.int32)
+
+    def success(self, data: mjx.Data, info: StagedInfo) -> jax.Array:
+        """Whether every stage has been done and the last one's test holds now; []."""
+        last = self.task.stages[-1].done(self.view(data, info))
+        return (info.stage >= self.num_stages) & last
+
+    # ---- step ------------------------------------------------------------------------------
+    def step(self, state: StagedState, action: jax.Array) -> StagedState:
+        """Apply one 7-D action for `substeps` physics steps, score it, autoreset if done."""
+        return self.autoreset(self.conclude(self.advance(state, action, observe=False)))
+
+    def advance(self, state: StagedState, action: jax.Array, observe: bool = True
+                ) -> StagedState:
+        """Control and physics of one action, and the stage it leaves the task in: the
+        post-step state (its observation only with `observe`)."""
+        info = state.info
+        model = info.fields.apply(self.mjx_model)
+        with jax.named_scope("physics"):
+            data = state.data.replace(ctrl=self.hand.control(state.data.qpos, action))
+            data = jax.lax.fori_loop(0, self.config.substeps,
+                                     lambda _, d: mjx.step(model, d), data)
+        stage = self.advance_stage(info.stage, self.view(data, info))
+        info = info.replace(step=info.step + 1, stage=stage)
+        obs = self._observe(data, info) if observe else state.obs
+        return state.replace(data=data, obs=obs, info=info)
+
+    def conclude(self, state: StagedState) -> StagedState:
+        """The reward terms, success and done of a post-step state; an env whose physics blew
+        up is truncated and scores 0."""
+        data, info = state.data, state.info
+        blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        success = self.success(data, info)
+        truncated = (info.step >= self.config.episode_steps) | blowup
+        terminated = (self.config.terminate_on_success & success) & ~blowup
+        terms = self.reward_terms(data, info, terminated | truncated, success)
+        succeeded = info.succeeded | success
+        if self.reward.uses_potential:
+            info = info.replace(potential=jnp.where(blowup, info.potential, terms["potential"]))
+        metrics = {k: jnp.where(blowup, 0.0, v.astype(jnp.float32)) for k, v in terms.items()}
+        metrics["stage"] = info.stage.astype(jnp.float32)
+        metrics["episode_success"] = succeeded.astype(jnp.float32)
+        metrics["blowup"] = blowup.astype(jnp.float32)
+        return state.replace(reward=metrics["reward"], done=terminated | truncated,
+                             truncated=truncated, metrics=metrics,
+                             info=info.replace(succeeded=succeeded))
+
+    def autoreset(self, state: StagedState) -> StagedState:
+        """Where done, a new episode with fresh objects; the observation taken now."""
+        done = state.done
+        new_info, qpos, ctrl = self._new_episode(state.info.rng)
+        info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
+        data = self._start(state.data, qpos, ctrl, done)
+        info = self._first_potential(data, info, done)
+        return state.replace(data=data, obs=self._observe(data, info), info=info)
+
+    def observe(self, state: StagedState) -> dict[str, jax.Array]:
+        """The observation of a state as it is now."""
+        return self._observe(state.data, state.info)
+
+    def _first_potential(self, data: mjx.Data, info: StagedInfo, new: jax.Array
+                         ) -> StagedInfo:
+        """Where `new`, Φ of the episode's first state (a potential-shaped reward only)."""
+        if not self.reward.uses_potential:
+            return info
+        first = self.reward_terms(data, info)["potential"]
+        return info.replace(potential=jnp.where(new, first, info.potential))
+
+    # ---- observation & reward ----------------------------------------------------------------
+    def tcp_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+        """TCP position [3] and orientation quaternion [4]."""
+        return self.hand.tcp_pose(data)
+
+    def grasp_set(self, data: mjx.Data, info: StagedInfo) -> Grasps:
+        """G_set of the active stage's object in the world frame; [K, 3], [K, 4]."""
+        values = self.stage_values(self.view(data, info), info.stage)
+        return Grasps(pos=values["grasp_pos"], quat=values["grasp_quat"])
+
+    def nearest_grasp(self, data: mjx.Data, info: StagedInfo) -> tuple[jax.Array, jax.Array]:
+        """The active stage's grasp nearest the TCP by Dist: position [3], quat [4]."""
+        return self.grasp_set(data, info).nearest(*self.tcp_pose(data))
+
+    def kcs_target(self, data: mjx.Data, info: StagedInfo) -> tuple[jax.Array, jax.Array]:
+        """v*_t of the active stage [3] and whether the gripper holds its object []."""
+        view = self.view(data, info)
+        values = self.stage_values(view, info.stage)
+        return values["v_star"], view.held[values["obj"]] & (info.stage < self.num_stages)
+
+    def reward_terms(self, data: mjx.Data, info: StagedInfo, final: jax.Array | bool = False,
+                     success: jax.Array | None = None) -> dict[str, jax.Array]:
+        """The reward function's terms of a state (`final`: whether this step ends the
+        episode; `success`: the state's, where the caller has it); {name: []}."""
+        values = self.stage_values(self.view(data, info), info.stage)
+        tcp_pos, tcp_quat = self.tcp_pose(data)
+        episode = EpisodeContext(potential=info.potential, succeeded=info.succeeded,
+                                 final=jnp.asarray(final))
+        success = self.success(data, info) if success is None else success
+        return self.reward(info.stage, values["progress"], tcp_pos, tcp_quat,
+                           Grasps(pos=values["grasp_pos"], quat=values["grasp_quat"]),
+                           success, episode)
+
+    def _metric_template(self, data: mjx.Data, info: StagedInfo) -> dict[str, jax.Array]:
+        """Zeros of every step metric; {name: []}."""
+        names = (*self.reward_terms(data, info), "stage", "episode_success", "blowup")
+        return {k: jnp.zeros((), jnp.float32) for k in names}
+
+    def _observe(self, data: mjx.Data, info: StagedInfo) -> dict[str, jax.Array]:
+        """proprio [14] (as `ArticulationEnv`'s); privileged [11]: the active stage's nearest
+        grasp − TCP, its progress, the stage index as a fraction of the stages, v*, its goal
+        point − the held object's position; instruction [] int32 (0: one instruction);
+        stage [] int32."""
+        with jax.named_scope("observe"):
+            tcp_pos, tcp_quat = self.tcp_pose(data)
+            elapsed = info.step.astype(jnp.float32) / self.config.episode_steps
+            view = self.view(data, info)
+            values = self.stage_values(view, info.stage)
+            grasp, _ = Grasps(pos=values["grasp_pos"],
+                              quat=values["grasp_quat"]).nearest(tcp_pos, tcp_quat)
+            privileged = jnp.concatenate([
+                grasp - tcp_pos, values["progress"][None],
+                (info.stage.astype(jnp.float32) / self.num_stages)[None], values["v_star"],
+                values["goal"] - view.pos[values["obj"]]])
+            return {"proprio": self.hand.proprio(data, elapsed), "privileged": privileged,
+                    "instruction": jnp.zeros((), jnp.int32), "stage": info.stage}
+
+    def instance_layout(self, params: tuple[Params, ...]) -> Layout:
+        """The layout of one instance's objects (for its MJCF: `scene.instance_xml`)."""
+        return mjcf.merge_layouts([o.layout(p) for o, p in zip(self.task.objects, params,
+                                                                strict=True)])
+
+    @property
+    def observation_size(self) -> dict[str, tuple[int, ...]]:
+        """Shape of every observation entry (via jax.eval_shape, nothing is run)."""
+        obs = jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs
+        return {k: v.shape for k, v in obs.items()}
+
+    @property
+    def action_size(self) -> int:
+        return ACTION_SIZE

@@ -1,0 +1,130 @@
+"""Staged tasks on free objects: the stage advances only when its test holds and never falls
+back, the place test on hand-placed states, R_AC never drops as a stage is done, untouched
+objects stay at rest, and the staged expert solves every staged task (heavy)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sage_jax import tasks
+from sage_jax.algos import demos
+from sage_jax.concepts.assets import Grasps
+from sage_jax.concepts.free_objects import TABLE
+from sage_jax.guidance.rewards import RewardConfig, StagedReward, staged_phi
+from sage_jax.types import EpisodeContext
+
+CUBE, CAN = 0, 1  # move_near's objects
+
+
+@pytest.fixture(scope="module")
+def move_near():
+    """move_near's env, one reset instance, and jitted (data, info) -> view / stage / success."""
+    env = tasks.make("move_near")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    view = jax.jit(env.view)
+    advance = jax.jit(lambda d, i: env.advance_stage(i.stage, env.view(d, i)))
+    return env, state, view, advance, jax.jit(env.success)
+
+
+def _placed(env, state, cube_pos, grip: bool, at_grasp: bool = True):
+    """The state with the cube's free joint at `cube_pos` [3] (upright), the TCP at its first
+    grasp (or 20 cm above) and the fingers commanded shut and closed on it (`grip`) or open."""
+    qpos = state.data.qpos
+    adr = int(env._object_qadr[CUBE])
+    qpos = qpos.at[adr:adr + 7].set(jnp.concatenate([jnp.asarray(cube_pos), state.data.qpos[
+        adr + 3:adr + 7]]))
+    data = state.data.replace(qpos=qpos)
+    grasp = env.view(data, state.info).grasps.pos[CUBE, 0]
+    tcp = grasp if at_grasp else grasp + jnp.array([0.0, 0.0, 0.2])
+    qpos = qpos.at[env.hand.qadr[:3]].set(tcp - env.hand.tcp_home)
+    fingers = 0.4 * env.hand.finger_open if grip else env.hand.finger_open
+    qpos = qpos.at[env.hand.finger_qadr].set(fingers)
+    ctrl = data.ctrl.at[-2:].set(0.0 if grip else env.hand.finger_open)
+    return state.replace(data=data.replace(qpos=qpos, ctrl=ctrl))
+
+
+def _at(state, stage: int):
+    return state.replace(info=state.info.replace(stage=jnp.int32(stage)))
+
+
+def test_stage_advances_only_when_its_test_holds_and_never_falls_back(move_near):
+    env, state, _, advance, _ = move_near
+    start = state.info.start[CUBE]
+    lifted = start + jnp.array([0.0, 0.0, 0.09])
+    held_high = _placed(env, state, lifted, grip=True)
+    assert int(advance(held_high.data, held_high.info)) == 1       # lifted and held
+    loose = _placed(env, state, lifted, grip=False)
+    assert int(advance(loose.data, loose.info)) == 0               # not held
+    low = _placed(env, state, start + jnp.array([0.0, 0.0, 0.04]), grip=True)
+    assert int(advance(low.data, low.info)) == 0                   # held, not high enough
+    # At the carry stage, a state that fails every test keeps the index (no fall back) ...
+    dropped = _at(_placed(env, state, start, grip=False), 1)
+    assert int(advance(dropped.data, dropped.info)) == 1
+    # ... and the carry is done once the held cube is within 9 cm of the can.
+    can = state.info.start[CAN]
+    near = _at(_placed(env, state, can + jnp.array([-0.08, 0.0, 0.09]), grip=True), 1)
+    assert int(advance(near.data, near.info)) == 2
+
+
+@pytest.mark.parametrize("where, succeeds", [
+    ("inside", True), ("on_the_can", False), ("outside", False), ("still_held", False)])
+def test_place_success_on_hand_placed_states(move_near, where, succeeds):
+    env, state, _, _, success = move_near
+    can = state.info.start[CAN]
+    pos = {"inside": can + jnp.array([-0.1, 0.0, 0.0]),
+           "on_the_can": can + jnp.array([-0.1, 0.0, 0.03]),  # set down on something, 3 cm up
+           "outside": can + jnp.array([-0.15, 0.0, 0.0]),
+           "still_held": can + jnp.array([-0.1, 0.0, 0.0])}[where]
+    placed = _at(_placed(env, state, pos, grip=where == "still_held",
+                         at_grasp=where == "still_held"), env.num_stages)
+    assert bool(success(placed.data, placed.info)) == succeeds
+    # The same state before the last stage is done is no success.
+    before = _at(placed, env.num_stages - 1)
+    assert not bool(success(before.data, before.info))
+
+
+def test_staged_r_ac_never_drops_as_a_stage_is_done():
+    reward = StagedReward(num_stages=3, config=RewardConfig())
+    grasps = Grasps(pos=jnp.zeros((2, 3)), quat=jnp.tile(jnp.array([1.0, 0.0, 0.0, 0.0]), (2, 1)))
+    episode = EpisodeContext(potential=jnp.float32(0.0), succeeded=jnp.bool_(False),
+                             final=jnp.bool_(False))
+    tcp = jnp.array([0.3, 0.0, 0.0]), jnp.array([1.0, 0.0, 0.0, 0.0])
+    r_ac = lambda stage, progress: float(reward(
+        jnp.int32(stage), jnp.float32(progress), *tcp, grasps, jnp.bool_(False),
+        episode)["r_ac"])
+    for k in range(3):
+        assert r_ac(k, 1.0) > r_ac(k, 0.5) > r_ac(k, 0.0)
+        # done with stage k (its φ at most 1) scores at least its best
+        assert r_ac(k + 1, 0.0) >= r_ac(k, 1.0) - 1e-6
+    np.testing.assert_allclose(float(staged_phi(jnp.int32(3), jnp.float32(0.2), 3)), 1.0)
+    np.testing.assert_allclose(float(staged_phi(jnp.int32(1), jnp.float32(0.5), 2)), 0.75)
+
+
+def test_untouched_objects_stay_at_rest_over_an_episode(move_near):
+    env, _, view, _, _ = move_near
+    reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+    state = reset(jax.random.split(jax.random.PRNGKey(1), 2))
+    still = jnp.zeros((2, env.action_size)).at[:, 6].set(-1.0)
+    for _ in range(env.config.episode_steps - 1):
+        state = step(state, still)
+    pos = jax.vmap(view)(state.data, state.info).pos
+    drift = np.abs(np.asarray(pos - state.info.start)).max()
+    assert drift < 1e-3, drift
+    assert np.allclose(np.asarray(pos[..., 2]), TABLE["top"], atol=1e-3)
+    assert not bool(jnp.any(state.done))
+
+
+def test_staged_task_settings_are_checked():
+    with pytest.raises(tasks.TaskError, match="articulated parts only"):
+        tasks.make("pick_can", tracking=True)
+    with pytest.raises(tasks.TaskError, match="solver"):
+        tasks.make("pick_can", solver=3)
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("name", sorted(tasks.STAGED_TASKS))
+def test_the_staged_expert_solves_every_staged_task(name):
+    env = tasks.make(name)
+    _, metrics = demos.run_expert(env, jax.random.split(jax.random.PRNGKey(5), 64))
+    assert float(jnp.mean(metrics["success"][-1])) >= 0.9
