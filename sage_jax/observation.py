@@ -33,7 +33,8 @@ BACKGROUND, FLOOR, CARCASS, PART, HANDLE, GRIPPER = range(6)
 LABEL_NAMES = ("background", "floor", "carcass", "part", "handle", "gripper")
 TARGET_LABELS = (PART, HANDLE)
 
-# Instructions are read as ids over this vocabulary.
+# Instructions are read as ids over this vocabulary. It only grows at its end, so a word table
+# saved with a shorter one still loads (expert/structural.py pads it).
 PAD, UNK = 0, 1
 VOCABULARY = (
     "<pad>", "<unk>", "open", "close", "turn", "rotate", "lift", "push", "pull", "swing", "up",

@@ -307,5 +307,28 @@ def load(directory: str | pathlib.Path) -> tuple[Params, StructuralConfig, Datas
                            instruction=meta.get("instruction", False),
                            class_instruction=meta.get("class_instruction", False))
     template = init(jax.random.PRNGKey(0), cfg)
-    _, params = checkpoint.load(checkpoint.newest_good(directory)[0], template)
+    path = checkpoint.newest_good(directory)[0]
+    saved_words = _saved_vocabulary(path, template)
+    if saved_words is not None:
+        template["words"] = template["words"][:saved_words]
+    _, params = checkpoint.load(path, template)
+    if saved_words is not None:
+        params["words"] = _grown_words(params["words"])
     return params, cfg, DatasetConfig(**meta["dataset"])
+
+
+def _saved_vocabulary(path: pathlib.Path, template: Params) -> int | None:
+    """How many words the checkpoint's word table holds (None without one)."""
+    if "words" not in template:
+        return None
+    paths = [p for p, _ in jax.tree_util.tree_flatten_with_path(template)[0]]
+    index = paths.index((jax.tree_util.DictKey("words"),))
+    return int(checkpoint.read(path)[1][index].shape[0])
+
+
+def _grown_words(words: jax.Array) -> jax.Array:
+    """A word table [V', WORD_DIM] saved with an earlier, shorter vocabulary, grown to the
+    current one with zero rows: the vocabulary only grows at its end, and words added after
+    training never occurred in it; [len(VOCABULARY), WORD_DIM]."""
+    missing = len(observation.VOCABULARY) - words.shape[0]
+    return jnp.concatenate([words, jnp.zeros((missing, words.shape[1]), words.dtype)])
