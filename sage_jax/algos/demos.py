@@ -21,29 +21,37 @@ from sage_jax.sim.env import ArticulationEnv, State
 from sage_jax.sim.staged import StagedEnv, StagedState
 
 
-@dataclasses.dataclass(frozen=True)
-class ScriptedExpert:
-    """Distances in m, angles in rad, `pull_speed` in m per control step along v*.
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ReachGains:
+    """How an expert reaches a grasp and moves what it holds (`reach_then_move`); distances in
+    m, angles in rad, `pull_speed` in m per control step along v*.
 
     The approach target stands off the grasp by `pregrasp_distance` along its approach axis,
     shrinking to 0 as the lateral error falls below `funnel_radius` and the orientation error
     below `funnel_angle`; the fingers close within `close_radius` of the grasp and stay closed
-    while the env says the gripper holds the part (`env.holding`: within its engage distance,
-    fingers shut), which is also when the pull runs. The hold is what makes the fingers
-    imitable: without it they would open whenever the pull drifts the TCP past
-    `close_radius`, a few millimetres no camera resolves. The pull eases to a hold over the
-    last `ease_fraction` of the joint range toward the goal, so the part rests at its limit
-    in the closed fingers instead of being dragged out of them. Round a hinge the pull
-    is slowed so that the grasp turns by at most `turn_fraction` of the action's rotation step
-    per control step (the wrist keeps up with a short lever)."""
+    while the env says the gripper holds it, which is also when the move runs, the TCP pulled
+    toward the grasp by `hold_gain`. The hold is what makes the fingers imitable: without it
+    they would open whenever the move drifts the TCP past `close_radius`, a few millimetres
+    no camera resolves."""
 
-    env: ArticulationEnv
     pregrasp_distance: float = 0.07
     funnel_radius: float = 0.02
     funnel_angle: float = 0.2
     close_radius: float = 0.012
     pull_speed: float = 0.02
     hold_gain: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class ScriptedExpert(ReachGains):
+    """The expert of an articulated part, with `ReachGains`; holding is `env.holding` (within
+    its engage distance, fingers shut). The pull eases to a hold over the last
+    `ease_fraction` of the joint range toward the goal, so the part rests at its limit in the
+    closed fingers instead of being dragged out of them. Round a hinge the pull is slowed so
+    that the grasp turns by at most `turn_fraction` of the action's rotation step per control
+    step (the wrist keeps up with a short lever)."""
+
+    env: ArticulationEnv
     turn_fraction: float = 0.5
     ease_fraction: float = 0.05
 
@@ -70,10 +78,10 @@ class ScriptedExpert:
         return jnp.clip(left / self.ease_fraction, 0.0, 1.0)
 
 
-def reach_then_move(expert, env, data, g_pos: jax.Array, g_quat: jax.Array,
+def reach_then_move(expert: ReachGains, env, data, g_pos: jax.Array, g_quat: jax.Array,
                     holding: jax.Array, step: jax.Array,
                     release: jax.Array | bool = False) -> jax.Array:
-    """The expert's rule (`ScriptedExpert`'s gains): approach the grasp (g_pos [3], g_quat [4])
+    """The experts' rule with their `ReachGains`: approach the grasp (g_pos [3], g_quat [4])
     down the funnel and close on it; while `holding`, move the TCP by `step` [3] (kept on
     the grasp by `hold_gain`); `release` opens the fingers; [7]."""
     tcp_pos, tcp_quat = env.tcp_pose(data)
@@ -100,21 +108,16 @@ def _action(env, move: jax.Array, rot: jax.Array, close: jax.Array) -> jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
-class StagedExpert:
-    """The scripted expert of a staged task (`StagedEnv`): each stage with `ScriptedExpert`'s
-    rule on the stage's object and v* (`reach_then_move`), slowing over the last
-    `ease_fraction` of a stage's progress (to `min_ease` of `pull_speed`), opening the
-    fingers where the stage releases and, once every stage is done, holding the object
-    `overshoot` m past the last goal, or rising clear of it where the last stage let it go."""
+class StagedExpert(ReachGains):
+    """The scripted expert of a staged task (`StagedEnv`): each stage with `reach_then_move` on
+    the stage's object and v*, slowing over the last `ease_fraction` of a stage's progress
+    (to `min_ease` of `pull_speed`), opening the fingers where the stage releases and, once
+    every stage is done, holding the object `overshoot` m past the last goal, or rising clear
+    of it where the last stage let it go. `hold_gain` is 0: a held free object moves with the
+    hand, and following its grasp would follow its slip down."""
 
     env: StagedEnv
-    pregrasp_distance: float = 0.07
-    funnel_radius: float = 0.02
-    funnel_angle: float = 0.2
-    close_radius: float = 0.012
-    pull_speed: float = 0.02
-    hold_gain: float = 0.0  # a held free object moves with the hand: following its grasp
-    # would follow its slip down
+    hold_gain: float = dataclasses.field(default=0.0, kw_only=True)
     ease_fraction: float = 0.3
     min_ease: float = 0.25
     overshoot: float = 0.01

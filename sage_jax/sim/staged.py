@@ -25,6 +25,7 @@ Objects keep the mass of their mid-range size (mass is not a per-instance field)
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Mapping
 
@@ -232,8 +233,7 @@ class StagedEnv:
 
     def with_reward(self, reward) -> StagedEnv:
         """The same env (model and ids shared) with another reward function."""
-        env = object.__new__(StagedEnv)
-        env.__dict__.update(self.__dict__)
+        env = copy.copy(self)
         env.reward = reward
         return env
 

@@ -2,6 +2,11 @@
 back, the place test on hand-placed states, R_AC never drops as a stage is done, untouched
 objects stay at rest, and the staged expert solves every staged task (heavy)."""
 
+import os
+import pathlib
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -128,3 +133,22 @@ def test_the_staged_expert_solves_every_staged_task(name):
     env = tasks.make(name)
     _, metrics = demos.run_expert(env, jax.random.split(jax.random.PRNGKey(5), 64))
     assert float(jnp.mean(metrics["success"][-1])) >= 0.9
+
+
+@pytest.mark.heavy
+def test_a_free_object_scene_steps_at_b256_on_the_cpu(tmp_path):
+    """Importing sage_jax turns off XLA's concurrency-optimised CPU scheduler, which deadlocks
+    a step of the free-object scene at this batch (it never returned in 150 s)."""
+    script = tmp_path / "step.py"
+    script.write_text(
+        "import jax, jax.numpy as jnp\n"
+        "from sage_jax import tasks\n"
+        "env = tasks.make('pick_can')\n"
+        "s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 256))\n"
+        "s = jax.jit(jax.vmap(env.step))(s, jnp.zeros((256, 7)))\n"
+        "print(float(s.reward.sum()))\n")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env["JAX_PLATFORMS"] = "cpu"
+    out = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
+                         text=True, timeout=400, cwd=pathlib.Path(__file__).parents[2])
+    assert out.returncode == 0, out.stderr[-2000:]
