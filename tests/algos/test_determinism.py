@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 
+import sage_jax
 from sage_jax.algos import config, determinism, loop
 
 
@@ -19,7 +20,8 @@ def test_the_flag_is_set_before_xla_starts_and_the_run_goes_on():
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=1"}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
                          text=True, check=True).stdout.split("\n")
-    assert out[0] == f"--xla_force_host_platform_device_count=1 {determinism.FLAG}"
+    scheduler = f"{sage_jax.CPU_SCHEDULER_FLAG}=false"  # what importing sage_jax adds
+    assert out[0] == f"--xla_force_host_platform_device_count=1 {scheduler} {determinism.FLAG}"
     assert out[1] == "6.0"
 
 
