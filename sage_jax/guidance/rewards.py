@@ -127,12 +127,25 @@ def reward_terms(cfg: RewardConfig, blueprint: Blueprint, goal_sign: float, guid
     lo, hi = guide.p_s.joint_range[0], guide.p_s.joint_range[1]
     dpk = (guided_q(guide, q_sim) - guide.q0) / (hi - lo)
     grasps = guided_grasps(blueprint, guide, q_sim)
-    indicator = success if cfg.success == "step" else (
-        episode.final & (episode.succeeded | success))
     return combined_terms(cfg, progress_term(cfg, dpk, goal_sign),
                           phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho,
                                      cfg.w_p, cfg.w_q),
-                          success, indicator, episode.potential, gamma)
+                          success, success_signal(cfg, success, episode), episode.potential,
+                          gamma)
+
+
+def success_signal(cfg: RewardConfig, success: jax.Array, episode: EpisodeContext
+                   ) -> jax.Array:
+    """The success indicator paid at a state: its own success ("step"), or, with
+    `success=terminal`, the latched flag at the episode's last step only; [] -> []."""
+    if cfg.success == "step":
+        return success
+    return episode.final & (episode.succeeded | success)
+
+
+def uses_potential(cfg: RewardConfig) -> bool:
+    """Whether the env must carry Φ of the last state (potential shaping)."""
+    return cfg.mode == "concept" and cfg.shaping == "potential"
 
 
 def progress_term(cfg: RewardConfig, dpk: jax.Array, goal_sign: float) -> jax.Array:
@@ -196,7 +209,7 @@ class ConceptReward:
     @property
     def uses_potential(self) -> bool:
         """Whether the env must carry Φ of the last state (potential shaping)."""
-        return self.config.mode == "concept" and self.config.shaping == "potential"
+        return uses_potential(self.config)
 
     def initial_guide(self, params: Params, p_s: StructuralParams, q0: jax.Array) -> Guide:
         """The guide a new episode starts with: the true instance."""
@@ -233,7 +246,8 @@ class StagedReward:
 
     @property
     def uses_potential(self) -> bool:
-        return self.config.mode == "concept" and self.config.shaping == "potential"
+        """Whether the env must carry Φ of the last state (potential shaping)."""
+        return uses_potential(self.config)
 
     def __call__(self, stage: jax.Array, progress: jax.Array, tcp_pos: jax.Array,
                  tcp_quat: jax.Array, grasps: Grasps, success: jax.Array,
@@ -244,8 +258,7 @@ class StagedReward:
         prog = progress_term(cfg, 0.5 * progress, 1.0)
         afford = phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho, cfg.w_p,
                             cfg.w_q)
-        indicator = success if cfg.success == "step" else (
-            episode.final & (episode.succeeded | success))
         return combined_terms(cfg, staged_phi(stage, prog, self.num_stages),
-                              staged_phi(stage, afford, self.num_stages), success, indicator,
+                              staged_phi(stage, afford, self.num_stages), success,
+                              success_signal(cfg, success, episode),
                               episode.potential, self.gamma)

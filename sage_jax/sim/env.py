@@ -177,6 +177,47 @@ class State(PyTreeNode):
     info: EpisodeInfo
 
 
+def restarted(data: mjx.Data, qpos: jax.Array, ctrl: jax.Array, new: jax.Array) -> mjx.Data:
+    """Where `new`, the data restarted at qpos [nq] / ctrl [nu] at rest (only the fields
+    mjx.step reads from the previous step); elsewhere as it is."""
+    pick = lambda a, b: jnp.where(new, a, b)
+    return data.replace(
+        qpos=pick(qpos, data.qpos), qvel=pick(jnp.zeros_like(data.qvel), data.qvel),
+        ctrl=pick(ctrl, data.ctrl), act=pick(jnp.zeros_like(data.act), data.act),
+        qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
+        time=pick(jnp.zeros_like(data.time), data.time))
+
+
+def concluded(env, state):
+    """The post-step `state` of either env (`ArticulationEnv`, `StagedEnv`) with its reward
+    terms, success, done and metrics: an env whose physics blew up is truncated and scores 0."""
+    data, info = state.data, state.info
+    blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+    success = env.success(data, info)
+    truncated = (info.step >= env.config.episode_steps) | blowup
+    terminated = (env.config.terminate_on_success & success) & ~blowup
+    with jax.named_scope("reward"):
+        terms = env.reward_terms(data, info, terminated | truncated, success)
+    succeeded = info.succeeded | success
+    if env.reward.uses_potential:
+        info = info.replace(potential=jnp.where(blowup, info.potential, terms["potential"]))
+    metrics = {k: jnp.where(blowup, 0.0, v.astype(jnp.float32)) for k, v in terms.items()}
+    metrics["episode_success"] = succeeded.astype(jnp.float32)
+    metrics["blowup"] = blowup.astype(jnp.float32)
+    return state.replace(reward=metrics["reward"], done=terminated | truncated,
+                         truncated=truncated, metrics=metrics,
+                         info=info.replace(succeeded=succeeded))
+
+
+def first_potential(env, data: mjx.Data, info, new: jax.Array):
+    """Where `new`, the info with Φ of the episode's first state (a potential-shaped reward
+    only), so no potential difference spans two episodes; either env's info."""
+    if not env.reward.uses_potential:
+        return info
+    first = env.reward_terms(data, info)["potential"]
+    return info.replace(potential=jnp.where(new, first, info.potential))
+
+
 class ArticulationEnv:
     """One task on one concept topology; names are resolved to ids once, here."""
 
@@ -218,7 +259,7 @@ class ArticulationEnv:
         """A new random object, initial joint state and gripper pose."""
         info, qpos, ctrl = self._new_episode(rng)
         data = self._start(self._data0, info, qpos, ctrl, jnp.ones((), bool))
-        info = self._first_potential(data, info, jnp.ones((), bool))
+        info = first_potential(self, data, info, jnp.ones((), bool))
         image = self._render(data, info)
         info = self._first_frame(info, image, jnp.ones((), bool))
         zero = jnp.zeros((), jnp.float32)
@@ -253,14 +294,9 @@ class ArticulationEnv:
 
     def _start(self, data: mjx.Data, info: EpisodeInfo, qpos: jax.Array, ctrl: jax.Array,
                new: jax.Array) -> mjx.Data:
-        """Where `new`, the data restarted at qpos/ctrl at rest (only the fields mjx.step reads
-        from the previous step); with the camera, kinematics for the image."""
-        pick = lambda a, b: jnp.where(new, a, b)
-        data = data.replace(
-            qpos=pick(qpos, data.qpos), qvel=pick(jnp.zeros_like(data.qvel), data.qvel),
-            ctrl=pick(ctrl, data.ctrl), act=pick(jnp.zeros_like(data.act), data.act),
-            qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
-            time=pick(jnp.zeros_like(data.time), data.time))
+        """Where `new`, the data restarted at qpos/ctrl at rest (`restarted`); with the camera,
+        kinematics for the image."""
+        data = restarted(data, qpos, ctrl, new)
         if self.camera is not None:
             data = mjx.kinematics(info.fields.apply(self.mjx_model), data)
         return data
@@ -312,23 +348,8 @@ class ArticulationEnv:
 
     def conclude(self, state: State) -> State:
         """The reward terms, success and done of a post-step state (`advance`), from the
-        episode's guide; an env whose physics blew up is truncated and scores 0."""
-        data, info = state.data, state.info
-        blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
-        success = self.success(data, info)
-        truncated = (info.step >= self.config.episode_steps) | blowup
-        terminated = (self.config.terminate_on_success & success) & ~blowup
-        with jax.named_scope("reward"):
-            terms = self.reward_terms(data, info, terminated | truncated, success)
-        succeeded = info.succeeded | success
-        if self.reward.uses_potential:
-            info = info.replace(potential=jnp.where(blowup, info.potential, terms["potential"]))
-        metrics = {k: jnp.where(blowup, 0.0, v.astype(jnp.float32)) for k, v in terms.items()}
-        metrics["episode_success"] = succeeded.astype(jnp.float32)
-        metrics["blowup"] = blowup.astype(jnp.float32)
-        return state.replace(reward=metrics["reward"], done=terminated | truncated,
-                             truncated=truncated, metrics=metrics,
-                             info=info.replace(succeeded=succeeded))
+        episode's guide (`concluded`)."""
+        return concluded(self, state)
 
     def autoreset(self, state: State) -> State:
         """Where done, a new episode with a fresh object (its first observation); else the
@@ -337,7 +358,7 @@ class ArticulationEnv:
         new_info, qpos, ctrl = self._new_episode(state.info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
         data = self._start(state.data, info, qpos, ctrl, done)
-        info = self._first_potential(data, info, done)
+        info = first_potential(self, data, info, done)
         image = self._render(data, info)
         info = self._first_frame(info, image, done)
         return state.replace(data=data, obs=self._observe(data, info, image), info=info)
@@ -346,15 +367,6 @@ class ArticulationEnv:
         """The observation of a state as it is now (a post-step state of `advance(...,
         observe=False)` still carries the previous one); {key: [...]}."""
         return self._observe(state.data, state.info, self._render(state.data, state.info))
-
-    def _first_potential(self, data: mjx.Data, info: EpisodeInfo, new: jax.Array
-                         ) -> EpisodeInfo:
-        """Where `new`, Φ of the episode's first state (a potential-shaped reward only), so no
-        potential difference spans two episodes."""
-        if not self.reward.uses_potential:
-            return info
-        first = self.reward_terms(data, info)["potential"]
-        return info.replace(potential=jnp.where(new, first, info.potential))
 
     # ---- observation & reward ----------------------------------------------------------------
     def tcp_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:

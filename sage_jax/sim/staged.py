@@ -40,7 +40,7 @@ from sage_jax.concepts.blueprints import Layout, Params, RangeTree
 from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import mjcf
-from sage_jax.sim.env import EnvConfig
+from sage_jax.sim.env import EnvConfig, concluded, first_potential, restarted
 from sage_jax.sim.hand import Hand
 from sage_jax.types import EpisodeContext, PyTreeNode
 
@@ -69,10 +69,33 @@ def _flat_distance(a: jax.Array, b: jax.Array) -> jax.Array:
 
 
 @dataclasses.dataclass(frozen=True)
-class Lift:
-    """Grasp object `obj` (an index into the task's objects) and raise it `height` m."""
+class Stage:
+    """A stage on object `obj` (an index into the task's objects); each reads one env's
+    `ObjectsView`: its progress [] (1 at the goal), v* [3], goal point [3] and test []."""
 
     obj: int
+
+    def progress(self, v: ObjectsView) -> jax.Array:
+        raise NotImplementedError
+
+    def direction(self, v: ObjectsView) -> jax.Array:
+        raise NotImplementedError
+
+    def goal(self, v: ObjectsView) -> jax.Array:
+        raise NotImplementedError
+
+    def done(self, v: ObjectsView) -> jax.Array:
+        raise NotImplementedError
+
+    def releases(self, v: ObjectsView) -> jax.Array:
+        """Whether the fingers should open (the stage lets its object go); []."""
+        return jnp.zeros((), bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class Lift(Stage):
+    """Grasp object `obj` and raise it `height` m."""
+
     height: float = 0.08
 
     def progress(self, v: ObjectsView) -> jax.Array:
@@ -87,15 +110,10 @@ class Lift:
     def done(self, v: ObjectsView) -> jax.Array:
         return (self.progress(v) >= 1.0) & v.held[self.obj]
 
-    def releases(self, v: ObjectsView) -> jax.Array:
-        return jnp.zeros((), bool)
-
-
 @dataclasses.dataclass(frozen=True)
-class Carry:
+class Carry(Stage):
     """Carry object `obj`, held, until its centre is within `within` m of object `near`'s."""
 
-    obj: int
     near: int
     within: float = 0.09
 
@@ -115,15 +133,10 @@ class Carry:
         near = _flat_distance(v.pos[self.obj], v.pos[self.near]) <= self.within
         return near & v.held[self.obj]
 
-    def releases(self, v: ObjectsView) -> jax.Array:
-        return jnp.zeros((), bool)
-
-
 @dataclasses.dataclass(frozen=True)
-class Place:
+class Place(Stage):
     """Set object `obj` down from `height` m and let go, within `within` m of object `near`."""
 
-    obj: int
     near: int
     within: float = 0.09
     height: float = 0.08
@@ -149,7 +162,6 @@ class Place:
         return self.resting(v)
 
 
-Stage = Lift | Carry | Place
 
 
 @dataclasses.dataclass(frozen=True)
@@ -245,8 +257,8 @@ class StagedEnv:
     def reset(self, rng: jax.Array) -> StagedState:
         """New random objects at rest on the table and a jittered gripper pose."""
         info, qpos, ctrl = self._new_episode(rng)
-        data = self._start(self._data0, qpos, ctrl, jnp.ones((), bool))
-        info = self._first_potential(data, info, jnp.ones((), bool))
+        data = restarted(self._data0, qpos, ctrl, jnp.ones((), bool))
+        info = first_potential(self, data, info, jnp.ones((), bool))
         zero = jnp.zeros((), jnp.float32)
         return StagedState(data=data, obs=self._observe(data, info), reward=zero,
                            done=jnp.zeros((), bool), truncated=jnp.zeros((), bool),
@@ -273,16 +285,6 @@ class StagedEnv:
                               stage=jnp.zeros((), jnp.int32), succeeded=jnp.zeros((), bool),
                               potential=jnp.zeros((), jnp.float32))
             return info, qpos, ctrl
-
-    def _start(self, data: mjx.Data, qpos: jax.Array, ctrl: jax.Array, new: jax.Array
-               ) -> mjx.Data:
-        """Where `new`, the data restarted at qpos/ctrl at rest."""
-        pick = lambda a, b: jnp.where(new, a, b)
-        return data.replace(
-            qpos=pick(qpos, data.qpos), qvel=pick(jnp.zeros_like(data.qvel), data.qvel),
-            ctrl=pick(ctrl, data.ctrl), act=pick(jnp.zeros_like(data.act), data.act),
-            qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
-            time=pick(jnp.zeros_like(data.time), data.time))
 
     # ---- the objects and the stages --------------------------------------------------------
     def view(self, data: mjx.Data, info: StagedInfo) -> ObjectsView:
@@ -341,45 +343,24 @@ class StagedEnv:
         return state.replace(data=data, obs=obs, info=info)
 
     def conclude(self, state: StagedState) -> StagedState:
-        """The reward terms, success and done of a post-step state; an env whose physics blew
-        up is truncated and scores 0."""
-        data, info = state.data, state.info
-        blowup = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
-        success = self.success(data, info)
-        truncated = (info.step >= self.config.episode_steps) | blowup
-        terminated = (self.config.terminate_on_success & success) & ~blowup
-        terms = self.reward_terms(data, info, terminated | truncated, success)
-        succeeded = info.succeeded | success
-        if self.reward.uses_potential:
-            info = info.replace(potential=jnp.where(blowup, info.potential, terms["potential"]))
-        metrics = {k: jnp.where(blowup, 0.0, v.astype(jnp.float32)) for k, v in terms.items()}
-        metrics["stage"] = info.stage.astype(jnp.float32)
-        metrics["episode_success"] = succeeded.astype(jnp.float32)
-        metrics["blowup"] = blowup.astype(jnp.float32)
-        return state.replace(reward=metrics["reward"], done=terminated | truncated,
-                             truncated=truncated, metrics=metrics,
-                             info=info.replace(succeeded=succeeded))
+        """The reward terms, success and done of a post-step state (`env.concluded`), and the
+        stage index as a metric."""
+        state = concluded(self, state)
+        return state.replace(metrics={**state.metrics,
+                                      "stage": state.info.stage.astype(jnp.float32)})
 
     def autoreset(self, state: StagedState) -> StagedState:
         """Where done, a new episode with fresh objects; the observation taken now."""
         done = state.done
         new_info, qpos, ctrl = self._new_episode(state.info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
-        data = self._start(state.data, qpos, ctrl, done)
-        info = self._first_potential(data, info, done)
+        data = restarted(state.data, qpos, ctrl, done)
+        info = first_potential(self, data, info, done)
         return state.replace(data=data, obs=self._observe(data, info), info=info)
 
     def observe(self, state: StagedState) -> dict[str, jax.Array]:
         """The observation of a state as it is now."""
         return self._observe(state.data, state.info)
-
-    def _first_potential(self, data: mjx.Data, info: StagedInfo, new: jax.Array
-                         ) -> StagedInfo:
-        """Where `new`, Φ of the episode's first state (a potential-shaped reward only)."""
-        if not self.reward.uses_potential:
-            return info
-        first = self.reward_terms(data, info)["potential"]
-        return info.replace(potential=jnp.where(new, first, info.potential))
 
     # ---- observation & reward ----------------------------------------------------------------
     def tcp_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
