@@ -176,7 +176,7 @@ class SFTConfig:
 
     iterations: int = 30
     epochs: int = 8
-    minibatches: int = 4
+    minibatches: int = 16
     learning_rate: float = 1e-3
     max_grad_norm: float = 1.0
     expert_noise: float = 0.1

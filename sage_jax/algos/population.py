@@ -16,7 +16,7 @@ import numpy as np
 from sage_jax.algos import distributed, trainers
 from sage_jax.algos.config import TrainConfig, hyper_of, member_config
 from sage_jax.algos.trainer import RunnerState
-from sage_jax.io.metrics import mean_ci95, setting_label, steps_to
+from sage_jax.io.metrics import acted_alone, mean_ci95, setting_label, steps_to
 
 
 class Population:
@@ -83,30 +83,34 @@ def member_rows(rows: list[dict], member: int) -> list[dict]:
 
 
 def summary(rows: list[dict], cfg: TrainConfig, thresholds=(0.8, 0.9)) -> dict:
-    """Per member: env steps to each success threshold (None: not reached) and final success
-    (its last 3 rows); per setting (members equal but for the seed): the mean and 95 %
-    interval over seeds of the final success, and of the steps to each threshold over the
-    seeds that reached it, with how many did; and each of these paired by seed against the
-    first setting ("vs_first", the baseline of a zip sweep)."""
+    """Per member: env steps to each success threshold (None: not reached), final success
+    (its last 3 rows) and the student's own success at the warm-up's end (its last warm-up
+    row; None without a warm-up); per setting (members equal but for the seed): the mean
+    and 95 % interval over seeds of the final and warm-up success, and of the steps to each
+    threshold over the seeds that reached it, with how many did; and each of these paired
+    by seed against the first setting ("vs_first", the baseline of a zip sweep)."""
     members = []
     for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
         mine = [r for r in member_rows(rows, m) if r.get("success") is not None]
         tail = [r["success"] for r in mine[-3:]]
+        warmup = [r["success"] for r in mine if r.get("warmup") and acted_alone(r)]
         members.append({"member": m, "seed": seed, "values": values,
                         **{_to(t): steps_to(mine, t) for t in thresholds},
-                        "final_success": float(np.mean(tail)) if tail else None})
+                        "final_success": float(np.mean(tail)) if tail else None,
+                        "warmup_success": warmup[-1] if warmup else None})
     settings = []
     seeds = cfg.sweep.seeds
     groups = [members[start: start + seeds] for start in range(0, len(members), seeds)]
     for group in groups:
-        finals = [m["final_success"] for m in group if m["final_success"] is not None]
         line = {"values": group[0]["values"], "seeds": [m["seed"] for m in group],
-                "final_success": _interval(finals)}
+                **{key: _interval([m[key] for m in group if m[key] is not None])
+                   for key in ("final_success", "warmup_success")}}
         for t in thresholds:
             reached = [m[_to(t)] for m in group if m[_to(t)] is not None]
             line[_to(t)] = {**_interval(reached), "reached": len(reached)}
         line["vs_first"] = {key: _paired(group, groups[0], key)
-                            for key in ("final_success", *map(_to, thresholds))}
+                            for key in ("final_success", "warmup_success",
+                                        *map(_to, thresholds))}
         settings.append(line)
     return {"grid": cfg.sweep.grid, "members": members, "settings": settings}
 
@@ -135,13 +139,18 @@ def _interval(values: list[float]) -> dict:
 def table(summary_: dict) -> str:
     """The per-setting summary as a Markdown table."""
     keys = list(summary_["settings"][0]["values"]) if summary_["settings"] else []
-    head = [*(k.split(".", 1)[1] for k in keys), "seeds", "final success",
+    warmup = any(s.get("warmup_success", {}).get("mean") is not None
+                 for s in summary_["settings"])
+    head = [*(k.split(".", 1)[1] for k in keys), "seeds",
+            *(("success after the warm-up",) if warmup else ()), "final success",
             "steps to 80 %", "reached 80 %", "steps to 90 %", "reached 90 %",
             "Δ final success vs first", "Δ steps to 80 % vs first (pairs)"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for s in summary_["settings"]:
-        cells = [f"{s['values'][k]:g}" for k in keys] + [str(len(s["seeds"])),
-                                                       interval_text(s["final_success"], 1.0, 3)]
+        cells = [f"{s['values'][k]:g}" for k in keys] + [str(len(s["seeds"]))]
+        if warmup:
+            cells.append(interval_text(s["warmup_success"], 1.0, 3))
+        cells.append(interval_text(s["final_success"], 1.0, 3))
         for t in ("steps_to_80", "steps_to_90"):
             cells += [interval_text(s[t], 1e6, 2, " M"), f"{s[t]['reached']}/{len(s['seeds'])}"]
         paired = s["vs_first"]

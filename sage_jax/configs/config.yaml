@@ -57,7 +57,7 @@ sage:
 sft:               # sage_jax.algos.sft.SFTConfig
   iterations: 30
   epochs: 8
-  minibatches: 4
+  minibatches: 16  # × 8 epochs: 128 gradient steps an iteration (4 were too few to imitate a grasp)
   learning_rate: 1.0e-3
   max_grad_norm: 1.0
   expert_noise: 0.1

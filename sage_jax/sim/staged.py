@@ -35,6 +35,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import Grasps
 from sage_jax.concepts.blueprints import Layout, Params, RangeTree
 from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
@@ -401,21 +402,23 @@ class StagedEnv:
         return {k: jnp.zeros((), jnp.float32) for k in names}
 
     def _observe(self, data: mjx.Data, info: StagedInfo) -> dict[str, jax.Array]:
-        """proprio [14] (as `ArticulationEnv`'s); privileged [11]: the active stage's nearest
+        """proprio [14] (as `ArticulationEnv`'s); privileged [14]: the active stage's nearest
         grasp − TCP, its progress, the stage index as a fraction of the stages, v*, its goal
-        point − the held object's position; instruction [] int32 (0: one instruction);
-        stage [] int32."""
+        point − the held object's position, the rotation from the TCP to that grasp
+        (axis-angle; a free object's yaw varies per instance, so its grasps' orientation is
+        not implied by the rest); instruction [] int32 (0: one instruction); stage [] int32."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
             elapsed = info.step.astype(jnp.float32) / self.config.episode_steps
             view = self.view(data, info)
             values = self.stage_values(view, info.stage)
-            grasp, _ = Grasps(pos=values["grasp_pos"],
-                              quat=values["grasp_quat"]).nearest(tcp_pos, tcp_quat)
+            grasp, grasp_quat = Grasps(pos=values["grasp_pos"],
+                                       quat=values["grasp_quat"]).nearest(tcp_pos, tcp_quat)
+            turn = tf.quat_to_axis_angle(tf.quat_mul(grasp_quat, tf.quat_conj(tcp_quat)))
             privileged = jnp.concatenate([
                 grasp - tcp_pos, values["progress"][None],
                 (info.stage.astype(jnp.float32) / self.num_stages)[None], values["v_star"],
-                values["goal"] - view.pos[values["obj"]]])
+                values["goal"] - view.pos[values["obj"]], turn])
             return {"proprio": self.hand.proprio(data, elapsed), "privileged": privileged,
                     "instruction": jnp.zeros((), jnp.int32), "stage": info.stage}
 

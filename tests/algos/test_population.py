@@ -162,6 +162,27 @@ def test_the_summary_reports_steps_to_success_with_intervals_over_seeds():
     assert "| 0.2 | 2 | 0.067 ± 0.424 | — | 0/2 |" in table
 
 
+def test_the_summary_reports_the_students_own_success_at_the_warm_ups_end():
+    """Warm-up rows where the expert still drives (β > 0) are not the student's; the last
+    warm-up row with β = 0 is, paired by seed against the first setting like the rest."""
+    cfg = config.from_overrides(["num_envs=64", "sweep.reward.alpha=[1,0.8]", "sweep.seeds=2"])
+    warm = {0: [(1.0, 0.99), (0.0, 0.6), (0.0, 0.7)], 1: [(1.0, 0.98), (0.0, 0.5), (0.0, 0.9)],
+            2: [(1.0, 1.0), (0.0, 0.8), (0.0, 0.8)], 3: [(1.0, 0.97), (0.5, 0.95), (0.0, 0.6)]}
+    rows = [{"member": m, "iteration": i, "env_steps": 100 * (i + 1), "success": s,
+             "sft_beta": beta, "warmup": 1.0}
+            for m, curve in warm.items() for i, (beta, s) in enumerate(curve)]
+    rows += [{"member": m, "iteration": 3, "env_steps": 400, "success": 0.9, "warmup": 0.0}
+             for m in warm]
+    summary = population.summary(rows, cfg)
+    assert [m["warmup_success"] for m in summary["members"]] == [0.7, 0.9, 0.8, 0.6]
+    first, second = summary["settings"]
+    assert first["warmup_success"]["mean"] == pytest.approx(0.8)
+    assert second["vs_first"]["warmup_success"]["mean"] == pytest.approx(-0.1)
+    assert "| 0.8 | 2 | 0.700 ± 1.271 | " in population.table(summary)
+    no_warmup = [r for r in rows if not r["warmup"]]
+    assert "after the warm-up" not in population.table(population.summary(no_warmup, cfg))
+
+
 def test_the_one_line_summary_names_the_member_with_the_best_measured_success():
     """PPO's last iteration often ends no episode (its success is None): the best member is
     the one whose latest measured success is highest, not the last row's first member."""

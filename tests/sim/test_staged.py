@@ -89,6 +89,17 @@ def test_place_success_on_hand_placed_states(move_near, where, succeeds):
     assert not bool(success(before.data, before.info))
 
 
+def test_the_observation_holds_the_experts_turn_to_its_grasp(move_near):
+    """A free object's yaw varies per instance, so the rotation the expert commands toward
+    the grasp must be readable from the state (else the SFT student cannot imitate it)."""
+    env, state, _, _, _ = move_near
+    turn = jax.jit(env.observe)(state)["privileged"][-3:]
+    action = jax.jit(demos.scripted_expert(env).act)(state)
+    assert float(jnp.linalg.norm(turn)) > 0.02  # the instance's grasp is turned from the TCP
+    expected = jnp.clip(turn / env.config.max_delta_rot, -1.0, 1.0)
+    np.testing.assert_allclose(action[3:6], expected, atol=1e-5)
+
+
 def test_staged_r_ac_never_drops_as_a_stage_is_done():
     reward = StagedReward(num_stages=3, config=RewardConfig())
     grasps = Grasps(pos=jnp.zeros((2, 3)), quat=jnp.tile(jnp.array([1.0, 0.0, 0.0, 0.0]), (2, 1)))
