@@ -24,6 +24,11 @@
       <geom contype="8" conaffinity="10" condim="3" friction="1.2 0.005 0.0001" density="400"
             rgba="0.35 0.55 0.75 1"/>
     </default>
+    <!-- Objects no stage acts on (distractors): as graspable, but not against each other. -->
+    <default class="passive">
+      <geom contype="8" conaffinity="2" condim="3" friction="1.2 0.005 0.0001" density="400"
+            rgba="0.35 0.55 0.75 1"/>
+    </default>
   </default>
   <asset>
     <material name="matte" rgba="0.5 0.5 0.5 1"/>

@@ -9,7 +9,7 @@ import re
 from typing import Any
 
 from sage_jax.concepts import library
-from sage_jax.concepts.free_objects import FREE_OBJECTS
+from sage_jax.concepts.free_objects import FREE_OBJECTS, coloured_cube
 from sage_jax.guidance.rewards import ConceptReward, RewardConfig, StagedReward
 from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
@@ -40,6 +40,8 @@ TASKS: dict[str, Task] = {t.name: t for t in (
 
 
 _CUBE, _CAN = FREE_OBJECTS["cube"], FREE_OBJECTS["can"]
+_DISTRACTORS = tuple(coloured_cube(c, edge=(0.035, 0.05)) for c in ("red", "blue", "yellow",
+                                                                    "purple"))
 STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
     StagedTask("pick_can", (_CAN,), (Lift(0, height=0.08),), "pick up the can"),
     # The can stands behind the cube, so the cube is carried along its grasp's approach (the
@@ -49,6 +51,14 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                "move the cube near the can",
                placements={"cube": {"x": (0.32, 0.37), "y": (-0.05, 0.05)},
                            "can": {"x": (0.5, 0.56), "y": (-0.05, 0.05)}}),
+    # Four distractor cubes of other colours in a row behind the green one, 12 cm apart; they
+    # collide with the hand, the table and the green cube, not with each other.
+    StagedTask("pick_green_among_distractors", (coloured_cube("green"), *_DISTRACTORS),
+               (Lift(0, height=0.08),), "pick up the green cube",
+               placements={"green_cube": {"x": (0.33, 0.38), "y": (-0.12, 0.12)},
+                           **{d.name: {"x": (0.5, 0.55), "y": (y - 0.015, y + 0.015)}
+                              for d, y in zip(_DISTRACTORS, (-0.18, -0.06, 0.06, 0.18),
+                                              strict=True)}}),
 )}
 
 

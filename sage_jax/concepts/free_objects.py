@@ -37,10 +37,12 @@ _SIDE_GRASP_QUATS = ((_H, -_H, 0.0, 0.0), (_H, _H, 0.0, 0.0))
 @dataclasses.dataclass(frozen=True, eq=False)
 class FreeObject:
     """A free object's blueprint: `param_ranges` (group -> name -> (lo, hi)) with its sizes
-    under "size" and its placement under "pose"; `geoms` and `grasps` in the object frame."""
+    under "size" and its placement under "pose"; `geoms` and `grasps` in the object frame;
+    `rgba` its colour (None: the scene's default)."""
 
     name: str
     param_ranges: RangeTree
+    rgba: tuple[float, float, float, float] | None = None
 
     def sample(self, key: jax.Array, ranges: RangeTree | None = None) -> Params:
         """One instance's free parameters, uniformly from `ranges` (default: the full ones)."""
@@ -189,3 +191,16 @@ class Stapler(FreeObject):
 
 
 FREE_OBJECTS: dict[str, FreeObject] = {o.name: o for o in (Cube(), Can(), Bowl(), Stapler())}
+
+# Named colours of objects an instruction tells apart.
+COLOURS = {"green": (0.2, 0.7, 0.3, 1.0), "red": (0.8, 0.2, 0.2, 1.0),
+           "blue": (0.2, 0.35, 0.85, 1.0), "yellow": (0.9, 0.8, 0.2, 1.0),
+           "purple": (0.55, 0.3, 0.7, 1.0)}
+
+
+def coloured_cube(colour: str, edge: tuple[float, float] = (0.035, 0.06)) -> Cube:
+    """A cube named `<colour>_cube` in one of `COLOURS`, its edge drawn from `edge` (m)."""
+    if colour not in COLOURS:
+        raise ValueError(f"colour '{colour}' unknown; allowed: {sorted(COLOURS)}")
+    return Cube(name=f"{colour}_cube", rgba=COLOURS[colour],
+                param_ranges={"size": {"edge": edge}, "pose": _placement()})

@@ -79,10 +79,13 @@ def compose(*templates: str | ET.Element) -> ET.Element:
     return root
 
 
-def free_objects_template(objects: tuple[FreeObject, ...]) -> ET.Element:
+def free_objects_template(objects: tuple[FreeObject, ...], passive: tuple[int, ...] = ()
+                          ) -> ET.Element:
     """An MJCF tree holding the table and one body per free object (a free joint
-    `<name>_joint`, box geoms `<name>_<suffix>` of class "graspable"); poses and sizes are
-    placeholders that `write_layout` fills from each object's `layout`."""
+    `<name>_joint`, box geoms `<name>_<suffix>` of class "graspable", or "passive" for the
+    objects indexed by `passive`: those collide with the hand, the table, the floor and the
+    graspable objects but not with each other); poses and sizes are placeholders that
+    `write_layout` fills from each object's `layout`."""
     root = ET.Element("mujoco", model="free_objects")
     world = ET.SubElement(root, "worldbody")
     t = TABLE
@@ -90,13 +93,15 @@ def free_objects_template(objects: tuple[FreeObject, ...]) -> ET.Element:
                   pos=_fmt([t["x"], t["y"], 0.5 * t["top"]]),
                   size=_fmt([t["half_x"], t["half_y"], 0.5 * t["top"]]),
                   rgba="0.6 0.6 0.58 1")
-    for obj in objects:
+    for i, obj in enumerate(objects):
         body = ET.SubElement(world, "body", name=obj.name)
         ET.SubElement(body, "freejoint", name=f"{obj.name}_joint")
         probe = obj.sample(jax.random.PRNGKey(0))
+        colour = {"rgba": _fmt(obj.rgba)} if obj.rgba else {}
         for suffix in obj.geoms(probe):
-            ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}", "class": "graspable",
-                                         "type": "box", "size": "0.01 0.01 0.01"})
+            ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}",
+                                         "class": "passive" if i in passive else "graspable",
+                                         "type": "box", "size": "0.01 0.01 0.01", **colour})
     return root
 
 
@@ -299,10 +304,11 @@ def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
 
 @functools.cache
 def build_free(objects: tuple[FreeObject, ...], iterations: int = SOLVER["solver_iterations"],
-               ls_iterations: int = SOLVER["ls_iterations"], timestep: float = 0.01
-               ) -> SceneModel:
-    """Compile the table and free `objects` (`free_objects_template`) at their mid-range
-    sizes; per-env sizes are `SceneModel.fields` of the objects' merged layouts."""
+               ls_iterations: int = SOLVER["ls_iterations"], timestep: float = 0.01,
+               passive: tuple[int, ...] = ()) -> SceneModel:
+    """Compile the table and free `objects` (`free_objects_template`, `passive` as there) at
+    their mid-range sizes; per-env sizes are `SceneModel.fields` of the objects' merged
+    layouts."""
     nominal = merge_layouts([o.layout(mid_params(o)) for o in objects])
-    return _scene_model(compose(free_objects_template(objects)), nominal, None, iterations,
-                        ls_iterations, timestep)
+    return _scene_model(compose(free_objects_template(objects, passive)), nominal, None,
+                        iterations, ls_iterations, timestep)

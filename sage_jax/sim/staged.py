@@ -92,6 +92,11 @@ class Stage:
         """Whether the fingers should open (the stage lets its object go); []."""
         return jnp.zeros((), bool)
 
+    @property
+    def objects(self) -> tuple[int, ...]:
+        """The indices of the objects this stage reads."""
+        return (self.obj,)
+
 
 @dataclasses.dataclass(frozen=True)
 class Lift(Stage):
@@ -111,12 +116,17 @@ class Lift(Stage):
     def done(self, v: ObjectsView) -> jax.Array:
         return (self.progress(v) >= 1.0) & v.held[self.obj]
 
+
 @dataclasses.dataclass(frozen=True)
 class Carry(Stage):
     """Carry object `obj`, held, until its centre is within `within` m of object `near`'s."""
 
     near: int
     within: float = 0.09
+
+    @property
+    def objects(self) -> tuple[int, ...]:
+        return (self.obj, self.near)
 
     def progress(self, v: ObjectsView) -> jax.Array:
         d0 = _flat_distance(v.start[self.obj], v.start[self.near])
@@ -134,6 +144,7 @@ class Carry(Stage):
         near = _flat_distance(v.pos[self.obj], v.pos[self.near]) <= self.within
         return near & v.held[self.obj]
 
+
 @dataclasses.dataclass(frozen=True)
 class Place(Stage):
     """Set object `obj` down from `height` m and let go, within `within` m of object `near`."""
@@ -141,6 +152,10 @@ class Place(Stage):
     near: int
     within: float = 0.09
     height: float = 0.08
+
+    @property
+    def objects(self) -> tuple[int, ...]:
+        return (self.obj, self.near)
 
     def progress(self, v: ObjectsView) -> jax.Array:
         return 1.0 - (v.pos[self.obj, 2] - v.start[self.obj, 2]) / self.height
@@ -163,8 +178,6 @@ class Place(Stage):
         return self.resting(v)
 
 
-
-
 @dataclasses.dataclass(frozen=True)
 class StagedTask:
     """A task of `stages` on free `objects`; `placements` narrows objects' pose ranges
@@ -181,6 +194,12 @@ class StagedTask:
     def instructions(self) -> tuple[str, ...]:
         """One instruction naming the whole task."""
         return (self.instruction,)
+
+    @property
+    def passive(self) -> tuple[int, ...]:
+        """The objects no stage reads (distractors): they do not collide with each other."""
+        used = {i for stage in self.stages for i in stage.objects}
+        return tuple(i for i in range(len(self.objects)) if i not in used)
 
     def ranges(self, obj: FreeObject) -> RangeTree:
         """The object's parameter ranges with this task's placement."""
@@ -234,8 +253,8 @@ class StagedEnv:
             raise ValueError(f"task '{task.name}': the camera is not supported on staged "
                              "tasks yet (env.camera=false)")
         iterations = self.config.solver_iterations or SOLVER["solver_iterations"]
-        self.scene = mjcf.build_free(task.objects, iterations,
-                                     self.config.ls_iterations, self.config.sim_dt)
+        self.scene = mjcf.build_free(task.objects, iterations, self.config.ls_iterations,
+                                     self.config.sim_dt, task.passive)
         mj = self.mj_model = self.scene.mj_model
         self.mjx_model = self.scene.mjx_model
         self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)

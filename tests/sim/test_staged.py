@@ -9,6 +9,7 @@ import sys
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
@@ -17,6 +18,7 @@ from sage_jax.algos import demos
 from sage_jax.concepts.assets import Grasps
 from sage_jax.concepts.free_objects import TABLE
 from sage_jax.guidance.rewards import RewardConfig, StagedReward, staged_phi
+from sage_jax.sim import mjcf
 from sage_jax.types import EpisodeContext
 
 CUBE, CAN = 0, 1  # move_near's objects
@@ -129,6 +131,39 @@ def test_untouched_objects_stay_at_rest_over_an_episode(move_near):
     assert drift < 1e-3, drift
     assert np.allclose(np.asarray(pos[..., 2]), TABLE["top"], atol=1e-3)
     assert not bool(jnp.any(state.done))
+
+
+def _can_collide(m, a: str, b: str) -> bool:
+    """MuJoCo's contype/conaffinity filter for two named geoms."""
+    ga, gb = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in (a, b))
+    return bool((m.geom_contype[ga] & m.geom_conaffinity[gb])
+                or (m.geom_contype[gb] & m.geom_conaffinity[ga]))
+
+
+def test_distractors_collide_with_the_hand_table_and_target_not_each_other():
+    task = tasks.STAGED_TASKS["pick_green_among_distractors"]
+    assert task.passive == (1, 2, 3, 4)                      # no stage reads them
+    m = mjcf.build_free(task.objects, passive=task.passive).mj_model
+    green, red, blue = "green_cube_box", "red_cube_box", "blue_cube_box"
+    assert not _can_collide(m, red, blue)
+    for other in (green, "table", "finger_left", "finger_right"):
+        assert _can_collide(m, red, other), other
+    assert _can_collide(m, green, "finger_left") and _can_collide(m, green, "table")
+
+
+def test_distractors_start_apart_and_behind_the_green_cube():
+    """At every reset the cubes' footprints (half diagonals, any yaw) do not overlap, and
+    every distractor stands behind the green cube, clear of the hand's approach along +x."""
+    task = tasks.STAGED_TASKS["pick_green_among_distractors"]
+    for key in jax.random.split(jax.random.PRNGKey(3), 64):
+        params = [o.sample(k, task.ranges(o)) for o, k in zip(
+            task.objects, jax.random.split(key, len(task.objects)), strict=True)]
+        xy = np.array([[float(p["pose"]["x"]), float(p["pose"]["y"])] for p in params])
+        reach = np.array([float(p["size"]["edge"]) for p in params]) / np.sqrt(2.0)
+        for i in range(len(xy)):
+            for j in range(i + 1, len(xy)):
+                assert np.linalg.norm(xy[i] - xy[j]) > reach[i] + reach[j]
+        assert np.all(xy[1:, 0] - reach[1:] > xy[0, 0] + reach[0] + 0.03)
 
 
 def test_staged_task_settings_are_checked():
