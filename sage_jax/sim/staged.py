@@ -197,7 +197,8 @@ class StagedTask:
 
     @property
     def passive(self) -> tuple[int, ...]:
-        """The objects no stage reads (distractors): they do not collide with each other."""
+        """The objects no stage reads (distractors): they collide with the table and the
+        floor only."""
         used = {i for stage in self.stages for i in stage.objects}
         return tuple(i for i in range(len(self.objects)) if i not in used)
 

@@ -140,15 +140,21 @@ def _can_collide(m, a: str, b: str) -> bool:
                 or (m.geom_contype[gb] & m.geom_conaffinity[ga]))
 
 
-def test_distractors_collide_with_the_hand_table_and_target_not_each_other():
+def test_distractors_collide_with_the_table_and_floor_only():
+    """Only the pairs a stage uses collide: the green cube with the hand and the table; the
+    distractors, which no stage reads, rest on the table and meet nothing else."""
     task = tasks.STAGED_TASKS["pick_green_among_distractors"]
-    assert task.passive == (1, 2, 3, 4)                      # no stage reads them
+    assert task.passive == (1, 2, 3, 4)
     m = mjcf.build_free(task.objects, passive=task.passive).mj_model
     green, red, blue = "green_cube_box", "red_cube_box", "blue_cube_box"
-    assert not _can_collide(m, red, blue)
-    for other in (green, "table", "finger_left", "finger_right"):
-        assert _can_collide(m, red, other), other
-    assert _can_collide(m, green, "finger_left") and _can_collide(m, green, "table")
+    for other in ("table", "floor"):
+        assert _can_collide(m, red, other) and _can_collide(m, green, other), other
+    for other in (blue, green, "finger_left", "finger_right", "palm"):
+        assert not _can_collide(m, red, other), other
+    assert _can_collide(m, green, "finger_left") and _can_collide(m, green, "finger_right")
+    move_near = tasks.STAGED_TASKS["move_near"]                # stage objects meet each other
+    m = mjcf.build_free(move_near.objects, passive=move_near.passive).mj_model
+    assert move_near.passive == () and _can_collide(m, "cube_box", "can_body")
 
 
 def test_distractors_start_apart_and_behind_the_green_cube():
