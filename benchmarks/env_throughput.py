@@ -14,11 +14,11 @@ import argparse
 import time
 
 import jax
-from mujoco import mjx
 
 from benchmarks import report
 from sage_jax import tasks
 from sage_jax.cache import use_compilation_cache
+from sage_jax.sim import mjx  # quiet: sage_jax.sim imports it without the warp lines
 
 
 def seconds_per_call(fn, *args, repeats: int) -> tuple[float, object]:

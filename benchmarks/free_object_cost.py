@@ -12,14 +12,16 @@ import argparse
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
 
 from benchmarks import report
 from benchmarks.env_throughput import seconds_per_call
 from sage_jax.cache import use_compilation_cache
 from sage_jax.concepts import free_objects as fo
 from sage_jax.concepts import library
-from sage_jax.sim import mjcf
+from sage_jax.sim import (
+    mjcf,
+    mjx,  # quiet: sage_jax.sim imports it without the warp lines
+)
 
 SUBSTEPS = 5
 

@@ -60,6 +60,22 @@ def test_importing_the_env_prints_nothing():
     assert out.stdout == ""
 
 
+def test_no_script_prints_mjx_import_failures():
+    """Every benchmark and experiment module imports quietly (MJX prints a line for each
+    optional warp backend it cannot import when it is imported before `sage_jax.sim`)."""
+    import pathlib
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    modules = [f"{p.parent.name}.{p.stem}" for folder in ("benchmarks", "experiments")
+               for p in sorted((root / folder).glob("*.py"))]
+    code = "import importlib\n" + "".join(f"importlib.import_module({m!r})\n" for m in modules)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=300, cwd=root)
+    assert "Failed to import" not in out.stdout + out.stderr
+
+
 def test_mjx_does_not_log_its_device_line_at_each_model_transfer(caplog):
     """A run prints its devices once (`loop.cli`); MJX's own line, logged at INFO by every
     `put_model`, is filtered out once the env's package is imported."""
