@@ -24,10 +24,9 @@
       <geom contype="8" conaffinity="10" condim="3" friction="1.2 0.005 0.0001" density="400"
             rgba="0.35 0.55 0.75 1"/>
     </default>
-    <!-- Objects no stage acts on (distractors, bit 16): against the table and the floor only. -->
+    <!-- Objects no stage acts on (distractors): static bodies, seen but never touched. -->
     <default class="passive">
-      <geom contype="16" conaffinity="0" condim="3" friction="1.2 0.005 0.0001" density="400"
-            rgba="0.35 0.55 0.75 1"/>
+      <geom contype="0" conaffinity="0" rgba="0.35 0.55 0.75 1"/>
     </default>
   </default>
   <asset>
@@ -35,7 +34,7 @@
   </asset>
   <worldbody>
     <light name="sun" pos="0 0 2" dir="0.2 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="2 2 0.05" material="matte" conaffinity="24"
+    <geom name="floor" type="plane" size="2 2 0.05" material="matte" conaffinity="8"
           condim="3"/>
     <!-- Looks from behind and above the gripper at the object (front faces -x). -->
     <camera name="front" pos="-0.3 0 0.8" xyaxes="0 -1 0 0.559 0 0.829" fovy="50"/>

@@ -52,7 +52,7 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                placements={"cube": {"x": (0.32, 0.37), "y": (-0.05, 0.05)},
                            "can": {"x": (0.5, 0.56), "y": (-0.05, 0.05)}}),
     # Four distractor cubes of other colours in a row behind the green one, 12 cm apart; no
-    # stage reads them, so they collide with the table and the floor only.
+    # stage reads them, so they are static bodies that collide with nothing.
     StagedTask("pick_green_among_distractors", (coloured_cube("green"), *_DISTRACTORS),
                (Lift(0, height=0.08),), "pick up the green cube",
                placements={"green_cube": {"x": (0.33, 0.38), "y": (-0.12, 0.12)},

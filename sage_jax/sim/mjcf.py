@@ -82,20 +82,20 @@ def compose(*templates: str | ET.Element) -> ET.Element:
 def free_objects_template(objects: tuple[FreeObject, ...], passive: tuple[int, ...] = ()
                           ) -> ET.Element:
     """An MJCF tree holding the table and one body per free object (a free joint
-    `<name>_joint`, box geoms `<name>_<suffix>` of class "graspable", or "passive" for the
-    objects indexed by `passive`: those rest on the table and collide with nothing else);
-    poses and sizes are placeholders that `write_layout` fills from each object's
-    `layout`."""
+    `<name>_joint`, box geoms `<name>_<suffix>` of class "graspable"; the objects indexed by
+    `passive` are static bodies of class "passive", which collide with nothing); poses and
+    sizes are placeholders that `write_layout` fills from each object's `layout`."""
     root = ET.Element("mujoco", model="free_objects")
     world = ET.SubElement(root, "worldbody")
     t = TABLE
-    ET.SubElement(world, "geom", name="table", type="box", conaffinity="24", condim="3",
+    ET.SubElement(world, "geom", name="table", type="box", conaffinity="8", condim="3",
                   pos=_fmt([t["x"], t["y"], 0.5 * t["top"]]),
                   size=_fmt([t["half_x"], t["half_y"], 0.5 * t["top"]]),
                   rgba="0.6 0.6 0.58 1")
     for i, obj in enumerate(objects):
         body = ET.SubElement(world, "body", name=obj.name)
-        ET.SubElement(body, "freejoint", name=f"{obj.name}_joint")
+        if i not in passive:
+            ET.SubElement(body, "freejoint", name=f"{obj.name}_joint")
         probe = obj.sample(jax.random.PRNGKey(0))
         colour = {"rgba": _fmt(obj.rgba)} if obj.rgba else {}
         for suffix in obj.geoms(probe):

@@ -32,12 +32,11 @@ from collections.abc import Mapping
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import Grasps
-from sage_jax.concepts.blueprints import Layout, Params, RangeTree
+from sage_jax.concepts.blueprints import BodyPose, Layout, Params, RangeTree
 from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import mjcf
@@ -197,8 +196,8 @@ class StagedTask:
 
     @property
     def passive(self) -> tuple[int, ...]:
-        """The objects no stage reads (distractors): they collide with the table and the
-        floor only."""
+        """The objects no stage reads (distractors): static bodies at their sampled pose,
+        colliding with nothing."""
         used = {i for stage in self.stages for i in stage.objects}
         return tuple(i for i in range(len(self.objects)) if i not in used)
 
@@ -260,8 +259,10 @@ class StagedEnv:
         self.mjx_model = self.scene.mjx_model
         self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
-        self._object_qadr = np.array([mj.jnt_qposadr[jid(f"{o.name}_joint")]
-                                      for o in task.objects])
+        # qpos addresses of the free joints, by object (None: a static passive object).
+        self._object_qadr = [None if i in task.passive else
+                             int(mj.jnt_qposadr[jid(f"{o.name}_joint")])
+                             for i, o in enumerate(task.objects)]
         self._data0 = mjx.make_data(mj)
 
     def with_reward(self, reward) -> StagedEnv:
@@ -297,7 +298,8 @@ class StagedEnv:
             poses = [o.rest_pose(p) for o, p in zip(objects, params, strict=True)]
             qpos = self._data0.qpos
             for adr, pose in zip(self._object_qadr, poses, strict=True):
-                qpos = qpos.at[adr:adr + 7].set(jnp.concatenate([pose.pos, pose.quat]))
+                if adr is not None:
+                    qpos = qpos.at[adr:adr + 7].set(jnp.concatenate([pose.pos, pose.quat]))
             jitter = self.config.start_jitter * jax.random.uniform(k_hand, (3,), jnp.float32,
                                                                    -1.0, 1.0)
             qpos, ctrl = self.hand.start(qpos, jitter)
@@ -310,8 +312,12 @@ class StagedEnv:
     # ---- the objects and the stages --------------------------------------------------------
     def view(self, data: mjx.Data, info: StagedInfo) -> ObjectsView:
         """The objects as the stages read them."""
-        pos = jnp.stack([data.qpos[a:a + 3] for a in self._object_qadr])
-        quat = jnp.stack([data.qpos[a + 3:a + 7] for a in self._object_qadr])
+        poses = [o.rest_pose(p) if a is None else
+                 BodyPose(pos=data.qpos[a:a + 3], quat=data.qpos[a + 3:a + 7])
+                 for o, p, a in zip(self.task.objects, info.params, self._object_qadr,
+                                    strict=True)]
+        pos = jnp.stack([pose.pos for pose in poses])
+        quat = jnp.stack([pose.quat for pose in poses])
         grasps = [o.world_grasps(p, pos[i], quat[i])
                   for i, (o, p) in enumerate(zip(self.task.objects, info.params, strict=True))]
         grasps = Grasps(pos=jnp.stack([g.pos for g in grasps]),

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
 from sage_jax import tasks
 from sage_jax.algos import demos
@@ -140,18 +141,17 @@ def _can_collide(m, a: str, b: str) -> bool:
                 or (m.geom_contype[gb] & m.geom_conaffinity[ga]))
 
 
-def test_distractors_collide_with_the_table_and_floor_only():
+def test_distractors_are_static_and_collide_with_nothing():
     """Only the pairs a stage uses collide: the green cube with the hand and the table; the
-    distractors, which no stage reads, rest on the table and meet nothing else."""
+    distractors, which no stage reads, are static bodies at their sampled poses."""
     task = tasks.STAGED_TASKS["pick_green_among_distractors"]
     assert task.passive == (1, 2, 3, 4)
     m = mjcf.build_free(task.objects, passive=task.passive).mj_model
-    green, red, blue = "green_cube_box", "red_cube_box", "blue_cube_box"
-    for other in ("table", "floor"):
-        assert _can_collide(m, red, other) and _can_collide(m, green, other), other
-    for other in (blue, green, "finger_left", "finger_right", "palm"):
-        assert not _can_collide(m, red, other), other
-    assert _can_collide(m, green, "finger_left") and _can_collide(m, green, "finger_right")
+    assert m.njnt == len(mjcf.build_free((task.objects[0],)).mj_model.jnt_type)  # hand + green
+    for other in ("table", "floor", "blue_cube_box", "green_cube_box", "finger_left", "palm"):
+        assert not _can_collide(m, "red_cube_box", other), other
+    for other in ("table", "finger_left", "finger_right"):
+        assert _can_collide(m, "green_cube_box", other), other
     move_near = tasks.STAGED_TASKS["move_near"]                # stage objects meet each other
     m = mjcf.build_free(move_near.objects, passive=move_near.passive).mj_model
     assert move_near.passive == () and _can_collide(m, "cube_box", "can_body")
@@ -183,8 +183,17 @@ def test_staged_task_settings_are_checked():
 @pytest.mark.parametrize("name", sorted(tasks.STAGED_TASKS))
 def test_the_staged_expert_solves_every_staged_task(name):
     env = tasks.make(name)
-    _, metrics = demos.run_expert(env, jax.random.split(jax.random.PRNGKey(5), 64))
+    state, metrics = demos.run_expert(env, jax.random.split(jax.random.PRNGKey(5), 64))
     assert float(jnp.mean(metrics["success"][-1])) >= 0.9
+    if env.task.passive:  # static distractors stand where each instance's fields put them
+        ids = jnp.array([mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_BODY, o.name)
+                         for o in env.task.objects])
+        xpos = jax.jit(jax.vmap(lambda s: mjx.kinematics(
+            s.info.fields.apply(env.mjx_model), s.data).xpos[ids]))(state)
+        view = jax.jit(jax.vmap(env.view))(state.data, state.info)
+        passive = np.array(env.task.passive)
+        np.testing.assert_allclose(xpos[:, passive], view.pos[:, passive], atol=1e-6)
+        np.testing.assert_allclose(view.pos[:, passive], state.info.start[:, passive])
 
 
 @pytest.mark.heavy
