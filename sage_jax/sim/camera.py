@@ -20,7 +20,8 @@ def geom_labels(mj: mujoco.MjModel, parts: tuple[str, ...] = ("part",)
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Label of every geom, and the index in `parts` (movable part body names) of the part it
     belongs to (-1: none); [ngeom] each. A part's geoms are labelled handle when their name
-    has 'handle' in it, part otherwise; the rest by name (floor, carcass_*) or body (gripper)."""
+    has 'handle' in it, part otherwise; the rest by name (floor and the free objects' table as
+    floor, carcass_*) or body (gripper)."""
     hand = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "hand")
     body_ids = [mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, n) for n in parts]
     labels = np.full(mj.ngeom, BACKGROUND, np.int32)
@@ -31,7 +32,7 @@ def geom_labels(mj: mujoco.MjModel, parts: tuple[str, ...] = ("part",)
         if body in body_ids:
             part_of[g] = body_ids.index(body)
             labels[g] = HANDLE if "handle" in name else PART
-        elif name == "floor":
+        elif name in ("floor", "table"):
             labels[g] = FLOOR
         elif name.startswith("carcass"):
             labels[g] = CARCASS

@@ -32,6 +32,7 @@ from collections.abc import Mapping
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts import transforms as tf
@@ -39,6 +40,7 @@ from sage_jax.concepts.assets import Grasps
 from sage_jax.concepts.blueprints import BodyPose, Layout, Params, RangeTree
 from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
 from sage_jax.observation import ACTION_SIZE
+from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
 from sage_jax.sim.env import EnvConfig, concluded, first_potential, restarted
 from sage_jax.sim.hand import Hand
@@ -240,18 +242,14 @@ def _select(values: list, index: jax.Array):
 
 
 class StagedEnv:
-    """A staged task's env; the free objects' scene is compiled once, sizes vary per env."""
-
-    camera = None
-    wrist_camera = None
+    """A staged task's env; the free objects' scene is compiled once, sizes vary per env.
+    With the camera its images label the active stage's object as the part, the task's other
+    objects as the carcass and the table as the floor."""
 
     def __init__(self, task: StagedTask, reward, config: EnvConfig | None = None):
         self.task = task
         self.reward = reward
         self.config = config or EnvConfig()
-        if self.config.camera:
-            raise ValueError(f"task '{task.name}': the camera is not supported on staged "
-                             "tasks yet (env.camera=false)")
         iterations = self.config.solver_iterations or SOLVER["solver_iterations"]
         self.scene = mjcf.build_free(task.objects, iterations, self.config.ls_iterations,
                                      self.config.sim_dt, task.passive)
@@ -264,6 +262,12 @@ class StagedEnv:
                              int(mj.jnt_qposadr[jid(f"{o.name}_joint")])
                              for i, o in enumerate(task.objects)]
         self._data0 = mjx.make_data(mj)
+        self._stage_objects = np.array([stage.obj for stage in task.stages], np.int32)
+        camera = lambda name: cam.Camera.from_model(mj, name, self.config.camera_width,
+                                                    self.config.camera_height,
+                                                    tuple(o.name for o in task.objects))
+        self.camera = camera("front") if self.config.camera else None
+        self.wrist_camera = camera("wrist") if self.config.wrist_camera else None
 
     def with_reward(self, reward) -> StagedEnv:
         """The same env (model and ids shared) with another reward function."""
@@ -279,7 +283,7 @@ class StagedEnv:
     def reset(self, rng: jax.Array) -> StagedState:
         """New random objects at rest on the table and a jittered gripper pose."""
         info, qpos, ctrl = self._new_episode(rng)
-        data = restarted(self._data0, qpos, ctrl, jnp.ones((), bool))
+        data = self._start(self._data0, info, qpos, ctrl, jnp.ones((), bool))
         info = first_potential(self, data, info, jnp.ones((), bool))
         zero = jnp.zeros((), jnp.float32)
         return StagedState(data=data, obs=self._observe(data, info), reward=zero,
@@ -308,6 +312,15 @@ class StagedEnv:
                               stage=jnp.zeros((), jnp.int32), succeeded=jnp.zeros((), bool),
                               potential=jnp.zeros((), jnp.float32))
             return info, qpos, ctrl
+
+    def _start(self, data: mjx.Data, info: StagedInfo, qpos: jax.Array, ctrl: jax.Array,
+               new: jax.Array) -> mjx.Data:
+        """Where `new`, the data restarted at qpos/ctrl at rest (`restarted`); with the camera,
+        kinematics for the image."""
+        data = restarted(data, qpos, ctrl, new)
+        if self.camera is not None:
+            data = mjx.kinematics(info.fields.apply(self.mjx_model), data)
+        return data
 
     # ---- the objects and the stages --------------------------------------------------------
     def view(self, data: mjx.Data, info: StagedInfo) -> ObjectsView:
@@ -381,7 +394,7 @@ class StagedEnv:
         done = state.done
         new_info, qpos, ctrl = self._new_episode(state.info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
-        data = restarted(state.data, qpos, ctrl, done)
+        data = self._start(state.data, info, qpos, ctrl, done)
         info = first_potential(self, data, info, done)
         return state.replace(data=data, obs=self._observe(data, info), info=info)
 
@@ -432,7 +445,8 @@ class StagedEnv:
         grasp − TCP, its progress, the stage index as a fraction of the stages, v*, its goal
         point − the held object's position, the rotation from the TCP to that grasp
         (axis-angle; a free object's yaw varies per instance, so its grasps' orientation is
-        not implied by the rest); instruction [] int32 (0: one instruction); stage [] int32."""
+        not implied by the rest); instruction [] int32 (0: one instruction); stage [] int32;
+        with the camera the images of `_images`."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
             elapsed = info.step.astype(jnp.float32) / self.config.episode_steps
@@ -445,8 +459,23 @@ class StagedEnv:
                 grasp - tcp_pos, values["progress"][None],
                 (info.stage.astype(jnp.float32) / self.num_stages)[None], values["v_star"],
                 values["goal"] - view.pos[values["obj"]], turn])
-            return {"proprio": self.hand.proprio(data, elapsed), "privileged": privileged,
-                    "instruction": jnp.zeros((), jnp.int32), "stage": info.stage}
+            obs = {"proprio": self.hand.proprio(data, elapsed), "privileged": privileged,
+                   "instruction": jnp.zeros((), jnp.int32), "stage": info.stage}
+            return {**obs, **self._images(data, info)}
+
+    def _images(self, data: mjx.Data, info: StagedInfo) -> dict[str, jax.Array]:
+        """With the camera, depth [H, W] and seg [H, W] (the active stage's object as the
+        part), with the wrist camera also wrist_depth, wrist_seg; else none."""
+        if self.camera is None:
+            return {}
+        model = info.fields.apply(self.mjx_model)
+        target = jnp.asarray(self._stage_objects)[jnp.minimum(info.stage, self.num_stages - 1)]
+        front = self.camera.render(model, data, target)
+        images = {"depth": front["depth"], "seg": front["seg"]}
+        if self.wrist_camera is not None:
+            wrist = self.wrist_camera.render(model, data, target)
+            images.update(wrist_depth=wrist["depth"], wrist_seg=wrist["seg"])
+        return images
 
     def instance_layout(self, params: tuple[Params, ...]) -> Layout:
         """The layout of one instance's objects (for its MJCF: `scene.instance_xml`)."""

@@ -172,6 +172,23 @@ def test_distractors_start_apart_and_behind_the_green_cube():
         assert np.all(xy[1:, 0] - reach[1:] > xy[0, 0] + reach[0] + 0.03)
 
 
+def test_the_camera_labels_the_active_stages_object_as_the_part():
+    """move_near's cube (every stage's object) is the part, the can the carcass, the table the
+    floor; the images come with the reset and with every step."""
+    from sage_jax.observation import CARCASS, FLOOR, PART
+
+    env = tasks.make("move_near", camera=True, camera_width=24, camera_height=24)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert state.obs["depth"].shape == state.obs["seg"].shape == (24, 24)
+    seg = np.asarray(state.obs["seg"])
+    assert {PART, CARCASS, FLOOR} <= set(np.unique(seg).tolist())
+    cube = np.argwhere(seg == PART).mean(0)     # the cube stands in front of the can: lower
+    can = np.argwhere(seg == CARCASS).mean(0)   # in the image than the can's pixels' middle
+    assert cube[0] > can[0]
+    step = jax.jit(env.step)(state, jnp.zeros(env.action_size))
+    assert np.array_equal(np.unique(np.asarray(step.obs["seg"])), np.unique(seg))
+
+
 def test_staged_task_settings_are_checked():
     with pytest.raises(tasks.TaskError, match="articulated parts only"):
         tasks.make("pick_can", tracking=True)
