@@ -188,6 +188,16 @@ def restarted(data: mjx.Data, qpos: jax.Array, ctrl: jax.Array, new: jax.Array) 
         time=pick(jnp.zeros_like(data.time), data.time))
 
 
+def started(env, data: mjx.Data, info, qpos: jax.Array, ctrl: jax.Array,
+            new: jax.Array) -> mjx.Data:
+    """`restarted` for either env, with the camera followed by kinematics for the image (the
+    episode's model fields `info.fields`)."""
+    data = restarted(data, qpos, ctrl, new)
+    if env.camera is not None:
+        data = mjx.kinematics(info.fields.apply(env.mjx_model), data)
+    return data
+
+
 def concluded(env, state):
     """The post-step `state` of either env (`ArticulationEnv`, `StagedEnv`) with its reward
     terms, success, done and metrics: an env whose physics blew up is truncated and scores 0."""
@@ -258,7 +268,7 @@ class ArticulationEnv:
     def reset(self, rng: jax.Array) -> State:
         """A new random object, initial joint state and gripper pose."""
         info, qpos, ctrl = self._new_episode(rng)
-        data = self._start(self._data0, info, qpos, ctrl, jnp.ones((), bool))
+        data = started(self, self._data0, info, qpos, ctrl, jnp.ones((), bool))
         info = first_potential(self, data, info, jnp.ones((), bool))
         image = self._render(data, info)
         info = self._first_frame(info, image, jnp.ones((), bool))
@@ -291,15 +301,6 @@ class ArticulationEnv:
                                object_points=jnp.zeros((n, 3), jnp.float32),
                                object_visible=jnp.zeros((), jnp.int32))
             return info, qpos, ctrl
-
-    def _start(self, data: mjx.Data, info: EpisodeInfo, qpos: jax.Array, ctrl: jax.Array,
-               new: jax.Array) -> mjx.Data:
-        """Where `new`, the data restarted at qpos/ctrl at rest (`restarted`); with the camera,
-        kinematics for the image."""
-        data = restarted(data, qpos, ctrl, new)
-        if self.camera is not None:
-            data = mjx.kinematics(info.fields.apply(self.mjx_model), data)
-        return data
 
     def _render(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array] | None:
         """The camera's depth, segmentation and point map (camera.render), and the wrist
@@ -357,7 +358,7 @@ class ArticulationEnv:
         done = state.done
         new_info, qpos, ctrl = self._new_episode(state.info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
-        data = self._start(state.data, info, qpos, ctrl, done)
+        data = started(self, state.data, info, qpos, ctrl, done)
         info = first_potential(self, data, info, done)
         image = self._render(data, info)
         info = self._first_frame(info, image, done)

@@ -42,7 +42,7 @@ from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
-from sage_jax.sim.env import EnvConfig, concluded, first_potential, restarted
+from sage_jax.sim.env import EnvConfig, concluded, first_potential, started
 from sage_jax.sim.hand import Hand
 from sage_jax.types import EpisodeContext, PyTreeNode
 
@@ -283,7 +283,7 @@ class StagedEnv:
     def reset(self, rng: jax.Array) -> StagedState:
         """New random objects at rest on the table and a jittered gripper pose."""
         info, qpos, ctrl = self._new_episode(rng)
-        data = self._start(self._data0, info, qpos, ctrl, jnp.ones((), bool))
+        data = started(self, self._data0, info, qpos, ctrl, jnp.ones((), bool))
         info = first_potential(self, data, info, jnp.ones((), bool))
         zero = jnp.zeros((), jnp.float32)
         return StagedState(data=data, obs=self._observe(data, info), reward=zero,
@@ -312,15 +312,6 @@ class StagedEnv:
                               stage=jnp.zeros((), jnp.int32), succeeded=jnp.zeros((), bool),
                               potential=jnp.zeros((), jnp.float32))
             return info, qpos, ctrl
-
-    def _start(self, data: mjx.Data, info: StagedInfo, qpos: jax.Array, ctrl: jax.Array,
-               new: jax.Array) -> mjx.Data:
-        """Where `new`, the data restarted at qpos/ctrl at rest (`restarted`); with the camera,
-        kinematics for the image."""
-        data = restarted(data, qpos, ctrl, new)
-        if self.camera is not None:
-            data = mjx.kinematics(info.fields.apply(self.mjx_model), data)
-        return data
 
     # ---- the objects and the stages --------------------------------------------------------
     def view(self, data: mjx.Data, info: StagedInfo) -> ObjectsView:
@@ -394,7 +385,7 @@ class StagedEnv:
         done = state.done
         new_info, qpos, ctrl = self._new_episode(state.info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
-        data = self._start(state.data, info, qpos, ctrl, done)
+        data = started(self, state.data, info, qpos, ctrl, done)
         info = first_potential(self, data, info, done)
         return state.replace(data=data, obs=self._observe(data, info), info=info)
 
