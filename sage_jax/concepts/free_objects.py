@@ -198,9 +198,13 @@ COLOURS = {"green": (0.2, 0.7, 0.3, 1.0), "red": (0.8, 0.2, 0.2, 1.0),
            "purple": (0.55, 0.3, 0.7, 1.0)}
 
 
-def coloured_cube(colour: str, edge: tuple[float, float] = (0.035, 0.06)) -> Cube:
-    """A cube named `<colour>_cube` in one of `COLOURS`, its edge drawn from `edge` (m)."""
+def coloured_cube(colour: str, edge: tuple[float, float] | None = None) -> Cube:
+    """A cube named `<colour>_cube` in one of `COLOURS`, its edge drawn from `edge` (m; None:
+    `Cube`'s range)."""
     if colour not in COLOURS:
         raise ValueError(f"colour '{colour}' unknown; allowed: {sorted(COLOURS)}")
-    return Cube(name=f"{colour}_cube", rgba=COLOURS[colour],
-                param_ranges={"size": {"edge": edge}, "pose": _placement()})
+    cube = Cube(name=f"{colour}_cube", rgba=COLOURS[colour])
+    if edge is not None:
+        cube = dataclasses.replace(cube, param_ranges={**cube.param_ranges,
+                                                       "size": {"edge": edge}})
+    return cube

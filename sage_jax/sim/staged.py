@@ -32,7 +32,6 @@ from collections.abc import Mapping
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts import transforms as tf
@@ -262,7 +261,6 @@ class StagedEnv:
                              int(mj.jnt_qposadr[jid(f"{o.name}_joint")])
                              for i, o in enumerate(task.objects)]
         self._data0 = mjx.make_data(mj)
-        self._stage_objects = np.array([stage.obj for stage in task.stages], np.int32)
         camera = lambda name: cam.Camera.from_model(mj, name, self.config.camera_width,
                                                     self.config.camera_height,
                                                     tuple(o.name for o in task.objects))
@@ -452,15 +450,15 @@ class StagedEnv:
                 values["goal"] - view.pos[values["obj"]], turn])
             obs = {"proprio": self.hand.proprio(data, elapsed), "privileged": privileged,
                    "instruction": jnp.zeros((), jnp.int32), "stage": info.stage}
-            return {**obs, **self._images(data, info)}
+            return {**obs, **self._images(data, info, values["obj"])}
 
-    def _images(self, data: mjx.Data, info: StagedInfo) -> dict[str, jax.Array]:
-        """With the camera, depth [H, W] and seg [H, W] (the active stage's object as the
-        part), with the wrist camera also wrist_depth, wrist_seg; else none."""
+    def _images(self, data: mjx.Data, info: StagedInfo, target: jax.Array
+                ) -> dict[str, jax.Array]:
+        """With the camera, depth [H, W] and seg [H, W] (object `target`, the active stage's,
+        as the part), with the wrist camera also wrist_depth, wrist_seg; else none."""
         if self.camera is None:
             return {}
         model = info.fields.apply(self.mjx_model)
-        target = jnp.asarray(self._stage_objects)[jnp.minimum(info.stage, self.num_stages - 1)]
         front = self.camera.render(model, data, target)
         images = {"depth": front["depth"], "seg": front["seg"]}
         if self.wrist_camera is not None:
