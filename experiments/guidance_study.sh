@@ -6,7 +6,8 @@
 # sweeps of one phase run side by side (one GPU holds them); each is stopped with SIGTERM (a
 # checkpoint, its rows so far) at its phase's deadline, seconds from the start. Logs and runs
 # go under OUT. CHOSEN (the choose phase's printed overrides) skips that phase and tests the
-# given setting; a task may be an imported folder, `urdf:<folder>`.
+# given setting; a task may be an imported folder, `urdf:<folder>`. ALGO=ppo runs the study with
+# PPO (the same arms; GRPO's split advantage is GRPO's own); PHASE=choose stops after choosing.
 #
 #   OUT=runs/study bash experiments/guidance_study.sh
 #   CHOSEN="sweep.reward.lambda_shape=[0,5] ..." TEST_TASKS="laptop urdf:assets/cab" bash experiments/guidance_study.sh
@@ -19,7 +20,9 @@ TEST_TASKS=${TEST_TASKS:-microwave faucet kitchen_pot}
 mkdir -p "$OUT"
 T0=$(date +%s)
 elapsed() { echo $(( $(date +%s) - T0 )); }
-GUIDE="sage.reward.alpha=1 sage.reward.progress=one_sided sage.reward.shaping=potential algo.advantage=split"
+ALGO=${ALGO:-grpo}
+GUIDE="sage.reward.alpha=1 sage.reward.progress=one_sided sage.reward.shaping=potential"
+[ "$ALGO" = grpo ] && GUIDE="$GUIDE algo.advantage=split"
 ARMS="sweep.reward.lambda_shape=[0,1,5,5] sweep.reward.sigma=[1,0.1,0.1,0.1] sweep.reward.rho=[1,0.1,0.1,0.1] sweep.sage.lambda_kcs=[0,0.5,0.5,0]"
 
 # One GPU's memory shared by a phase's processes (JAX takes 75 % per process by default).
@@ -28,7 +31,7 @@ share() { [ -n "${MEM_FRACTION:-}" ] && echo "$MEM_FRACTION" || $PY -c "print(ro
 # sweep TASK ENVS STEPS SEEDS NAME DEADLINE OVERRIDES...: one zip sweep in the background
 sweep() {
   local task=$1 envs=$2 steps=$3 seeds=$4 name=$5 deadline=$6; shift 6
-  timeout -s TERM -k 30 $(( deadline - $(elapsed) )) $PY train.py task="$task" algo=grpo \
+  timeout -s TERM -k 30 $(( deadline - $(elapsed) )) $PY train.py task="$task" algo="$ALGO" \
     warmup=none num_envs="$envs" total_steps="$steps" rollout_log_every=0 \
     checkpoint_every=1000 stop_at_success=0.8 $GUIDE sweep.grid=zip sweep.seeds="$seeds" \
     run_dir="$OUT/$name" "$@" > "$OUT/$name.log" 2>&1 &
@@ -48,7 +51,9 @@ else
   wait
   chosen=$($PY -m experiments.guidance_speedup choose "$OUT"/choose_*/) || exit 1
   echo "chosen: $chosen ($(elapsed) s)"
+  echo "$chosen" > "$OUT/chosen.txt"
   $PY -m experiments.guidance_speedup table "$OUT"/choose_*/ | tee "$OUT/choose_table.md"
+  [ "${PHASE:-both}" = choose ] && exit 0
 fi
 # Beside each test sweep, the second baseline: sparse with the terminal (latched) success
 # signal, the paper's binary success (TERMINAL=0 leaves it out).
