@@ -4,6 +4,7 @@ test it on others against the sparse baseline, paired by seed.
     python -m experiments.guidance_speedup choose RUN_DIR...
     python -m experiments.guidance_speedup table RUN_DIR...
     python -m experiments.guidance_speedup figure RUN_DIR... --out DIR
+    python -m experiments.guidance_speedup budgets RUN_DIR...
 
 Each RUN_DIR is a `train.py` sweep (`sweep.grid=zip`) whose first setting is the sparse
 baseline (λ_shape = 0, λ_kcs = 0) and whose later settings are guided; a run of
@@ -18,7 +19,10 @@ with its geometric mean and 95 % interval (t over the log ratios), against the p
 baseline and against the stronger of the two baselines, and the target's line (that ratio's
 mean over the tasks where the stronger baseline reached 80 %). `figure` draws one PNG per task
 (`<task>.png`): success against env steps of each arm and of the terminal baseline, the mean
-over seeds with a min–max band. A seed that did not reach
+over seeds with a min–max band. `budgets` asks "at least as good at every budget?" of a sweep
+whose later settings are compared with its first: the paired difference in success at every
+RL iteration that logged success (after any warm-up), at four fractions of the budget and at
+its lowest, with 95 % intervals. A seed that did not reach
 80 % counts its budget and is marked with ≥ in the table: a sparse seed cut at its budget makes
 the ratio an upper bound (the speed-up is at least that), a guided one a lower bound.
 """
@@ -225,10 +229,66 @@ def figures(run_dirs: list[pathlib.Path], out: pathlib.Path) -> list[pathlib.Pat
     return paths
 
 
+def rl_success(rows: list[dict]) -> dict[float, float]:
+    """A member's success by env steps over its RL iterations (warm-up rows left out)."""
+    return {r["env_steps"]: r["success"] for r in rows
+            if not r.get("warmup") and r.get("success") is not None and
+            math.isfinite(r["success"])}
+
+
+def budget_deltas(cfg: config.TrainConfig, rows: list[dict]
+                  ) -> list[tuple[dict, list[tuple[float, float, float | None]]]]:
+    """Per later setting: (values, [(env steps, mean Δ success, 95 % half-width)]) at every
+    budget where all of its seeds and the first setting's logged success; Δ = setting − first,
+    paired by seed."""
+    seeds = cfg.sweep.seeds
+    members = list(cfg.sweep.members(cfg.seed))
+    curves = [rl_success(rows if cfg.sweep.size == 1 else population.member_rows(rows, m))
+              for m in range(len(members))]
+    first = curves[:seeds]
+    out = []
+    for start in range(seeds, len(members), seeds):
+        arm = curves[start: start + seeds]
+        common = sorted(set.intersection(*(set(c) for c in first + arm)))
+        deltas = [(t, *mean_ci95([a[t] - b[t] for a, b in zip(arm, first, strict=True)]))
+                  for t in common]
+        out.append((members[start][1], deltas))
+    return out
+
+
+def _delta_cell(delta: tuple[float, float, float | None]) -> str:
+    _, mean, half = delta
+    return f"{mean:+.3f}" + (f" ± {half:.3f}" if half is not None else "")
+
+
+def budgets(run_dirs: list[pathlib.Path], fractions=(0.25, 0.5, 0.75, 1.0)) -> str:
+    """Per sweep and later setting: Δ success against the first setting at `fractions` of
+    the RL budget, the lowest Δ and where, and at how many budgets the setting is worse
+    (the interval's top below 0) out of all logged."""
+    head = ["task", "setting (vs the first)",
+            *(f"Δ at {f:.0%} of the RL steps" for f in fractions), "lowest Δ (at M steps)",
+            "budgets worse (CI below 0)"]
+    out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for run_dir in run_dirs:
+        cfg, rows = load(run_dir)
+        for values, deltas in budget_deltas(cfg, rows):
+            if not deltas:
+                continue
+            start, end = deltas[0][0], deltas[-1][0]
+            at = [min(deltas, key=lambda d, f=f: abs(d[0] - (start + f * (end - start))))
+                  for f in fractions]
+            low = min(deltas, key=lambda d: d[1])
+            worse = sum(1 for _, m, h in deltas if h is not None and m + h < 0)
+            out.append(f"| {cfg.task} | {setting_label(values)} | "
+                       + " | ".join(_delta_cell(d) for d in at)
+                       + f" | {_delta_cell(low)} ({low[0] / 1e6:.2f}) | {worse} of {len(deltas)} |")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """The command line: `choose` or `table` over run dirs."""
+    """The command line: `choose`, `table`, `figure` or `budgets` over run dirs."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("command", choices=("choose", "table", "figure"))
+    parser.add_argument("command", choices=("choose", "table", "figure", "budgets"))
     parser.add_argument("runs", nargs="+", type=pathlib.Path)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."),
                         help="figure: the folder for the PNGs")
@@ -246,6 +306,8 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "figure":
         for path in figures(runs, args.out):
             print(path)
+    elif args.command == "budgets":
+        print(budgets(runs))
     else:
         print(table(runs))
 

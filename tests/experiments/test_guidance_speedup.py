@@ -111,3 +111,17 @@ def test_a_longer_baseline_run_replaces_the_zips_sparse_setting(tmp_path):
     assert "| window | lambda_shape=5, lambda_kcs=0.5 | ≥20.00 / 4.00 | — | 1.00 / 2.00 |" in table
     assert f"mean {math.sqrt(1 / 20 * 2 / 4):.2f} (target ≤ 0.33)" in table
     assert "window" in guidance_speedup.table([longer, short])  # order does not matter
+
+
+def test_budgets_pair_each_setting_with_the_first_at_every_logged_budget(tmp_path):
+    # settings: λ=0 (seeds 0, 1) reach 80 % at 2 M; λ=1 at 1 M; λ=5 never
+    run = _run(tmp_path / "w", "microwave", ZIP, [2e6, 2e6, 1e6, 1e6, None, None])
+    cfg, rows = guidance_speedup.load(run)
+    (sooner, early), (never, late) = guidance_speedup.budget_deltas(cfg, rows)
+    assert sooner == {"reward.lambda_shape": 1.0, "sage.lambda_kcs": 0.5}
+    assert [round(d[1], 6) for d in early] == [0.8] + [0.0] * 9
+    assert [round(d[1], 6) for d in late] == [0.0] + [-0.8] * 9
+    text = guidance_speedup.budgets([run])
+    assert "| microwave | lambda_shape=1, lambda_kcs=0.5 | +0.000 ± 0.000 |" in text
+    assert text.splitlines()[2].endswith("| 0 of 10 |")
+    assert text.splitlines()[3].endswith("| -0.800 ± 0.000 (2.00) | 9 of 10 |")
