@@ -214,8 +214,11 @@ def figures(run_dirs: list[pathlib.Path], out: pathlib.Path) -> list[pathlib.Pat
     from sage_jax.io import plots
 
     by_task: dict[str, dict[str, list[list[dict]]]] = {}
+    titles: dict[str, str] = {}
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
+        titles[cfg.task] = (f"{cfg.task}: {cfg.algo.name.upper()} " +
+                            ("from scratch" if cfg.warmup == "none" else "after the warm-up"))
         groups = by_task.setdefault(cfg.task, {})
         for label, runs in member_runs(cfg, rows).items():
             if label not in groups or _budget(runs) > _budget(groups[label]):
@@ -224,7 +227,7 @@ def figures(run_dirs: list[pathlib.Path], out: pathlib.Path) -> list[pathlib.Pat
     paths = []
     for task, groups in by_task.items():
         path = out / f"{task.removeprefix(tasks.URDF_PREFIX).rstrip('/').split('/')[-1]}.png"
-        plots.compare_runs(groups, path, f"{task}: GRPO from scratch")
+        plots.compare_runs(groups, path, titles[task])
         paths.append(path)
     return paths
 
@@ -266,7 +269,7 @@ def budgets(run_dirs: list[pathlib.Path], fractions=(0.25, 0.5, 0.75, 1.0)) -> s
     the RL budget, the lowest Δ and where, and at how many budgets the setting is worse
     (the interval's top below 0) out of all logged."""
     head = ["task", "setting (vs the first)",
-            *(f"Δ at {f:.0%} of the RL steps" for f in fractions), "lowest Δ (at M steps)",
+            *(f"Δ at {f * 100:.0f} % of the RL steps" for f in fractions), "lowest Δ (at M steps)",
             "budgets worse (CI below 0)"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for run_dir in run_dirs:
