@@ -39,7 +39,22 @@ TASKS: dict[str, Task] = {t.name: t for t in (
 )}
 
 
-_CUBE, _CAN = FREE_OBJECTS["cube"], FREE_OBJECTS["can"]
+_CUBE, _CAN, _BOWL = FREE_OBJECTS["cube"], FREE_OBJECTS["can"], FREE_OBJECTS["bowl"]
+
+def _bowl(name: str, half_width: tuple[float, float], height: tuple[float, float],
+          wall: tuple[float, float]):
+    """The bowl concept with its own name and size ranges (m)."""
+    return dataclasses.replace(_BOWL, name=name, param_ranges={
+        **_BOWL.param_ranges, "size": {"half_width": half_width, "height": height,
+                                       "wall": wall}})
+
+
+# The stacked bowl at the wider end of the bowl's range: below 3.1 cm half width the pinch
+# twisted it out of the fingers in 6 of the expert's 7 failures out of 64.
+_SMALL_BOWL = _bowl("bowl", (0.031, 0.036), (0.035, 0.05), (0.009, 0.012))
+# A bowl the small one fits into at any yaw within 1.2 cm of its centre: inner half width
+# ≥ 6.5 cm against the small one's corner at ≤ 5.1 cm.
+_LARGE_BOWL = _bowl("large_bowl", (0.075, 0.085), (0.04, 0.05), (0.008, 0.01))
 _DISTRACTORS = tuple(coloured_cube(c, edge=(0.035, 0.05)) for c in ("red", "blue", "yellow",
                                                                     "purple"))
 STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
@@ -59,6 +74,16 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                            **{d.name: {"x": (0.5, 0.55), "y": (y - 0.015, y + 0.015)}
                               for d, y in zip(_DISTRACTORS, (-0.18, -0.06, 0.06, 0.18),
                                               strict=True)}}),
+    # The large bowl is a static support the small one is lifted 12 cm over (its walls are 4–5
+    # cm tall and the carried bowl swings about the fingers' axis), carried to within 1.2 cm
+    # of its centre and set down on its base.
+    StagedTask("stack_bowls", (_SMALL_BOWL, _LARGE_BOWL),
+               (Lift(0, height=0.12), Carry(0, near=1, within=0.012),
+                Place(0, near=1, within=0.03, height=0.12, onto=True)),
+               "put the small bowl into the large bowl",
+               placements={"bowl": {"x": (0.32, 0.36), "y": (-0.05, 0.05)},
+                           "large_bowl": {"x": (0.53, 0.57), "y": (-0.05, 0.05)}},
+               supports=(1,)),
 )}
 
 

@@ -80,10 +80,11 @@ class ScriptedExpert(ReachGains):
 
 def reach_then_move(expert: ReachGains, env, data, g_pos: jax.Array, g_quat: jax.Array,
                     holding: jax.Array, step: jax.Array,
-                    release: jax.Array | bool = False) -> jax.Array:
+                    release: jax.Array | bool = False, turn_held: bool = True) -> jax.Array:
     """The experts' rule with their `ReachGains`: approach the grasp (g_pos [3], g_quat [4])
     down the funnel and close on it; while `holding`, move the TCP by `step` [3] (kept on
-    the grasp by `hold_gain`); `release` opens the fingers; [7]."""
+    the grasp by `hold_gain`) and, with `turn_held`, keep turning it to the grasp's
+    orientation; `release` opens the fingers; [7]."""
     tcp_pos, tcp_quat = env.tcp_pose(data)
     approach = tf.quat_to_mat(g_quat)[:, 0]
     rot = tf.quat_to_axis_angle(tf.quat_mul(g_quat, tf.quat_conj(tcp_quat)))
@@ -95,7 +96,8 @@ def reach_then_move(expert: ReachGains, env, data, g_pos: jax.Array, g_quat: jax
     close = (holding | (jnp.linalg.norm(offset) < expert.close_radius)) & ~release
     target = jnp.where(holding, tcp_pos + step + expert.hold_gain * (g_pos - tcp_pos),
                        g_pos - standoff * approach)
-    return _action(env, target - tcp_pos, rot, close)
+    turn = rot if turn_held else jnp.where(holding, 0.0, rot)
+    return _action(env, target - tcp_pos, turn, close)
 
 
 def _action(env, move: jax.Array, rot: jax.Array, close: jax.Array) -> jax.Array:
@@ -113,8 +115,9 @@ class StagedExpert(ReachGains):
     the stage's object and v*, slowing over the last `ease_fraction` of a stage's progress
     (to `min_ease` of `pull_speed`), opening the fingers where the stage releases and, once
     every stage is done, holding the object `overshoot` m past the last goal, or rising clear
-    of it where the last stage let it go. `hold_gain` is 0: a held free object moves with the
-    hand, and following its grasp would follow its slip down."""
+    of it where the last stage let it go. `hold_gain` is 0 and a held object's grasp is not
+    turned to: a held free object moves with the hand, and following its grasp would follow
+    its slip down or its swing about the fingers (a bowl's, turned further by the wrist)."""
 
     env: StagedEnv
     hold_gain: float = dataclasses.field(default=0.0, kw_only=True)
@@ -137,7 +140,7 @@ class StagedExpert(ReachGains):
         done = info.stage >= env.num_stages
         step = jnp.where(done, hold, self.pull_speed * ease * values["v_star"])
         act = reach_then_move(self, env, data, g_pos, g_quat, view.held[values["obj"]], step,
-                              values["releases"])
+                              values["releases"], turn_held=False)
         rise = _action(env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
         return jnp.where(done & values["releases"], rise, act)  # let go: clear the object
 

@@ -60,6 +60,10 @@ class FreeObject:
         """How far along +x past the object's near face the TCP sits in a grasp; []."""
         return 0.5 * self.extent(p)[0]
 
+    def seat_height(self, p: Params) -> jax.Array:
+        """Height above the bottom at which an object set on this one rests (its top); []."""
+        return self.bounds(p)[1][2]
+
     def bounds(self, p: Params) -> tuple[jax.Array, jax.Array]:
         """The object's bounding box in the object frame: lowest and highest corner [3], [3]."""
         lo = jnp.stack([g.pos - g.size for g in self.geoms(p).values()]).min(axis=0)
@@ -140,7 +144,7 @@ class Can(FreeObject):
 @dataclasses.dataclass(frozen=True, eq=False)
 class Bowl(FreeObject):
     """A square bowl: a base and four walls (a convex shell set) of outer half width
-    `size.half_width`, `size.height` tall; grasped across its outer walls, below the rim."""
+    `size.half_width`, `size.height` tall; grasped across its outer walls at 45 % of its height."""
 
     name: str = "bowl"
     param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
@@ -160,7 +164,11 @@ class Bowl(FreeObject):
         }
 
     def grasp_height(self, p):
-        return 0.6 * p["size"]["height"]
+        return 0.45 * p["size"]["height"]
+
+    def seat_height(self, p):
+        """An object set in the bowl rests on its base."""
+        return p["size"]["wall"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

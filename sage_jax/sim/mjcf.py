@@ -79,12 +79,19 @@ def compose(*templates: str | ET.Element) -> ET.Element:
     return root
 
 
-def free_objects_template(objects: tuple[FreeObject, ...], passive: tuple[int, ...] = ()
+ROLES = ("graspable", "support", "passive")
+
+
+def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...] | None = None
                           ) -> ET.Element:
-    """An MJCF tree holding the table and one body per free object (a free joint
-    `<name>_joint`, box geoms `<name>_<suffix>` of class "graspable"; the objects indexed by
-    `passive` are static bodies of class "passive", which collide with nothing); poses and
-    sizes are placeholders that `write_layout` fills from each object's `layout`."""
+    """An MJCF tree holding the table and one body per free object, its geoms `<name>_<suffix>`
+    of the class its role names (`ROLES`; default all "graspable"): a graspable object moves on
+    a free joint `<name>_joint`; a "support" (free objects rest on it) and a "passive" one
+    (collides with nothing) are static bodies. Poses and sizes are placeholders that
+    `write_layout` fills from each object's `layout`."""
+    roles = roles or ("graspable",) * len(objects)
+    if len(roles) != len(objects) or not set(roles) <= set(ROLES):
+        raise ValueError(f"roles {roles} for {len(objects)} objects; allowed: {ROLES}")
     root = ET.Element("mujoco", model="free_objects")
     world = ET.SubElement(root, "worldbody")
     t = TABLE
@@ -92,15 +99,14 @@ def free_objects_template(objects: tuple[FreeObject, ...], passive: tuple[int, .
                   pos=_fmt([t["x"], t["y"], 0.5 * t["top"]]),
                   size=_fmt([t["half_x"], t["half_y"], 0.5 * t["top"]]),
                   rgba="0.6 0.6 0.58 1")
-    for i, obj in enumerate(objects):
+    for obj, role in zip(objects, roles, strict=True):
         body = ET.SubElement(world, "body", name=obj.name)
-        if i not in passive:
+        if role == "graspable":
             ET.SubElement(body, "freejoint", name=f"{obj.name}_joint")
         probe = obj.sample(jax.random.PRNGKey(0))
         colour = {"rgba": _fmt(obj.rgba)} if obj.rgba else {}
         for suffix in obj.geoms(probe):
-            ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}",
-                                         "class": "passive" if i in passive else "graspable",
+            ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}", "class": role,
                                          "type": "box", "size": "0.01 0.01 0.01", **colour})
     return root
 
@@ -305,10 +311,10 @@ def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
 @functools.cache
 def build_free(objects: tuple[FreeObject, ...], iterations: int = SOLVER["solver_iterations"],
                ls_iterations: int = SOLVER["ls_iterations"], timestep: float = 0.01,
-               passive: tuple[int, ...] = ()) -> SceneModel:
-    """Compile the table and free `objects` (`free_objects_template`, `passive` as there) at
+               roles: tuple[str, ...] | None = None) -> SceneModel:
+    """Compile the table and free `objects` (`free_objects_template`, `roles` as there) at
     their mid-range sizes; per-env sizes are `SceneModel.fields` of the objects' merged
     layouts."""
     nominal = merge_layouts([o.layout(mid_params(o)) for o in objects])
-    return _scene_model(compose(free_objects_template(objects, passive)), nominal, None,
+    return _scene_model(compose(free_objects_template(objects, roles)), nominal, None,
                         iterations, ls_iterations, timestep)

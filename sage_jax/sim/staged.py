@@ -14,9 +14,13 @@ Stages:
 - `Carry(obj, near, within)`: carry it, held, until its centre is within `within` m of
   object `near`'s (horizontally); P_k the fall of that distance from the episode's start,
   v* toward `near`.
-- `Place(obj, near, within, height)`: set it down (P_k its descent from `height`, v* down)
-  and let go; done when it rests on the table, is no longer held and is still within
-  `within` of `near`.
+- `Place(obj, near, within, height, onto)`: set it down (P_k its descent from `height`, v*
+  down) and let go; done when it rests on the table (`onto`: on `near`, a support such as a
+  bowl to stack into), is no longer held and is still within `within` of `near`.
+
+A task's objects have roles (`StagedTask.roles`): graspable ones move on free joints; supports
+(`StagedTask.supports`) are static bodies free objects rest on; objects no stage reads are
+static and collide with nothing.
 
 An object is held when the TCP is within `engage_distance` of one of its grasps with the
 fingers commanded shut and still apart (closed on something: an empty grip shuts them).
@@ -55,13 +59,15 @@ REST_TOLERANCE = 0.01
 class ObjectsView(PyTreeNode):
     """What stages read of one env: each object's position [n, 3] (its bottom's centre) and
     quaternion [n, 4], its position at the episode's start [n, 3], its world grasps
-    [n, K, 3], [n, K, 4] and whether the gripper holds it [n]."""
+    [n, K, 3], [n, K, 4], whether the gripper holds it [n] and the height above its bottom
+    at which an object set on it rests [n]."""
 
     pos: jax.Array
     quat: jax.Array
     start: jax.Array
     grasps: Grasps
     held: jax.Array
+    seat: jax.Array
 
 
 def _flat_distance(a: jax.Array, b: jax.Array) -> jax.Array:
@@ -147,27 +153,41 @@ class Carry(Stage):
 
 @dataclasses.dataclass(frozen=True)
 class Place(Stage):
-    """Set object `obj` down from `height` m and let go, within `within` m of object `near`."""
+    """Set object `obj` down from `height` m and let go, within `within` m of object `near`:
+    on the table, or with `onto` on `near` itself."""
 
     near: int
     within: float = 0.09
     height: float = 0.08
+    onto: bool = False
 
     @property
     def objects(self) -> tuple[int, ...]:
         return (self.obj, self.near)
 
-    def progress(self, v: ObjectsView) -> jax.Array:
-        return 1.0 - (v.pos[self.obj, 2] - v.start[self.obj, 2]) / self.height
+    def level(self, v: ObjectsView) -> jax.Array:
+        """The height the object's bottom rests at once set down; []."""
+        if self.onto:
+            return v.pos[self.near, 2] + v.seat[self.near]
+        return jnp.asarray(TABLE["top"], jnp.float32)
 
-    def direction(self, v: ObjectsView) -> jax.Array:
-        return -jnp.asarray(UP, jnp.float32)
+    def progress(self, v: ObjectsView) -> jax.Array:
+        return 1.0 - (v.pos[self.obj, 2] - self.level(v)) / self.height
 
     def goal(self, v: ObjectsView) -> jax.Array:
-        return v.pos[self.obj].at[2].set(v.start[self.obj, 2])
+        """Straight below the object; with `onto`, on `near`'s seat at its centre."""
+        below = v.pos[self.near] if self.onto else v.pos[self.obj]
+        return below.at[2].set(self.level(v))
+
+    def direction(self, v: ObjectsView) -> jax.Array:
+        """Down, or with `onto` toward the goal (the descent corrects a drift off centre)."""
+        if not self.onto:
+            return -jnp.asarray(UP, jnp.float32)
+        to = self.goal(v) - v.pos[self.obj]
+        return to / jnp.maximum(jnp.linalg.norm(to), 1e-6)
 
     def resting(self, v: ObjectsView) -> jax.Array:
-        return v.pos[self.obj, 2] - TABLE["top"] < REST_TOLERANCE
+        return v.pos[self.obj, 2] - self.level(v) < REST_TOLERANCE
 
     def done(self, v: ObjectsView) -> jax.Array:
         near = _flat_distance(v.pos[self.obj], v.pos[self.near]) <= self.within
@@ -181,7 +201,8 @@ class Place(Stage):
 @dataclasses.dataclass(frozen=True)
 class StagedTask:
     """A task of `stages` on free `objects`; `placements` narrows objects' pose ranges
-    (object name -> pose name -> (lo, hi)) so that they start apart."""
+    (object name -> pose name -> (lo, hi)) so that they start apart; `supports` indexes the
+    objects others are set on (static)."""
 
     name: str
     objects: tuple[FreeObject, ...]
@@ -189,6 +210,7 @@ class StagedTask:
     instruction: str
     placements: Mapping[str, Mapping[str, tuple[float, float]]] = dataclasses.field(
         default_factory=dict)
+    supports: tuple[int, ...] = ()
 
     @property
     def instructions(self) -> tuple[str, ...]:
@@ -199,8 +221,14 @@ class StagedTask:
     def passive(self) -> tuple[int, ...]:
         """The objects no stage reads (distractors): static bodies at their sampled pose,
         colliding with nothing."""
-        used = {i for stage in self.stages for i in stage.objects}
+        used = {i for stage in self.stages for i in stage.objects} | set(self.supports)
         return tuple(i for i in range(len(self.objects)) if i not in used)
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        """Each object's role, its geoms' class (`mjcf.ROLES`)."""
+        return tuple("support" if i in self.supports else "passive" if i in self.passive
+                     else "graspable" for i in range(len(self.objects)))
 
     def ranges(self, obj: FreeObject) -> RangeTree:
         """The object's parameter ranges with this task's placement."""
@@ -251,15 +279,15 @@ class StagedEnv:
         self.config = config or EnvConfig()
         iterations = self.config.solver_iterations or SOLVER["solver_iterations"]
         self.scene = mjcf.build_free(task.objects, iterations, self.config.ls_iterations,
-                                     self.config.sim_dt, task.passive)
+                                     self.config.sim_dt, task.roles)
         mj = self.mj_model = self.scene.mj_model
         self.mjx_model = self.scene.mjx_model
         self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
-        # qpos addresses of the free joints, by object (None: a static passive object).
-        self._object_qadr = [None if i in task.passive else
+        # qpos addresses of the free joints, by object (None: a static object).
+        self._object_qadr = [None if role != "graspable" else
                              int(mj.jnt_qposadr[jid(f"{o.name}_joint")])
-                             for i, o in enumerate(task.objects)]
+                             for o, role in zip(task.objects, task.roles, strict=True)]
         self._data0 = mjx.make_data(mj)
         camera = lambda name: cam.Camera.from_model(mj, name, self.config.camera_width,
                                                     self.config.camera_height,
@@ -327,7 +355,10 @@ class StagedEnv:
         closed_on = self.hand.closing(data) & (self.hand.opening(data) > HELD_OPENING)
         held = jnp.stack([self.hand.near(g, data, self.config.engage_distance)
                           for g in grasps.pos]) & closed_on
-        return ObjectsView(pos=pos, quat=quat, start=info.start, grasps=grasps, held=held)
+        seat = jnp.stack([o.seat_height(p) for o, p in zip(self.task.objects, info.params,
+                                                             strict=True)])
+        return ObjectsView(pos=pos, quat=quat, start=info.start, grasps=grasps, held=held,
+                           seat=seat)
 
     def stage_values(self, view: ObjectsView, stage: jax.Array) -> dict[str, jax.Array]:
         """The active stage's progress [] (1 at its goal), v* [3], goal point [3], test [],

@@ -146,15 +146,51 @@ def test_distractors_are_static_and_collide_with_nothing():
     distractors, which no stage reads, are static bodies at their sampled poses."""
     task = tasks.STAGED_TASKS["pick_green_among_distractors"]
     assert task.passive == (1, 2, 3, 4)
-    m = mjcf.build_free(task.objects, passive=task.passive).mj_model
+    m = mjcf.build_free(task.objects, roles=task.roles).mj_model
     assert m.njnt == len(mjcf.build_free((task.objects[0],)).mj_model.jnt_type)  # hand + green
     for other in ("table", "floor", "blue_cube_box", "green_cube_box", "finger_left", "palm"):
         assert not _can_collide(m, "red_cube_box", other), other
     for other in ("table", "finger_left", "finger_right"):
         assert _can_collide(m, "green_cube_box", other), other
     move_near = tasks.STAGED_TASKS["move_near"]                # stage objects meet each other
-    m = mjcf.build_free(move_near.objects, passive=move_near.passive).mj_model
+    m = mjcf.build_free(move_near.objects, roles=move_near.roles).mj_model
     assert move_near.passive == () and _can_collide(m, "cube_box", "can_body")
+
+
+def test_the_large_bowl_is_a_static_support_the_small_one_rests_on():
+    """stack_bowls' large bowl is static: the small bowl collides with it, the hand does not."""
+    task = tasks.STAGED_TASKS["stack_bowls"]
+    assert task.roles == ("graspable", "support") and task.passive == ()
+    m = mjcf.build_free(task.objects, roles=task.roles).mj_model
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "large_bowl_joint") == -1
+    for other in ("large_bowl_base", "large_bowl_wall_near", "table", "finger_left"):
+        assert _can_collide(m, "bowl_base", other), other
+    for hand in ("finger_left", "finger_right", "palm"):
+        assert not _can_collide(m, "large_bowl_base", hand), hand
+    with pytest.raises(ValueError, match="roles"):
+        mjcf.free_objects_template(task.objects, ("graspable", "glued"))
+
+
+@pytest.mark.parametrize("where, succeeds", [
+    ("in_the_large_bowl", True), ("on_its_wall", False), ("beside_it", False)])
+def test_stacking_succeeds_on_the_large_bowls_base_only(where, succeeds):
+    env = tasks.make("stack_bowls")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(1))
+    large = state.info.start[1]
+    seat = float(jax.jit(env.view)(state.data, state.info).seat[1])
+    assert seat == pytest.approx(float(state.info.params[1]["size"]["wall"]))
+    pos = {"in_the_large_bowl": large + jnp.array([0.02, 0.0, seat]),
+           "on_its_wall": large + jnp.array([0.0, 0.0, 0.04]),
+           "beside_it": large + jnp.array([-0.13, 0.0, 0.0])}[where]
+    placed = _at(_placed(env, state, pos, grip=False, at_grasp=False), env.num_stages)
+    assert bool(jax.jit(env.success)(placed.data, placed.info)) == succeeds
+    place = env.task.stages[-1]
+    view = jax.jit(env.view)(placed.data, placed.info)
+    # the descent aims at the large bowl's seat, at its centre
+    np.testing.assert_allclose(place.goal(view), large + jnp.array([0.0, 0.0, seat]),
+                               atol=1e-6)
+    np.testing.assert_allclose(place.direction(view) @ (place.goal(view) - view.pos[0]),
+                               jnp.linalg.norm(place.goal(view) - view.pos[0]), rtol=1e-5)
 
 
 def test_distractors_start_apart_and_behind_the_green_cube():
@@ -202,15 +238,15 @@ def test_the_staged_expert_solves_every_staged_task(name):
     env = tasks.make(name)
     state, metrics = demos.run_expert(env, jax.random.split(jax.random.PRNGKey(5), 64))
     assert float(jnp.mean(metrics["success"][-1])) >= 0.9
-    if env.task.passive:  # static distractors stand where each instance's fields put them
+    static = [i for i, role in enumerate(env.task.roles) if role != "graspable"]
+    if static:  # static objects stand where each instance's fields put them
         ids = jnp.array([mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_BODY, o.name)
                          for o in env.task.objects])
         xpos = jax.jit(jax.vmap(lambda s: mjx.kinematics(
             s.info.fields.apply(env.mjx_model), s.data).xpos[ids]))(state)
         view = jax.jit(jax.vmap(env.view))(state.data, state.info)
-        passive = np.array(env.task.passive)
-        np.testing.assert_allclose(xpos[:, passive], view.pos[:, passive], atol=1e-6)
-        np.testing.assert_allclose(view.pos[:, passive], state.info.start[:, passive])
+        np.testing.assert_allclose(xpos[:, static], view.pos[:, static], atol=1e-6)
+        np.testing.assert_allclose(view.pos[:, static], state.info.start[:, static])
 
 
 @pytest.mark.heavy
