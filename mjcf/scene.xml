@@ -24,10 +24,10 @@
       <geom contype="8" conaffinity="10" condim="3" friction="1.2 0.005 0.0001" density="400"
             rgba="0.35 0.55 0.75 1"/>
     </default>
-    <!-- Objects others are set on (a bowl to stack into): static bodies that free objects
-         rest on; the hand passes through them. -->
+    <!-- Objects others are set on (a bowl to stack into): static bodies that a free object's
+         bottom geoms (bit 16, FreeObject.bottom) rest on; the hand passes through them. -->
     <default class="support">
-      <geom contype="0" conaffinity="8" condim="3" friction="1.2 0.005 0.0001"
+      <geom contype="0" conaffinity="16" condim="3" friction="1.2 0.005 0.0001"
             rgba="0.35 0.55 0.75 1"/>
     </default>
     <!-- Objects no stage acts on (distractors): static bodies, seen but never touched. -->

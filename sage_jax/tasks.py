@@ -9,7 +9,7 @@ import re
 from typing import Any
 
 from sage_jax.concepts import library
-from sage_jax.concepts.free_objects import FREE_OBJECTS, coloured_cube
+from sage_jax.concepts.free_objects import FREE_OBJECTS, FreeObject, coloured_cube
 from sage_jax.guidance.rewards import ConceptReward, RewardConfig, StagedReward
 from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
@@ -41,8 +41,9 @@ TASKS: dict[str, Task] = {t.name: t for t in (
 
 _CUBE, _CAN, _BOWL = FREE_OBJECTS["cube"], FREE_OBJECTS["can"], FREE_OBJECTS["bowl"]
 
+
 def _bowl(name: str, half_width: tuple[float, float], height: tuple[float, float],
-          wall: tuple[float, float]):
+          wall: tuple[float, float]) -> FreeObject:
     """The bowl concept with its own name and size ranges (m)."""
     return dataclasses.replace(_BOWL, name=name, param_ranges={
         **_BOWL.param_ranges, "size": {"half_width": half_width, "height": height,

@@ -38,11 +38,18 @@ _SIDE_GRASP_QUATS = ((_H, -_H, 0.0, 0.0), (_H, _H, 0.0, 0.0))
 class FreeObject:
     """A free object's blueprint: `param_ranges` (group -> name -> (lo, hi)) with its sizes
     under "size" and its placement under "pose"; `geoms` and `grasps` in the object frame;
-    `rgba` its colour (None: the scene's default)."""
+    `rgba` its colour (None: the scene's default); `bottom` the geoms that meet a support it
+    is set on (None: all)."""
 
     name: str
     param_ranges: RangeTree
     rgba: tuple[float, float, float, float] | None = None
+    bottom: tuple[str, ...] | None = None
+
+    def is_bottom(self, suffix: str) -> bool:
+        """Whether geom `suffix` is one the object rests on when set on a support (`bottom`;
+        None: every geom)."""
+        return self.bottom is None or suffix in self.bottom
 
     def sample(self, key: jax.Array, ranges: RangeTree | None = None) -> Params:
         """One instance's free parameters, uniformly from `ranges` (default: the full ones)."""
@@ -144,9 +151,11 @@ class Can(FreeObject):
 @dataclasses.dataclass(frozen=True, eq=False)
 class Bowl(FreeObject):
     """A square bowl: a base and four walls (a convex shell set) of outer half width
-    `size.half_width`, `size.height` tall; grasped across its outer walls at 45 % of its height."""
+    `size.half_width`, `size.height` tall; grasped across its outer walls at 45 % of its
+    height. Set on a support it meets it with its base alone (`bottom`)."""
 
     name: str = "bowl"
+    bottom: tuple[str, ...] | None = ("base",)
     param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
         "size": {"half_width": (0.028, 0.036), "height": (0.035, 0.05), "wall": (0.009, 0.012)},
         "pose": _placement()})

@@ -86,9 +86,9 @@ def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...
                           ) -> ET.Element:
     """An MJCF tree holding the table and one body per free object, its geoms `<name>_<suffix>`
     of the class its role names (`ROLES`; default all "graspable"): a graspable object moves on
-    a free joint `<name>_joint`; a "support" (free objects rest on it) and a "passive" one
-    (collides with nothing) are static bodies. Poses and sizes are placeholders that
-    `write_layout` fills from each object's `layout`."""
+    a free joint `<name>_joint`; a "support" (the bottom geoms of graspable objects rest on
+    it) and a "passive" one (collides with nothing) are static bodies. Poses and sizes are
+    placeholders that `write_layout` fills from each object's `layout`."""
     roles = roles or ("graspable",) * len(objects)
     if len(roles) != len(objects) or not set(roles) <= set(ROLES):
         raise ValueError(f"roles {roles} for {len(objects)} objects; allowed: {ROLES}")
@@ -106,8 +106,11 @@ def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...
         probe = obj.sample(jax.random.PRNGKey(0))
         colour = {"rgba": _fmt(obj.rgba)} if obj.rgba else {}
         for suffix in obj.geoms(probe):
+            # A graspable object's bottom geoms also meet supports (bit 16).
+            bottom = {"contype": "24"} if role == "graspable" and obj.is_bottom(suffix) else {}
             ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}", "class": role,
-                                         "type": "box", "size": "0.01 0.01 0.01", **colour})
+                                         "type": "box", "size": "0.01 0.01 0.01", **colour,
+                                         **bottom})
     return root
 
 

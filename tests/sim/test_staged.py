@@ -165,6 +165,9 @@ def test_the_large_bowl_is_a_static_support_the_small_one_rests_on():
     assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "large_bowl_joint") == -1
     for other in ("large_bowl_base", "large_bowl_wall_near", "table", "finger_left"):
         assert _can_collide(m, "bowl_base", other), other
+    # only the small bowl's base meets the support: 5 box pairs, not 25
+    assert not _can_collide(m, "bowl_wall_far", "large_bowl_base")
+    assert _can_collide(m, "bowl_wall_far", "table")
     for hand in ("finger_left", "finger_right", "palm"):
         assert not _can_collide(m, "large_bowl_base", hand), hand
     with pytest.raises(ValueError, match="roles"):
