@@ -53,8 +53,9 @@ def _bowl(name: str, half_width: tuple[float, float], height: tuple[float, float
 # The stacked bowl at the wider end of the bowl's range: below 3.1 cm half width the pinch
 # twisted it out of the fingers in 6 of the expert's 7 failures out of 64.
 _SMALL_BOWL = _bowl("bowl", (0.031, 0.036), (0.035, 0.05), (0.009, 0.012))
-# A bowl the small one fits into at any yaw within 1.2 cm of its centre: inner half width
-# ≥ 6.5 cm against the small one's corner at ≤ 5.1 cm.
+# A bowl the small one fits into at any yaw within 1.4 cm of its centre: inner half width
+# ≥ 6.5 cm against the small one's corner at ≤ 5.1 cm. Set down there, the small bowl's walls
+# never reach the large one's, so only its base meets it (`FreeObject.bottom`).
 _LARGE_BOWL = _bowl("large_bowl", (0.075, 0.085), (0.04, 0.05), (0.008, 0.01))
 _DISTRACTORS = tuple(coloured_cube(c, edge=(0.035, 0.05)) for c in ("red", "blue", "yellow",
                                                                     "purple"))
@@ -77,10 +78,10 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                                               strict=True)}}),
     # The large bowl is a static support the small one is lifted 12 cm over (its walls are 4–5
     # cm tall and the carried bowl swings about the fingers' axis), carried to within 1.2 cm
-    # of its centre and set down on its base.
+    # of its centre and set down on its base within 1.4 cm.
     StagedTask("stack_bowls", (_SMALL_BOWL, _LARGE_BOWL),
                (Lift(0, height=0.12), Carry(0, near=1, within=0.012),
-                Place(0, near=1, within=0.03, height=0.12, onto=True)),
+                Place(0, near=1, within=0.014, height=0.12, onto=True)),
                "put the small bowl into the large bowl",
                placements={"bowl": {"x": (0.32, 0.36), "y": (-0.05, 0.05)},
                            "large_bowl": {"x": (0.53, 0.57), "y": (-0.05, 0.05)}},

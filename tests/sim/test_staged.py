@@ -175,14 +175,16 @@ def test_the_large_bowl_is_a_static_support_the_small_one_rests_on():
 
 
 @pytest.mark.parametrize("where, succeeds", [
-    ("in_the_large_bowl", True), ("on_its_wall", False), ("beside_it", False)])
+    ("in_the_large_bowl", True), ("off_centre", False), ("on_its_wall", False),
+    ("beside_it", False)])
 def test_stacking_succeeds_on_the_large_bowls_base_only(where, succeeds):
     env = tasks.make("stack_bowls")
     state = jax.jit(env.reset)(jax.random.PRNGKey(1))
     large = state.info.start[1]
     seat = float(jax.jit(env.view)(state.data, state.info).seat[1])
     assert seat == pytest.approx(float(state.info.params[1]["size"]["wall"]))
-    pos = {"in_the_large_bowl": large + jnp.array([0.02, 0.0, seat]),
+    pos = {"in_the_large_bowl": large + jnp.array([0.01, 0.0, seat]),
+           "off_centre": large + jnp.array([0.02, 0.0, seat]),  # its walls would meet
            "on_its_wall": large + jnp.array([0.0, 0.0, 0.04]),
            "beside_it": large + jnp.array([-0.13, 0.0, 0.0])}[where]
     placed = _at(_placed(env, state, pos, grip=False, at_grasp=False), env.num_stages)
