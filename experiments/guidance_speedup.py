@@ -50,12 +50,17 @@ def load(run_dir: pathlib.Path) -> tuple[config.TrainConfig, list[dict]]:
     return cfg, MetricsLog(run_dir / "metrics.jsonl").read()
 
 
+def own_rows(cfg: config.TrainConfig, rows: list[dict], member: int) -> list[dict]:
+    """Member `member`'s rows of a run (all of them for a single run)."""
+    return rows if cfg.sweep.size == 1 else population.member_rows(rows, member)
+
+
 def member_steps(cfg: config.TrainConfig, rows: list[dict]) -> list[dict]:
     """Per member: seed, swept values, env steps to 80 % (its budget where it never got
     there) and whether it got there."""
     out = []
     for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
-        own = rows if cfg.sweep.size == 1 else population.member_rows(rows, m)
+        own = own_rows(cfg, rows, m)
         mine = [r for r in own if r.get("success") is not None]
         if not mine:
             continue
@@ -199,7 +204,7 @@ def member_runs(cfg: config.TrainConfig, rows: list[dict]) -> dict[str, list[lis
         label = ("sparse, terminal success" if terminal else
                  f"guided: {setting_label(values)}" if is_guided(values) else
                  "sparse, per-step success")
-        own = rows if cfg.sweep.size == 1 else population.member_rows(rows, m)
+        own = own_rows(cfg, rows, m)
         groups.setdefault(label, []).append(own)
     return groups
 
@@ -246,8 +251,7 @@ def budget_deltas(cfg: config.TrainConfig, rows: list[dict]
     paired by seed."""
     seeds = cfg.sweep.seeds
     members = list(cfg.sweep.members(cfg.seed))
-    curves = [rl_success(rows if cfg.sweep.size == 1 else population.member_rows(rows, m))
-              for m in range(len(members))]
+    curves = [rl_success(own_rows(cfg, rows, m)) for m in range(len(members))]
     first = curves[:seeds]
     out = []
     for start in range(seeds, len(members), seeds):

@@ -9,7 +9,7 @@ import re
 from typing import Any
 
 from sage_jax.concepts import library
-from sage_jax.concepts.free_objects import FREE_OBJECTS, FreeObject, coloured_cube
+from sage_jax.concepts.free_objects import FREE_OBJECTS, coloured_cube
 from sage_jax.guidance.rewards import ConceptReward, RewardConfig, StagedReward
 from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
@@ -40,23 +40,14 @@ TASKS: dict[str, Task] = {t.name: t for t in (
 
 
 _CUBE, _CAN, _BOWL = FREE_OBJECTS["cube"], FREE_OBJECTS["can"], FREE_OBJECTS["bowl"]
-
-
-def _bowl(name: str, half_width: tuple[float, float], height: tuple[float, float],
-          wall: tuple[float, float]) -> FreeObject:
-    """The bowl concept with its own name and size ranges (m)."""
-    return dataclasses.replace(_BOWL, name=name, param_ranges={
-        **_BOWL.param_ranges, "size": {"half_width": half_width, "height": height,
-                                       "wall": wall}})
-
-
 # The stacked bowl at the wider end of the bowl's range: below 3.1 cm half width the pinch
 # twisted it out of the fingers in 6 of the expert's 7 failures out of 64.
-_SMALL_BOWL = _bowl("bowl", (0.031, 0.036), (0.035, 0.05), (0.009, 0.012))
+_SMALL_BOWL = _BOWL.with_sizes("bowl", half_width=(0.031, 0.036))
 # A bowl the small one fits into at any yaw within 1.4 cm of its centre: inner half width
 # ≥ 6.5 cm against the small one's corner at ≤ 5.1 cm. Set down there, the small bowl's walls
 # never reach the large one's, so only its base meets it (`FreeObject.bottom`).
-_LARGE_BOWL = _bowl("large_bowl", (0.075, 0.085), (0.04, 0.05), (0.008, 0.01))
+_LARGE_BOWL = _BOWL.with_sizes("large_bowl", half_width=(0.075, 0.085), height=(0.04, 0.05),
+                               wall=(0.008, 0.01))
 _DISTRACTORS = tuple(coloured_cube(c, edge=(0.035, 0.05)) for c in ("red", "blue", "yellow",
                                                                     "purple"))
 STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (

@@ -46,6 +46,11 @@ class FreeObject:
     rgba: tuple[float, float, float, float] | None = None
     bottom: tuple[str, ...] | None = None
 
+    def with_sizes(self, name: str, **sizes: tuple[float, float]) -> FreeObject:
+        """The same object named `name`, with the given "size" ranges replaced (m)."""
+        ranges = {**self.param_ranges, "size": {**self.param_ranges["size"], **sizes}}
+        return dataclasses.replace(self, name=name, param_ranges=ranges)
+
     def is_bottom(self, suffix: str) -> bool:
         """Whether geom `suffix` is one the object rests on when set on a support (`bottom`;
         None: every geom)."""
@@ -221,7 +226,4 @@ def coloured_cube(colour: str, edge: tuple[float, float] | None = None) -> Cube:
     if colour not in COLOURS:
         raise ValueError(f"colour '{colour}' unknown; allowed: {sorted(COLOURS)}")
     cube = Cube(name=f"{colour}_cube", rgba=COLOURS[colour])
-    if edge is not None:
-        cube = dataclasses.replace(cube, param_ranges={**cube.param_ranges,
-                                                       "size": {"edge": edge}})
-    return cube
+    return cube if edge is None else cube.with_sizes(cube.name, edge=edge)

@@ -106,8 +106,9 @@ def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...
         probe = obj.sample(jax.random.PRNGKey(0))
         colour = {"rgba": _fmt(obj.rgba)} if obj.rgba else {}
         for suffix in obj.geoms(probe):
-            # A graspable object's bottom geoms also meet supports (bit 16).
-            bottom = {"contype": "24"} if role == "graspable" and obj.is_bottom(suffix) else {}
+            # A graspable object's bottom geoms also meet supports.
+            bottom = ({"contype": str(_FREE_BIT | _SUPPORT_BIT)}
+                      if role == "graspable" and obj.is_bottom(suffix) else {})
             ET.SubElement(body, "geom", {"name": f"{obj.name}_{suffix}", "class": role,
                                          "type": "box", "size": "0.01 0.01 0.01", **colour,
                                          **bottom})
@@ -133,8 +134,10 @@ def free_object_model(objects: tuple[FreeObject, ...], params: tuple[Params, ...
 CONTACTS = ("minimal", "full")
 HAND_GEOMS = ("palm", "wrist", "finger_left", "finger_right")
 # Contact bits: 2 = the hand against the object, 4 = object geoms of different bodies against
-# each other (MuJoCo skips a body and its parent: a part and the carcass it hangs from).
-_HAND_BIT, _PART_BIT = 2, 4
+# each other (MuJoCo skips a body and its parent: a part and the carcass it hangs from),
+# 8 = free objects (class "graspable") against the table, the floor and each other, 16 = a
+# free object's bottom geoms against supports (scene.xml's classes hold the same bits).
+_HAND_BIT, _PART_BIT, _FREE_BIT, _SUPPORT_BIT = 2, 4, 8, 16
 
 
 def with_contacts(root: ET.Element, contacts: str) -> ET.Element:
