@@ -76,3 +76,35 @@ def test_learning_curve_png(tmp_path):
              "reward/reward": 0.1 * i} for i in range(10)]
     plots.learning_curve(rows, tmp_path / "curve.png", "drawer / grpo")
     assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _three_key_sweep(run_dir):
+    """A sweep.json and metrics.jsonl of a 2 × 2 × 2 product grid, one seed per setting."""
+    import itertools
+    import json
+
+    run_dir.mkdir()
+    settings, log = [], MetricsLog(run_dir / "metrics.jsonl")
+    for m, (a, s, r) in enumerate(itertools.product([0.8, 0.5], [1.0, 0.1], [1.0, 0.2])):
+        reached = s == 0.1
+        settings.append({"values": {"reward.alpha": a, "reward.sigma": s, "reward.rho": r},
+                         "seeds": [0], "steps_to_80": {"mean": 1e6 * (1 + r) if reached else None,
+                                                       "ci95": None, "reached": int(reached)}})
+        for i in range(3):
+            log.write({"member": m, "env_steps": 1000 * (i + 1), "steps_per_s": 100.0,
+                       "success": 0.4 * i})
+    members = [{"member": m, "values": s["values"]} for m, s in enumerate(settings)]
+    (run_dir / "sweep.json").write_text(json.dumps(
+        {"grid": "product", "members": members, "settings": settings}))
+
+
+def test_sweep_heatmap_takes_its_axes_by_name(tmp_path):
+    _three_key_sweep(tmp_path / "run")
+    keys = ["reward.alpha", "reward.sigma", "reward.rho"]
+    assert plots._axes_first(keys, ("sigma", "rho"), tmp_path) == [
+        "reward.sigma", "reward.rho", "reward.alpha"]
+    figures = plots.sweep_figures(tmp_path / "run", ("sigma", "rho"))
+    assert [f.name for f in figures] == ["sweep_curves.png", "sweep_heatmap.png"]
+    assert all(f.read_bytes()[:4] == b"\x89PNG" for f in figures)
+    with pytest.raises(ValueError, match="beta: not swept .*swept: alpha, sigma, rho"):
+        plots.sweep_figures(tmp_path / "run", ("sigma", "beta"))

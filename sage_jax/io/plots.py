@@ -100,11 +100,13 @@ def compare_runs(groups: dict[str, list[list[dict]]], path: str | os.PathLike,
     plt.close(fig)
 
 
-def sweep_figures(run_dir: str | os.PathLike) -> list[pathlib.Path]:
+def sweep_figures(run_dir: str | os.PathLike, heatmap_axes: tuple[str, str] | None = None
+                  ) -> list[pathlib.Path]:
     """A sweep's figures from its sweep.json and metrics.jsonl: sweep_curves.png (success vs
     env steps, one curve per setting: the mean over its seeds and a min–max band) and, with
     two or more swept keys on a product grid, sweep_heatmap.png (mean steps to 80 % over the
-    first two keys, a panel per combination of the others; blank where no seed reached 80 %)."""
+    first two keys, or `heatmap_axes` (swept keys by their last name, e.g. ("sigma", "rho")),
+    a panel per combination of the others; blank where no seed reached 80 %)."""
     run_dir = pathlib.Path(run_dir)
     summary = json.loads((run_dir / "sweep.json").read_text())
     rows = MetricsLog(run_dir / "metrics.jsonl").read()
@@ -119,34 +121,54 @@ def sweep_figures(run_dir: str | os.PathLike) -> list[pathlib.Path]:
     out = [curves]
     settings = summary["settings"]
     keys = list(settings[0]["values"]) if settings else []
+    if heatmap_axes:
+        keys = _axes_first(keys, heatmap_axes, run_dir)
     if len(keys) >= 2 and summary.get("grid", "product") == "product":
         out.append(_heatmaps(settings, keys, run_dir / "sweep_heatmap.png"))
     return out
 
 
+def _axes_first(keys: list[str], axes: tuple[str, ...], run_dir: pathlib.Path) -> list[str]:
+    """The swept keys with those named by `axes` (by their last name) first, in that order."""
+    by_name = {k.rsplit(".", 1)[-1]: k for k in keys}
+    unknown = [a for a in axes if a not in by_name]
+    if unknown:
+        raise ValueError(f"--heatmap-axes {' '.join(unknown)}: not swept in {run_dir} "
+                         f"(swept: {', '.join(by_name)})")
+    first = [by_name[a] for a in axes]
+    return first + [k for k in keys if k not in first]
+
+
 def _heatmaps(settings: list[dict], keys: list[str], path: pathlib.Path) -> pathlib.Path:
-    """Mean steps to 80 % over keys[0] × keys[1], a panel per value of the other keys."""
+    """Mean steps to 80 % over keys[0] × keys[1] on one colour scale, a panel per value of
+    the other keys; each cell also says how many seeds reached 80 %."""
     axes_values = [sorted({s["values"][k] for s in settings}) for k in keys[:2]]
     panels = sorted({tuple(s["values"][k] for k in keys[2:]) for s in settings})
+    steps = np.full([len(panels)] + [len(v) for v in axes_values], np.nan)
+    reached = np.zeros(steps.shape, int)
+    seeds = np.zeros(steps.shape, int)
+    for s in settings:
+        p = panels.index(tuple(s["values"][k] for k in keys[2:]))
+        i, j = (axes_values[n].index(s["values"][keys[n]]) for n in range(2))
+        mean = s["steps_to_80"]["mean"]
+        steps[p, i, j] = np.nan if mean is None else mean / 1e6
+        reached[p, i, j] = s["steps_to_80"].get("reached", 0)
+        seeds[p, i, j] = len(s["seeds"])
+    scale = dict(vmin=np.nanmin(steps), vmax=np.nanmax(steps)) if np.isfinite(steps).any() else {}
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False)
-    for ax, rest in zip(axes[0], panels, strict=True):
-        grid = np.full([len(v) for v in axes_values], np.nan)
-        for s in settings:
-            if tuple(s["values"][k] for k in keys[2:]) != rest:
-                continue
-            i, j = (axes_values[n].index(s["values"][keys[n]]) for n in range(2))
-            mean = s["steps_to_80"]["mean"]
-            grid[i, j] = np.nan if mean is None else mean / 1e6
-        image = ax.imshow(grid, cmap="viridis_r", origin="lower", aspect="auto")
-        for (i, j), v in np.ndenumerate(grid):
-            ax.text(j, i, "—" if np.isnan(v) else f"{v:.2f}", ha="center", va="center",
-                    color="w", fontsize=8)
+    for p, (ax, rest) in enumerate(zip(axes[0], panels, strict=True)):
+        image = ax.imshow(steps[p], cmap="viridis_r", origin="lower", aspect="auto", **scale)
+        for (i, j), v in np.ndenumerate(steps[p]):
+            label = "—" if np.isnan(v) else f"{v:.2f}"
+            dark = not np.isnan(v) and v > (scale["vmin"] + scale["vmax"]) / 2
+            ax.text(j, i, f"{label}\n{reached[p, i, j]}/{seeds[p, i, j]}", ha="center",
+                    va="center", color="w" if dark else "k", fontsize=8)
         ax.set_xticks(range(len(axes_values[1])), [f"{v:g}" for v in axes_values[1]])
         ax.set_yticks(range(len(axes_values[0])), [f"{v:g}" for v in axes_values[0]])
         ax.set(xlabel=keys[1].split(".", 1)[1], ylabel=keys[0].split(".", 1)[1],
                title=setting_label(dict(zip(keys[2:], rest, strict=True)))
                or "steps to 80 % (M)")
-        fig.colorbar(image, ax=ax, label="env steps to 80 % (M)")
+        fig.colorbar(image, ax=ax, label="env steps to 80 % (M), seeds that got there")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -158,10 +180,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("runs", nargs="+", type=pathlib.Path, help="run directories")
     parser.add_argument("--out", default="curves.png")
     parser.add_argument("--title", default="")
+    parser.add_argument("--heatmap-axes", nargs=2, metavar=("ROWS", "COLUMNS"),
+                        help="a sweep's two keys for the heat map's axes (e.g. sigma rho)")
     args = parser.parse_args(argv)
     sweeps = [r for r in args.runs if (r / "sweep.json").is_file()]
     for run_dir in sweeps:
-        print(f"wrote {', '.join(map(str, sweep_figures(run_dir)))}")
+        try:
+            figures = sweep_figures(run_dir, args.heatmap_axes)
+        except ValueError as e:
+            raise SystemExit(str(e)) from None
+        print(f"wrote {', '.join(map(str, figures))}")
     args.runs = [r for r in args.runs if r not in sweeps]
     if not args.runs:
         return
