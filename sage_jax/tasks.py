@@ -13,7 +13,16 @@ from sage_jax.concepts.free_objects import FREE_OBJECTS, coloured_cube
 from sage_jax.guidance.rewards import ConceptReward, RewardConfig, StagedReward
 from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
-from sage_jax.sim.staged import Carry, Lift, Place, StagedEnv, StagedTask
+from sage_jax.sim.staged import (
+    FIXTURE,
+    Articulate,
+    Carry,
+    DrawerFixture,
+    Lift,
+    Place,
+    StagedEnv,
+    StagedTask,
+)
 
 
 def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sign: float = 1.0,
@@ -77,6 +86,21 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                placements={"bowl": {"x": (0.32, 0.36), "y": (-0.05, 0.05)},
                            "large_bowl": {"x": (0.53, 0.57), "y": (-0.05, 0.05)}},
                supports=(1,)),
+    # SimplerEnv's "open the top drawer and place the object into it": the drawer opened to
+    # 70 % of its stroke, the cube taken from the cabinet's top, carried over the drawer's
+    # open part and set on its floor. The cabinet stands low and faces the hand.
+    StagedTask("drawer_place", (_CUBE,),
+               (Articulate(fraction=0.7), Lift(0, height=0.05),
+                Carry(0, near=FIXTURE, within=0.02),
+                Place(0, near=FIXTURE, within=0.06, height=0.3, onto=True)),
+               "open the drawer and put the cube into it",
+               placements={"cube": {"x": (0.05, 0.08), "y": (-0.06, 0.06), "yaw": (-0.3, 0.3)}},
+               fixture=DrawerFixture(library.get("prismatic_drawer"), overrides={
+                   "carcass": {"width": (0.35, 0.5), "height": (0.16, 0.2),
+                               "depth": (0.35, 0.45)},
+                   "pose": {"x": (0.4, 0.46), "y": (-0.05, 0.05), "z": (0.12, 0.13),
+                            "yaw": (-0.2, 0.2)}}),
+               on_fixture=(0,), episode_steps=150),
 )}
 
 

@@ -18,7 +18,7 @@ from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import Grasps
 from sage_jax.concepts.blueprints import interaction_direction
 from sage_jax.sim.env import ArticulationEnv, State
-from sage_jax.sim.staged import StagedEnv, StagedState
+from sage_jax.sim.staged import FIXTURE, StagedEnv, StagedState
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -117,13 +117,19 @@ class StagedExpert(ReachGains):
     every stage is done, holding the object `overshoot` m past the last goal, or rising clear
     of it where the last stage let it go. `hold_gain` is 0 and a held object's grasp is not
     turned to: a held free object moves with the hand, and following its grasp would follow
-    its slip down or its swing about the fingers (a bowl's, turned further by the wrist)."""
+    its slip down or its swing about the fingers (a bowl's, turned further by the wrist). A
+    fixture's part is pulled with `fixture_hold_gain` (its grasp moves with the part, not
+    with the hand); once it is let go, the empty hand backs off its handle along the grasp's
+    approach until `retreat` m away, then rises to the next grasp's height before it moves
+    across (the fingers would otherwise catch the handle or the drawer's front)."""
 
     env: StagedEnv
     hold_gain: float = dataclasses.field(default=0.0, kw_only=True)
     ease_fraction: float = 0.3
     min_ease: float = 0.25
     overshoot: float = 0.01
+    fixture_hold_gain: float = 0.5
+    retreat: float = 0.06
 
     def act(self, state: StagedState) -> jax.Array:
         """The 7-D action for one env state; [7]."""
@@ -136,13 +142,34 @@ class StagedExpert(ReachGains):
         # Done: keep the object at the last goal (an action of 0 would let the hand sag under
         # its load, the targets being relative to the measured pose), `overshoot` past it.
         hold = jnp.clip(values["goal"] + self.overshoot * values["v_star"]
-                        - view.pos[values["obj"]], -self.pull_speed, self.pull_speed)
+                        - values["position"], -self.pull_speed, self.pull_speed)
         done = info.stage >= env.num_stages
         step = jnp.where(done, hold, self.pull_speed * ease * values["v_star"])
-        act = reach_then_move(self, env, data, g_pos, g_quat, view.held[values["obj"]], step,
+        on_fixture = values["obj"] == FIXTURE
+        gains = dataclasses.replace(self, hold_gain=jnp.where(on_fixture,
+                                                              self.fixture_hold_gain,
+                                                              self.hold_gain))
+        act = reach_then_move(gains, env, data, g_pos, g_quat, values["held"], step,
                               values["releases"], turn_held=False)
         rise = _action(env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
-        return jnp.where(done & values["releases"], rise, act)  # let go: clear the object
+        act = jnp.where(done & values["releases"], rise, act)  # let go: clear the object
+        if view.fixture is None:
+            return act
+        return jnp.where(on_fixture | values["held"] | done, act,
+                         self._clear_fixture(view, data, g_pos, act))
+
+    def _clear_fixture(self, view, data, g_pos: jax.Array, act: jax.Array) -> jax.Array:
+        """The empty hand's action away from the fixture's handle: back off along its grasp's
+        approach while within `retreat` of it, then rise to `g_pos`'s height [3] where it is
+        below it, else `act`; [7]."""
+        tcp_pos, _ = self.env.tcp_pose(data)
+        handle, handle_quat = view.fixture.grasps.nearest(*self.env.tcp_pose(data))
+        approach = tf.quat_to_mat(handle_quat)[:, 0]
+        back = _action(self.env, -self.pull_speed * approach, jnp.zeros(3), False)
+        up = _action(self.env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
+        below = tcp_pos[2] < g_pos[2] - 0.01
+        away = jnp.linalg.norm(tcp_pos - handle) >= self.retreat
+        return jnp.where(~away, back, jnp.where(below, up, act))
 
 
 def scripted_expert(env: ArticulationEnv | StagedEnv) -> ScriptedExpert | StagedExpert:

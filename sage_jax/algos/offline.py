@@ -254,7 +254,7 @@ class OfflineTrainer:
     def inputs(self) -> tuple[Transitions]:
         """The iteration's arguments beside the runner: the dataset (read on first use)."""
         if self._data is None:
-            env = json.loads(json.dumps(dataclasses.asdict(self.cfg.env)))
+            env = json.loads(json.dumps(dataclasses.asdict(self.env.config)))
             self._data = load(tuple(map(os.fspath, self.cfg.data)), self.cfg.task, env)
         return (self._data,)
 

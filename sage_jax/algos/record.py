@@ -113,8 +113,8 @@ def write_video(env: ArticulationEnv, keys: jax.Array, recording: mcap.Recording
                 path, width: int = 160, height: int = 120):
     """A GIF of a recording (made from `keys`) with the envs side by side, each drawn from its
     own instance's MJCF (io/video.py says which OpenGL backend it needs); returns the path."""
-    params = jax.device_get(jax.vmap(env.reset)(keys).info.params)
-    models = [mujoco.MjModel.from_xml_string(env.scene.instance_xml(env.instance_layout(
-        jax.tree.map(lambda x, e=e: x[e], params)))) for e in range(len(keys))]
+    info = jax.device_get(jax.vmap(env.reset)(keys).info)
+    models = [mujoco.MjModel.from_xml_string(env.scene.instance_xml(env.episode_layout(
+        jax.tree.map(lambda x, e=e: x[e], info)))) for e in range(len(keys))]
     frames = video.render(models, recording.steps["qpos"], width, height)
     return video.write_gif(path, frames, 1.0 / env.config.control_dt)

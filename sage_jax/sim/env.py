@@ -49,6 +49,8 @@ from sage_jax.types import EpisodeContext, PyTreeNode
 
 SUCCESS_MODES = ("half_range", "absolute")
 ARTICULATED_SOLVER_ITERATIONS = 2
+# Control steps an episode lasts unless the config or the task says otherwise.
+EPISODE_STEPS = 100
 
 
 class RewardFn(Protocol):
@@ -100,7 +102,7 @@ class EnvConfig:
 
     control_dt: float = 0.05
     sim_dt: float = 0.01
-    episode_steps: int = 100
+    episode_steps: int | None = None  # None: the task's (EPISODE_STEPS; a staged task's own)
     max_delta_pos: float = 0.03
     max_delta_rot: float = 0.15
     start_jitter: float = 0.03
@@ -118,6 +120,12 @@ class EnvConfig:
     grasp_opening: float = 0.6
     object_points: int = 256
 
+    def with_task_defaults(self, episode_steps: int) -> EnvConfig:
+        """This config with the task's episode length where it leaves that to the task."""
+        if self.episode_steps is not None:
+            return self
+        return dataclasses.replace(self, episode_steps=episode_steps)
+
     @property
     def substeps(self) -> int:
         """Physics steps per control step."""
@@ -128,8 +136,9 @@ class EnvConfig:
         if self.sim_dt <= 0 or self.control_dt <= 0 or abs(n - round(n)) > 1e-6 or n < 1:
             raise ValueError(f"control_dt ({self.control_dt}) must be a positive multiple of "
                              f"sim_dt ({self.sim_dt})")
-        if self.episode_steps < 1:
-            raise ValueError(f"episode_steps must be >= 1, got {self.episode_steps}")
+        if self.episode_steps is not None and self.episode_steps < 1:
+            raise ValueError(f"episode_steps must be >= 1 or null (the task's), got "
+                             f"{self.episode_steps}")
         if self.solver_iterations is not None and self.solver_iterations < 1:
             raise ValueError(f"solver_iterations must be >= 1 or null (the task's), got "
                              f"{self.solver_iterations}")
@@ -235,7 +244,7 @@ class ArticulationEnv:
                  param_ranges: Mapping | None = None):
         self.task = task
         self.reward = reward
-        self.config = config or EnvConfig()
+        self.config = (config or EnvConfig()).with_task_defaults(EPISODE_STEPS)
         self.blueprint = task.blueprint
         self.param_ranges = param_ranges or self.blueprint.param_ranges
         if len(task.instructions) != len(self.blueprint.parts):
@@ -467,9 +476,9 @@ class ArticulationEnv:
         image = camera.render(model, mjx.kinematics(model, state.data), state.info.target)
         return cam.part_point_cloud(key, image["points"], image["seg"], num_points, noise_std)
 
-    def instance_layout(self, params: Params) -> Layout:
-        """The layout of one instance's free parameters (for its MJCF: `scene.instance_xml`)."""
-        return self.blueprint.layout(params)
+    def episode_layout(self, info: EpisodeInfo) -> Layout:
+        """The layout of one episode's instance (for its MJCF: `scene.instance_xml`)."""
+        return self.blueprint.layout(info.params)
 
     @property
     def observation_size(self) -> dict[str, tuple[int, ...]]:

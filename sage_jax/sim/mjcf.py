@@ -82,9 +82,10 @@ def compose(*templates: str | ET.Element) -> ET.Element:
 ROLES = ("graspable", "support", "passive")
 
 
-def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...] | None = None
-                          ) -> ET.Element:
-    """An MJCF tree holding the table and one body per free object, its geoms `<name>_<suffix>`
+def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...] | None = None,
+                          table: bool = True) -> ET.Element:
+    """An MJCF tree holding the table (unless not `table`) and one body per free object, its
+    geoms `<name>_<suffix>`
     of the class its role names (`ROLES`; default all "graspable"): a graspable object moves on
     a free joint `<name>_joint`; a "support" (the bottom geoms of graspable objects rest on
     it) and a "passive" one (collides with nothing) are static bodies. Poses and sizes are
@@ -95,10 +96,11 @@ def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...
     root = ET.Element("mujoco", model="free_objects")
     world = ET.SubElement(root, "worldbody")
     t = TABLE
-    ET.SubElement(world, "geom", name="table", type="box", conaffinity="8", condim="3",
-                  pos=_fmt([t["x"], t["y"], 0.5 * t["top"]]),
-                  size=_fmt([t["half_x"], t["half_y"], 0.5 * t["top"]]),
-                  rgba="0.6 0.6 0.58 1")
+    if table:
+        ET.SubElement(world, "geom", name="table", type="box", conaffinity="8", condim="3",
+                      pos=_fmt([t["x"], t["y"], 0.5 * t["top"]]),
+                      size=_fmt([t["half_x"], t["half_y"], 0.5 * t["top"]]),
+                      rgba="0.6 0.6 0.58 1")
     for obj, role in zip(objects, roles, strict=True):
         body = ET.SubElement(world, "body", name=obj.name)
         if role == "graspable":
@@ -314,13 +316,35 @@ def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
                         ls_iterations, timestep)
 
 
+def with_supports(root: ET.Element, names: tuple[str, ...]) -> ET.Element:
+    """The tree with the named geoms also holding free objects (conaffinity bit 16: they meet
+    the objects' bottom geoms)."""
+    root = ET.fromstring(ET.tostring(root))
+    geoms = {g.get("name"): g for g in root.iter("geom")}
+    missing = [n for n in names if n not in geoms]
+    if missing:
+        raise MJCFError(f"support geoms {missing} are not in the scene")
+    for name in names:
+        geom = geoms[name]
+        geom.set("conaffinity", str(int(geom.get("conaffinity", "0")) | _SUPPORT_BIT))
+        geom.set("condim", "3")
+    return root
+
+
 @functools.cache
 def build_free(objects: tuple[FreeObject, ...], iterations: int = SOLVER["solver_iterations"],
                ls_iterations: int = SOLVER["ls_iterations"], timestep: float = 0.01,
-               roles: tuple[str, ...] | None = None) -> SceneModel:
+               roles: tuple[str, ...] | None = None, fixture: Blueprint | None = None,
+               fixture_supports: tuple[str, ...] = ()) -> SceneModel:
     """Compile the table and free `objects` (`free_objects_template`, `roles` as there) at
     their mid-range sizes; per-env sizes are `SceneModel.fields` of the objects' merged
-    layouts."""
-    nominal = merge_layouts([o.layout(mid_params(o)) for o in objects])
-    return _scene_model(compose(free_objects_template(objects, roles)), nominal, None,
-                        iterations, ls_iterations, timestep)
+    layouts. With a `fixture` (an articulated object's blueprint) the scene holds it instead
+    of the table, its `fixture_supports` geoms holding free objects (`with_supports`)."""
+    layouts = [o.layout(mid_params(o)) for o in objects]
+    templates = [free_objects_template(objects, roles, table=fixture is None)]
+    if fixture is not None:
+        layouts.append(fixture.layout(mid_params(fixture)))
+        templates.insert(0, fixture.template)
+    tree = with_supports(compose(*templates), fixture_supports)
+    return _scene_model(tree, merge_layouts(layouts), fixture, iterations, ls_iterations,
+                        timestep)

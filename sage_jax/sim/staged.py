@@ -18,9 +18,16 @@ Stages:
   down) and let go; done when it rests on the table (`onto`: on `near`, a support such as a
   bowl to stack into), is no longer held and is still within `within` of `near`.
 
+- `Articulate(fraction)`: open the task's fixture (an articulated object, `Fixture`) to
+  `fraction` of its part's range; P_k the joint's fraction of the range, v* the part's.
+
 A task's objects have roles (`StagedTask.roles`): graspable ones move on free joints; supports
 (`StagedTask.supports`) are static bodies free objects rest on; objects no stage reads are
-static and collide with nothing.
+static and collide with nothing. A task may also have one fixture: its geoms named in
+`Fixture.supports` hold free objects (a cabinet's top, a drawer's box), objects listed in
+`StagedTask.on_fixture` start on its top, and a stage reads it as object `FIXTURE`: its
+receptacle, the point an object set into the part rests at (`Carry`/`Place` with
+`near=FIXTURE`).
 
 An object is held when the TCP is within `engage_distance` of one of its grasps with the
 fingers commanded shut and still apart (closed on something: an empty grip shuts them).
@@ -36,16 +43,26 @@ from collections.abc import Mapping
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 from mujoco import mjx
 
 from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import Grasps
-from sage_jax.concepts.blueprints import BodyPose, Layout, Params, RangeTree
+from sage_jax.concepts.blueprints import (
+    Blueprint,
+    BodyPose,
+    KinematicParams,
+    Layout,
+    Params,
+    RangeTree,
+    StructuralParams,
+    interaction_direction,
+)
 from sage_jax.concepts.free_objects import SOLVER, TABLE, FreeObject
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
-from sage_jax.sim.env import EnvConfig, concluded, first_potential, started
+from sage_jax.sim.env import EPISODE_STEPS, EnvConfig, concluded, first_potential, started
 from sage_jax.sim.hand import Hand
 from sage_jax.types import EpisodeContext, PyTreeNode
 
@@ -54,13 +71,28 @@ UP = (0.0, 0.0, 1.0)
 HELD_OPENING = 0.15
 # An object rests on the table when its bottom is within this of the table's top (m).
 REST_TOLERANCE = 0.01
+# A stage's object index for the task's fixture: the last row of an `ObjectsView`.
+FIXTURE = -1
+
+
+class FixtureView(PyTreeNode):
+    """What stages read of a task's fixture: its part's joint position as a fraction of the
+    range, signed toward the goal [], the range's length [], v* at the part's first grasp [3]
+    and its world grasps [K, 3], [K, 4]."""
+
+    fraction: jax.Array
+    span: jax.Array
+    v_star: jax.Array
+    grasps: Grasps
 
 
 class ObjectsView(PyTreeNode):
     """What stages read of one env: each object's position [n, 3] (its bottom's centre) and
     quaternion [n, 4], its position at the episode's start [n, 3], its world grasps
     [n, K, 3], [n, K, 4], whether the gripper holds it [n] and the height above its bottom
-    at which an object set on it rests [n]."""
+    at which an object set on it rests [n]. With a fixture, the rows of pos, quat, start,
+    held and seat have one more, last (`FIXTURE`): its receptacle (at the start: where it is
+    once `Articulate` is done) and whether the part is held; and `fixture` is its view."""
 
     pos: jax.Array
     quat: jax.Array
@@ -68,6 +100,7 @@ class ObjectsView(PyTreeNode):
     grasps: Grasps
     held: jax.Array
     seat: jax.Array
+    fixture: FixtureView | None = None
 
 
 def _flat_distance(a: jax.Array, b: jax.Array) -> jax.Array:
@@ -97,6 +130,14 @@ class Stage:
     def releases(self, v: ObjectsView) -> jax.Array:
         """Whether the fingers should open (the stage lets its object go); []."""
         return jnp.zeros((), bool)
+
+    def grasps(self, v: ObjectsView) -> Grasps:
+        """The world grasps of what the stage moves; [K, 3], [K, 4]."""
+        return Grasps(pos=v.grasps.pos[self.obj], quat=v.grasps.quat[self.obj])
+
+    def position(self, v: ObjectsView) -> jax.Array:
+        """The point the stage moves toward its goal; [3]."""
+        return v.pos[self.obj]
 
     @property
     def objects(self) -> tuple[int, ...]:
@@ -199,10 +240,86 @@ class Place(Stage):
 
 
 @dataclasses.dataclass(frozen=True)
+class Articulate(Stage):
+    """Move the fixture's part to `fraction` of its range (toward the goal) and let it go."""
+
+    obj: int = FIXTURE
+    fraction: float = 0.7
+
+    def progress(self, v: ObjectsView) -> jax.Array:
+        return v.fixture.fraction / self.fraction
+
+    def direction(self, v: ObjectsView) -> jax.Array:
+        return v.fixture.v_star
+
+    def position(self, v: ObjectsView) -> jax.Array:
+        """The part's first grasp."""
+        return v.fixture.grasps.pos[0]
+
+    def goal(self, v: ObjectsView) -> jax.Array:
+        """The first grasp once the part is there (along v*: exact for a slide)."""
+        left = (self.fraction - v.fixture.fraction) * v.fixture.span
+        return self.position(v) + left * v.fixture.v_star
+
+    def grasps(self, v: ObjectsView) -> Grasps:
+        return v.fixture.grasps
+
+    def done(self, v: ObjectsView) -> jax.Array:
+        return v.fixture.fraction >= self.fraction
+
+    def releases(self, v: ObjectsView) -> jax.Array:
+        return self.done(v)
+
+
+@dataclasses.dataclass(frozen=True)
+class Fixture:
+    """An articulated object of a staged task: a concept's `blueprint` with its parameter
+    ranges narrowed by `overrides` (as `Blueprint.narrow` takes them), moved toward
+    `goal_sign`; `supports` names its geoms that free objects rest on or in."""
+
+    blueprint: Blueprint
+    overrides: Mapping[str, Mapping[str, object]] = dataclasses.field(default_factory=dict)
+    supports: tuple[str, ...] = ()
+    goal_sign: float = 1.0
+
+    @property
+    def ranges(self) -> RangeTree:
+        return self.blueprint.narrow(self.overrides)
+
+    def top(self, p: Params) -> jax.Array:
+        """The height of its top face in the object frame (where objects start); []."""
+        raise NotImplementedError
+
+    def receptacle(self, p: Params, p_s: StructuralParams, q: jax.Array) -> jax.Array:
+        """The world point an object set into the part rests at, the part at q; [3]."""
+        raise NotImplementedError
+
+
+@dataclasses.dataclass(frozen=True)
+class DrawerFixture(Fixture):
+    """A cabinet with a drawer (`PrismaticDrawer`): objects start on the carcass's top and go
+    into the drawer's box, on its floor midway along the part pulled out of the carcass."""
+
+    supports: tuple[str, ...] = ("carcass_top", "part_bottom", "part_left", "part_right",
+                                 "part_back", "part_front")
+
+    def top(self, p):
+        return p["carcass"]["height"]
+
+    def receptacle(self, p, p_s, q):
+        floor = self.blueprint.part_geoms(p, 0)["part_bottom"]
+        local = jnp.stack([0.5 * q, 0.0 * q, floor.pos[2] + floor.size[2]])
+        part = self.blueprint.part_pose(p_s, KinematicParams(q=q))
+        return part.pos + tf.quat_rotate(part.quat, local)
+
+
+@dataclasses.dataclass(frozen=True)
 class StagedTask:
     """A task of `stages` on free `objects`; `placements` narrows objects' pose ranges
     (object name -> pose name -> (lo, hi)) so that they start apart; `supports` indexes the
-    objects others are set on (static)."""
+    objects others are set on (static); `fixture` is an articulated object, and the objects
+    `on_fixture` indexes start on its top, their pose's x, y and yaw in its frame;
+    `episode_steps` is its episode's length where the env config leaves that to the task."""
 
     name: str
     objects: tuple[FreeObject, ...]
@@ -211,6 +328,21 @@ class StagedTask:
     placements: Mapping[str, Mapping[str, tuple[float, float]]] = dataclasses.field(
         default_factory=dict)
     supports: tuple[int, ...] = ()
+    fixture: Fixture | None = None
+    on_fixture: tuple[int, ...] = ()
+    episode_steps: int = EPISODE_STEPS
+
+    def __post_init__(self):
+        uses_fixture = any(FIXTURE in s.objects for s in self.stages) or self.on_fixture
+        if uses_fixture and self.fixture is None:
+            raise ValueError(f"task '{self.name}': a stage or on_fixture reads a fixture, "
+                             "and the task has none")
+        if self.fixture is not None and not any(isinstance(s, Articulate)
+                                                for s in self.stages):
+            raise ValueError(f"task '{self.name}' has a fixture and no Articulate stage")
+        if any(self.roles[i] != "graspable" for i in self.on_fixture):
+            raise ValueError(f"task '{self.name}': on_fixture {self.on_fixture} must index "
+                             "graspable objects (a stage moves them)")
 
     @property
     def instructions(self) -> tuple[str, ...]:
@@ -239,7 +371,8 @@ class StagedTask:
 class StagedInfo(PyTreeNode):
     """Per-env episode bookkeeping: rng [2], step [] int32, each object's free parameters, the
     model fields, the objects' start positions [n, 3], the active stage [] int32, the latched
-    success flag [] and Φ of the current state [] (potential shaping, else 0)."""
+    success flag [], Φ of the current state [] (potential shaping, else 0) and, with a
+    fixture, its free parameters and its part's P_s."""
 
     rng: jax.Array
     step: jax.Array
@@ -249,6 +382,8 @@ class StagedInfo(PyTreeNode):
     stage: jax.Array
     succeeded: jax.Array
     potential: jax.Array
+    fixture_params: Params | None = None
+    fixture_ps: StructuralParams | None = None
 
 
 class StagedState(PyTreeNode):
@@ -276,10 +411,13 @@ class StagedEnv:
     def __init__(self, task: StagedTask, reward, config: EnvConfig | None = None):
         self.task = task
         self.reward = reward
-        self.config = config or EnvConfig()
+        self.config = (config or EnvConfig()).with_task_defaults(task.episode_steps)
         iterations = self.config.solver_iterations or SOLVER["solver_iterations"]
+        fixture = task.fixture
         self.scene = mjcf.build_free(task.objects, iterations, self.config.ls_iterations,
-                                     self.config.sim_dt, task.roles)
+                                     self.config.sim_dt, task.roles,
+                                     fixture.blueprint if fixture else None,
+                                     fixture.supports if fixture else ())
         mj = self.mj_model = self.scene.mj_model
         self.mjx_model = self.scene.mjx_model
         self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
@@ -288,10 +426,16 @@ class StagedEnv:
         self._object_qadr = [None if role != "graspable" else
                              int(mj.jnt_qposadr[jid(f"{o.name}_joint")])
                              for o, role in zip(task.objects, task.roles, strict=True)]
+        # qpos addresses of the fixture's part joints, by part.
+        self._fixture_qadr = np.asarray([mj.jnt_qposadr[jid(n)]
+                                         for n in fixture.blueprint.joint_names]
+                                        if fixture else [], np.int32)
         self._data0 = mjx.make_data(mj)
+        # The camera's movable parts: the objects, then the fixture's parts.
+        parts = tuple(o.name for o in task.objects) + (fixture.blueprint.part_names
+                                                       if fixture else ())
         camera = lambda name: cam.Camera.from_model(mj, name, self.config.camera_width,
-                                                    self.config.camera_height,
-                                                    tuple(o.name for o in task.objects))
+                                                    self.config.camera_height, parts)
         self.camera = camera("front") if self.config.camera else None
         self.wrist_camera = camera("wrist") if self.config.wrist_camera else None
 
@@ -319,13 +463,16 @@ class StagedEnv:
     def _new_episode(self, rng: jax.Array) -> tuple[StagedInfo, jax.Array, jax.Array]:
         """Sample the objects and the start state: its info, qpos [nq] and ctrl [nu]."""
         with jax.named_scope("reset"):
-            rng, k_hand, *k_obj = jax.random.split(rng, 2 + len(self.task.objects))
-            objects = self.task.objects
+            rng, k_hand, k_fixture, *k_obj = jax.random.split(rng, 3 + len(self.task.objects))
+            objects, fixture = self.task.objects, self.task.fixture
             params = tuple(o.sample(k, self.task.ranges(o)) for o, k in zip(objects, k_obj,
                                                                             strict=True))
+            f_params = fixture.blueprint.sample(k_fixture, fixture.ranges) if fixture else None
             layouts = [o.layout(p) for o, p in zip(objects, params, strict=True)]
+            if fixture:
+                layouts.append(fixture.blueprint.layout(f_params))
             fields = self.scene.fields(mjcf.merge_layouts(layouts))
-            poses = [o.rest_pose(p) for o, p in zip(objects, params, strict=True)]
+            poses = [self._start_pose(i, p, f_params) for i, p in enumerate(params)]
             qpos = self._data0.qpos
             for adr, pose in zip(self._object_qadr, poses, strict=True):
                 if adr is not None:
@@ -333,11 +480,32 @@ class StagedEnv:
             jitter = self.config.start_jitter * jax.random.uniform(k_hand, (3,), jnp.float32,
                                                                    -1.0, 1.0)
             qpos, ctrl = self.hand.start(qpos, jitter)
+            f_ps = fixture.blueprint.structural_params(f_params) if fixture else None
+            start = jnp.stack([p.pos for p in poses])
+            if fixture:  # the receptacle where it will be once opened
+                stage = next(s for s in self.task.stages if isinstance(s, Articulate))
+                lo, hi = f_ps.joint_range[0], f_ps.joint_range[1]
+                q = lo + stage.fraction * (hi - lo) if fixture.goal_sign > 0 else \
+                    hi - stage.fraction * (hi - lo)
+                start = jnp.concatenate([start, fixture.receptacle(f_params, f_ps, q)[None]])
             info = StagedInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
-                              fields=fields, start=jnp.stack([p.pos for p in poses]),
-                              stage=jnp.zeros((), jnp.int32), succeeded=jnp.zeros((), bool),
-                              potential=jnp.zeros((), jnp.float32))
+                              fields=fields, start=start, stage=jnp.zeros((), jnp.int32),
+                              succeeded=jnp.zeros((), bool),
+                              potential=jnp.zeros((), jnp.float32),
+                              fixture_params=f_params, fixture_ps=f_ps)
             return info, qpos, ctrl
+
+    def _start_pose(self, index: int, p: Params, fixture_params: Params | None) -> BodyPose:
+        """Where object `index` starts: at rest on the table, or on the fixture's top with its
+        placement in the fixture's frame (`StagedTask.on_fixture`)."""
+        pose = self.task.objects[index].rest_pose(p)
+        if index not in self.task.on_fixture:
+            return pose
+        fixture = self.task.fixture
+        frame = fixture.blueprint.object_pose(fixture_params)
+        local = pose.pos.at[2].set(fixture.top(fixture_params))
+        return BodyPose(pos=frame.pos + tf.quat_rotate(frame.quat, local),
+                        quat=tf.quat_mul(frame.quat, pose.quat))
 
     # ---- the objects and the stages --------------------------------------------------------
     def view(self, data: mjx.Data, info: StagedInfo) -> ObjectsView:
@@ -357,18 +525,46 @@ class StagedEnv:
                           for g in grasps.pos]) & closed_on
         seat = jnp.stack([o.seat_height(p) for o, p in zip(self.task.objects, info.params,
                                                              strict=True)])
-        return ObjectsView(pos=pos, quat=quat, start=info.start, grasps=grasps, held=held,
+        view = ObjectsView(pos=pos, quat=quat, start=info.start, grasps=grasps, held=held,
                            seat=seat)
+        return view if self.task.fixture is None else self._with_fixture(view, data, info)
+
+    def _with_fixture(self, view: ObjectsView, data: mjx.Data, info: StagedInfo
+                      ) -> ObjectsView:
+        """The view with the fixture's row (its receptacle) and `FixtureView`."""
+        fixture, p, p_s = self.task.fixture, info.fixture_params, info.fixture_ps
+        blueprint = fixture.blueprint
+        q = data.qpos[jnp.asarray(self._fixture_qadr)[blueprint.target(p)]]
+        lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+        fraction = (q - lo) / (hi - lo) if fixture.goal_sign > 0 else (hi - q) / (hi - lo)
+        grasps = blueprint.grasp_set(p, p_s, KinematicParams(q=q))
+        held = self.hand.near(grasps.pos, data, self.config.engage_distance) & \
+            self.hand.closing(data) & (self.hand.opening(data) > HELD_OPENING)
+        part = blueprint.part_pose(p_s, KinematicParams(q=q))
+        row = lambda a, b: jnp.concatenate([a, jnp.asarray(b, a.dtype)[None]])
+        return view.replace(
+            pos=row(view.pos, fixture.receptacle(p, p_s, q)), quat=row(view.quat, part.quat),
+            held=row(view.held, held), seat=row(view.seat, 0.0),
+            fixture=FixtureView(fraction=fraction, span=hi - lo, grasps=grasps,
+                                v_star=interaction_direction(p_s, grasps.pos[0],
+                                                             fixture.goal_sign)))
 
     def stage_values(self, view: ObjectsView, stage: jax.Array) -> dict[str, jax.Array]:
         """The active stage's progress [] (1 at its goal), v* [3], goal point [3], test [],
-        release flag [], its object's index [] and grasps [K, 3], [K, 4]; past the last
-        stage, the last stage's."""
+        release flag [], its object's index [], grasps [K, 3], [K, 4], the point it moves [3]
+        and whether that is held []; past the last stage, the last stage's."""
         values = [{"progress": s.progress(view), "v_star": s.direction(view),
                    "goal": s.goal(view), "done": s.done(view), "releases": s.releases(view),
-                   "grasp_pos": view.grasps.pos[s.obj], "grasp_quat": view.grasps.quat[s.obj],
+                   "grasp_pos": s.grasps(view).pos, "grasp_quat": s.grasps(view).quat,
+                   "position": s.position(view), "held": view.held[s.obj],
                    "obj": jnp.asarray(s.obj, jnp.int32)}
                   for s in self.task.stages]
+        # A fixture's grasp set may be larger than an object's: repeat grasps up to the
+        # largest (the nearest is unchanged), so the stages' values stack.
+        k = max(v["grasp_pos"].shape[0] for v in values)
+        for v in values:
+            for key in ("grasp_pos", "grasp_quat"):
+                v[key] = jnp.pad(v[key], ((0, k - v[key].shape[0]), (0, 0)), mode="edge")
         return _select(values, jnp.minimum(stage, self.num_stages - 1))
 
     def advance_stage(self, stage: jax.Array, view: ObjectsView) -> jax.Array:
@@ -440,7 +636,7 @@ class StagedEnv:
         """v*_t of the active stage [3] and whether the gripper holds its object []."""
         view = self.view(data, info)
         values = self.stage_values(view, info.stage)
-        return values["v_star"], view.held[values["obj"]] & (info.stage < self.num_stages)
+        return values["v_star"], values["held"] & (info.stage < self.num_stages)
 
     def reward_terms(self, data: mjx.Data, info: StagedInfo, final: jax.Array | bool = False,
                      success: jax.Array | None = None) -> dict[str, jax.Array]:
@@ -463,10 +659,10 @@ class StagedEnv:
     def _observe(self, data: mjx.Data, info: StagedInfo) -> dict[str, jax.Array]:
         """proprio [14] (as `ArticulationEnv`'s); privileged [14]: the active stage's nearest
         grasp − TCP, its progress, the stage index as a fraction of the stages, v*, its goal
-        point − the held object's position, the rotation from the TCP to that grasp
-        (axis-angle; a free object's yaw varies per instance, so its grasps' orientation is
-        not implied by the rest); instruction [] int32 (0: one instruction); stage [] int32;
-        with the camera the images of `_images`."""
+        point − the point the stage moves (its object's position), the rotation from the TCP
+        to that grasp (axis-angle; a free object's yaw varies per instance, so its grasps'
+        orientation is not implied by the rest); instruction [] int32 (0: one instruction);
+        stage [] int32; with the camera the images of `_images`."""
         with jax.named_scope("observe"):
             tcp_pos, tcp_quat = self.tcp_pose(data)
             elapsed = info.step.astype(jnp.float32) / self.config.episode_steps
@@ -478,10 +674,18 @@ class StagedEnv:
             privileged = jnp.concatenate([
                 grasp - tcp_pos, values["progress"][None],
                 (info.stage.astype(jnp.float32) / self.num_stages)[None], values["v_star"],
-                values["goal"] - view.pos[values["obj"]], turn])
+                values["goal"] - values["position"], turn])
             obs = {"proprio": self.hand.proprio(data, elapsed), "privileged": privileged,
                    "instruction": jnp.zeros((), jnp.int32), "stage": info.stage}
-            return {**obs, **self._images(data, info, values["obj"])}
+            return {**obs, **self._images(data, info, self._camera_target(info, values["obj"]))}
+
+    def _camera_target(self, info: StagedInfo, obj: jax.Array) -> jax.Array:
+        """The camera's part index of stage object `obj` (the fixture's target part after the
+        objects); [] int32."""
+        if self.task.fixture is None:
+            return obj
+        part = len(self.task.objects) + self.task.fixture.blueprint.target(info.fixture_params)
+        return jnp.where(obj == FIXTURE, part, obj)
 
     def _images(self, data: mjx.Data, info: StagedInfo, target: jax.Array
                 ) -> dict[str, jax.Array]:
@@ -497,10 +701,13 @@ class StagedEnv:
             images.update(wrist_depth=wrist["depth"], wrist_seg=wrist["seg"])
         return images
 
-    def instance_layout(self, params: tuple[Params, ...]) -> Layout:
-        """The layout of one instance's objects (for its MJCF: `scene.instance_xml`)."""
-        return mjcf.merge_layouts([o.layout(p) for o, p in zip(self.task.objects, params,
-                                                                strict=True)])
+    def episode_layout(self, info: StagedInfo) -> Layout:
+        """The layout of one episode's objects and fixture (for its MJCF:
+        `scene.instance_xml`)."""
+        layouts = [o.layout(p) for o, p in zip(self.task.objects, info.params, strict=True)]
+        if self.task.fixture is not None:
+            layouts.append(self.task.fixture.blueprint.layout(info.fixture_params))
+        return mjcf.merge_layouts(layouts)
 
     @property
     def observation_size(self) -> dict[str, tuple[int, ...]]:

@@ -1,0 +1,142 @@
+"""Staged tasks with an articulated fixture (`drawer_place`): what collides with what, the
+cube's start on the cabinet, the Articulate stage and the receptacle on hand-set drawer
+positions, the place test inside the drawer, and the task's own episode length."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from sage_jax import tasks
+from sage_jax.concepts import transforms as tf
+from sage_jax.concepts.free_objects import FREE_OBJECTS
+from sage_jax.sim import mjcf
+from sage_jax.sim.env import EnvConfig
+from sage_jax.sim.staged import FIXTURE, Articulate, Lift, StagedTask
+
+CUBE = 0
+
+
+def _can_collide(m, a: str, b: str) -> bool:
+    """MuJoCo's contype/conaffinity filter for two named geoms."""
+    ga, gb = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in (a, b))
+    return bool((m.geom_contype[ga] & m.geom_conaffinity[gb])
+                or (m.geom_contype[gb] & m.geom_conaffinity[ga]))
+
+
+@pytest.fixture(scope="module")
+def drawer_place():
+    """drawer_place's env, one reset instance, and jitted view / success."""
+    env = tasks.make("drawer_place")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    return env, state, jax.jit(env.view), jax.jit(env.success)
+
+
+def _with(env, state, q: float, cube_pos=None, stage: int = 0):
+    """The state with the drawer's joint at q, the cube's free joint at `cube_pos` [3]
+    (upright; None: where it is), the hand 30 cm above everything with open fingers, and
+    the stage index `stage`."""
+    qpos = state.data.qpos.at[int(env._fixture_qadr[0])].set(q)
+    if cube_pos is not None:
+        adr = int(env._object_qadr[CUBE])
+        qpos = qpos.at[adr:adr + 3].set(jnp.asarray(cube_pos))
+    qpos = qpos.at[env.hand.qadr[2]].set(0.3).at[env.hand.finger_qadr].set(env.hand.finger_open)
+    data = state.data.replace(qpos=qpos, ctrl=state.data.ctrl.at[-2:].set(env.hand.finger_open))
+    return state.replace(data=data, info=state.info.replace(stage=jnp.int32(stage)))
+
+
+def test_the_cube_meets_the_cabinets_top_and_the_drawer_and_the_hand_passes_the_carcass():
+    task = tasks.STAGED_TASKS["drawer_place"]
+    m = tasks.make("drawer_place").mj_model
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table") == -1
+    for support in ("carcass_top", "part_bottom", "part_left", "part_right", "part_back",
+                    "part_front", "floor", "finger_left"):
+        assert _can_collide(m, "cube_box", support), support
+    for other in ("carcass_left", "carcass_bottom", "handle_bar"):
+        assert not _can_collide(m, "cube_box", other), other
+    assert not _can_collide(m, "part_bottom", "carcass_bottom")  # the drawer slides freely
+    assert not _can_collide(m, "finger_left", "carcass_top")
+    assert _can_collide(m, "finger_left", "handle_bar")
+    with pytest.raises(mjcf.MJCFError, match=r"support geoms \['carcass_lid'\]"):
+        mjcf.build_free(task.objects, roles=task.roles, fixture=task.fixture.blueprint,
+                        fixture_supports=("carcass_lid",))
+
+
+def test_the_cube_starts_on_the_cabinets_top(drawer_place):
+    """At every reset the cube stands on the carcass's top, behind its front edge and within
+    its width."""
+    env, _, _, _ = drawer_place
+    for key in jax.random.split(jax.random.PRNGKey(2), 8):
+        state = jax.jit(env.reset)(key)
+        p = state.info.fixture_params
+        frame = env.task.fixture.blueprint.object_pose(p)
+        cube = state.info.start[CUBE]
+        assert float(cube[2]) == pytest.approx(float(frame.pos[2] + p["carcass"]["height"]),
+                                               abs=1e-5)
+        local = tf.quat_rotate(tf.quat_conj(frame.quat), cube - frame.pos)
+        half_edge = 0.5 * float(state.info.params[CUBE]["size"]["edge"])
+        assert float(local[0]) - half_edge > 0.0
+        assert abs(float(local[1])) + half_edge < 0.5 * float(p["carcass"]["width"])
+
+
+def test_the_articulate_stage_reads_the_drawer_and_its_receptacle_moves_with_it(drawer_place):
+    env, state, view, _ = drawer_place
+    articulate = env.task.stages[0]
+    assert isinstance(articulate, Articulate)
+    lo, hi = (float(x) for x in state.info.fixture_ps.joint_range)
+    closed = view(_with(env, state, lo).data, state.info)
+    half = view(_with(env, state, lo + 0.5 * (hi - lo)).data, state.info)
+    opened = view(_with(env, state, lo + 0.75 * (hi - lo)).data, state.info)
+    assert float(half.fixture.fraction) == pytest.approx(0.5, abs=1e-5)
+    assert float(articulate.progress(half)) == pytest.approx(0.5 / 0.7, abs=1e-5)
+    assert not bool(articulate.done(half)) and bool(articulate.done(opened))
+    axis = state.info.fixture_ps.axis_dir
+    np.testing.assert_allclose(half.fixture.v_star, axis, atol=1e-6)  # a slide: its axis
+    # the handle's grasps slide out with the drawer, the receptacle by half as much
+    dq = 0.5 * (hi - lo)
+    np.testing.assert_allclose(half.fixture.grasps.pos - closed.fixture.grasps.pos,
+                               jnp.broadcast_to(dq * axis, closed.fixture.grasps.pos.shape),
+                               atol=1e-5)
+    np.testing.assert_allclose(half.pos[FIXTURE] - closed.pos[FIXTURE], 0.5 * dq * axis,
+                               atol=1e-5)
+    # at the start the receptacle is where it will be once the stage is done
+    at_goal = view(_with(env, state, lo + 0.7 * (hi - lo)).data, state.info)
+    np.testing.assert_allclose(state.info.start[FIXTURE], at_goal.pos[FIXTURE], atol=1e-5)
+
+
+@pytest.mark.parametrize("where, succeeds", [
+    ("in_the_drawer", True), ("on_the_cabinet", False), ("above_the_drawer", False),
+    ("on_the_floor", False)])
+def test_the_cube_placed_succeeds_on_the_drawers_floor_only(drawer_place, where, succeeds):
+    env, state, view, success = drawer_place
+    lo, hi = (float(x) for x in state.info.fixture_ps.joint_range)
+    q = lo + 0.75 * (hi - lo)
+    receptacle = view(_with(env, state, q).data, state.info).pos[FIXTURE]
+    pos = {"in_the_drawer": receptacle + jnp.array([0.01, 0.01, 0.0]),
+           "on_the_cabinet": state.info.start[CUBE],
+           "above_the_drawer": receptacle + jnp.array([0.0, 0.0, 0.08]),
+           "on_the_floor": receptacle.at[2].set(0.0) - jnp.array([0.25, 0.0, 0.0])}[where]
+    placed = _with(env, state, q, pos, stage=env.num_stages)
+    assert bool(success(placed.data, placed.info)) == succeeds
+
+
+def test_a_staged_task_sets_its_episode_length_unless_the_config_does():
+    assert tasks.make("drawer_place").config.episode_steps == 150
+    assert tasks.make("drawer_place", episode_steps=120).config.episode_steps == 120
+    assert tasks.make("pick_can").config.episode_steps == 100
+    assert tasks.make("drawer").config.episode_steps == 100
+    with pytest.raises(ValueError, match="episode_steps must be >= 1 or null"):
+        EnvConfig(episode_steps=0)
+
+
+def test_a_task_reading_a_fixture_needs_one_and_its_articulate_stage():
+    cube = FREE_OBJECTS["cube"]
+    with pytest.raises(ValueError, match="has none"):
+        StagedTask("t", (cube,), (Articulate(), Lift(0)), "open it")
+    fixture = tasks.STAGED_TASKS["drawer_place"].fixture
+    with pytest.raises(ValueError, match="no Articulate stage"):
+        StagedTask("t", (cube,), (Lift(0),), "lift it", fixture=fixture)
+    with pytest.raises(ValueError, match="on_fixture"):
+        StagedTask("t", (cube, cube), (Articulate(), Lift(0)), "lift it", fixture=fixture,
+                   on_fixture=(1,))
