@@ -49,6 +49,7 @@ TASKS: dict[str, Task] = {t.name: t for t in (
 
 
 _CUBE, _CAN, _BOWL = FREE_OBJECTS["cube"], FREE_OBJECTS["can"], FREE_OBJECTS["bowl"]
+_STAPLER = FREE_OBJECTS["stapler"]
 # The stacked bowl at the wider end of the bowl's range: below 3.1 cm half width the pinch
 # twisted it out of the fingers in 6 of the expert's 7 failures out of 64.
 _SMALL_BOWL = _BOWL.with_sizes("bowl", half_width=(0.031, 0.036))
@@ -101,6 +102,22 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                    "pose": {"x": (0.4, 0.46), "y": (-0.05, 0.05), "z": (0.12, 0.13),
                             "yaw": (-0.2, 0.2)}}),
                on_fixture=(0,), episode_steps=150),
+    # The paper's real-world "put the stapler into the lower drawer": a storage cabinet's
+    # lower drawer pulled out to 90 % of a long stroke (the stapler is up to 15 cm long), the
+    # stapler taken from the cabinet's top, lengthwise, and set on the drawer's floor.
+    StagedTask("stapler_to_drawer", (_STAPLER,),
+               (Articulate(fraction=0.9), Lift(0, height=0.05),
+                Carry(0, near=FIXTURE, within=0.02),
+                Place(0, near=FIXTURE, within=0.06, height=0.3, onto=True)),
+               "put the stapler into the lower drawer",
+               placements={"stapler": {"x": (0.1, 0.12), "y": (-0.06, 0.06),
+                                       "yaw": (-0.15, 0.15)}},
+               fixture=DrawerFixture(library.get("storage_furniture"), part=1, overrides={
+                   "carcass": {"width": (0.42, 0.5), "height": (0.4, 0.44)},
+                   "joint": {"slide": (0.22, 0.26)}, "target": {"part": (1.0, 1.99)},
+                   "pose": {"x": (0.4, 0.46), "y": (-0.05, 0.05), "z": (0.12, 0.13),
+                            "yaw": (-0.2, 0.2)}}),
+               on_fixture=(0,), episode_steps=180),
 )}
 
 

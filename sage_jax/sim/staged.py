@@ -275,16 +275,30 @@ class Articulate(Stage):
 class Fixture:
     """An articulated object of a staged task: a concept's `blueprint` with its parameter
     ranges narrowed by `overrides` (as `Blueprint.narrow` takes them), moved toward
-    `goal_sign`; `supports` names its geoms that free objects rest on or in."""
+    `goal_sign`."""
 
     blueprint: Blueprint
     overrides: Mapping[str, Mapping[str, object]] = dataclasses.field(default_factory=dict)
-    supports: tuple[str, ...] = ()
     goal_sign: float = 1.0
 
     @property
     def ranges(self) -> RangeTree:
         return self.blueprint.narrow(self.overrides)
+
+    @property
+    def supports(self) -> tuple[str, ...]:
+        """Its geoms that free objects rest on or in."""
+        return ()
+
+    def fraction_of(self, p_s: StructuralParams, q: jax.Array) -> jax.Array:
+        """The joint position q as a fraction of the part's range toward the goal; []."""
+        lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+        return ((q - lo) if self.goal_sign > 0 else (hi - q)) / (hi - lo)
+
+    def joint_at(self, p_s: StructuralParams, fraction: float) -> jax.Array:
+        """The joint position `fraction` of the part's range toward the goal; []."""
+        lo, hi = p_s.joint_range[0], p_s.joint_range[1]
+        return lo + fraction * (hi - lo) if self.goal_sign > 0 else hi - fraction * (hi - lo)
 
     def top(self, p: Params) -> jax.Array:
         """The height of its top face in the object frame (where objects start); []."""
@@ -297,17 +311,25 @@ class Fixture:
 
 @dataclasses.dataclass(frozen=True)
 class DrawerFixture(Fixture):
-    """A cabinet with a drawer (`PrismaticDrawer`): objects start on the carcass's top and go
-    into the drawer's box, on its floor midway along the part pulled out of the carcass."""
+    """A cabinet with drawers (`PrismaticDrawer`, `StorageFurniture`), of which drawer `part`
+    (an index into the blueprint's parts; the overrides must make it the target) is opened:
+    objects start on the carcass's top and go into that drawer's box, on its floor midway
+    along the part pulled out of the carcass."""
 
-    supports: tuple[str, ...] = ("carcass_top", "part_bottom", "part_left", "part_right",
-                                 "part_back", "part_front")
+    part: int = 0
+
+    @property
+    def supports(self):
+        name = self.blueprint.part_names[self.part]
+        return ("carcass_top", *(f"{name}_{g}" for g in ("bottom", "left", "right", "back",
+                                                          "front")))
 
     def top(self, p):
         return p["carcass"]["height"]
 
     def receptacle(self, p, p_s, q):
-        floor = self.blueprint.part_geoms(p, 0)["part_bottom"]
+        name = self.blueprint.part_names[self.part]
+        floor = self.blueprint.part_geoms(p, self.part)[f"{name}_bottom"]
         local = jnp.stack([0.5 * q, 0.0 * q, floor.pos[2] + floor.size[2]])
         part = self.blueprint.part_pose(p_s, KinematicParams(q=q))
         return part.pos + tf.quat_rotate(part.quat, local)
@@ -484,9 +506,7 @@ class StagedEnv:
             start = jnp.stack([p.pos for p in poses])
             if fixture:  # the receptacle where it will be once opened
                 stage = next(s for s in self.task.stages if isinstance(s, Articulate))
-                lo, hi = f_ps.joint_range[0], f_ps.joint_range[1]
-                q = lo + stage.fraction * (hi - lo) if fixture.goal_sign > 0 else \
-                    hi - stage.fraction * (hi - lo)
+                q = fixture.joint_at(f_ps, stage.fraction)
                 start = jnp.concatenate([start, fixture.receptacle(f_params, f_ps, q)[None]])
             info = StagedInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
                               fields=fields, start=start, stage=jnp.zeros((), jnp.int32),
@@ -527,25 +547,26 @@ class StagedEnv:
                                                              strict=True)])
         view = ObjectsView(pos=pos, quat=quat, start=info.start, grasps=grasps, held=held,
                            seat=seat)
-        return view if self.task.fixture is None else self._with_fixture(view, data, info)
+        if self.task.fixture is None:
+            return view
+        return self._with_fixture(view, data, info, closed_on)
 
-    def _with_fixture(self, view: ObjectsView, data: mjx.Data, info: StagedInfo
-                      ) -> ObjectsView:
-        """The view with the fixture's row (its receptacle) and `FixtureView`."""
+    def _with_fixture(self, view: ObjectsView, data: mjx.Data, info: StagedInfo,
+                      closed_on: jax.Array) -> ObjectsView:
+        """The view with the fixture's row (its receptacle) and `FixtureView`; `closed_on`:
+        whether the fingers are shut on something []."""
         fixture, p, p_s = self.task.fixture, info.fixture_params, info.fixture_ps
         blueprint = fixture.blueprint
         q = data.qpos[jnp.asarray(self._fixture_qadr)[blueprint.target(p)]]
-        lo, hi = p_s.joint_range[0], p_s.joint_range[1]
-        fraction = (q - lo) / (hi - lo) if fixture.goal_sign > 0 else (hi - q) / (hi - lo)
         grasps = blueprint.grasp_set(p, p_s, KinematicParams(q=q))
-        held = self.hand.near(grasps.pos, data, self.config.engage_distance) & \
-            self.hand.closing(data) & (self.hand.opening(data) > HELD_OPENING)
+        held = self.hand.near(grasps.pos, data, self.config.engage_distance) & closed_on
         part = blueprint.part_pose(p_s, KinematicParams(q=q))
         row = lambda a, b: jnp.concatenate([a, jnp.asarray(b, a.dtype)[None]])
         return view.replace(
             pos=row(view.pos, fixture.receptacle(p, p_s, q)), quat=row(view.quat, part.quat),
             held=row(view.held, held), seat=row(view.seat, 0.0),
-            fixture=FixtureView(fraction=fraction, span=hi - lo, grasps=grasps,
+            fixture=FixtureView(fraction=fixture.fraction_of(p_s, q),
+                                span=p_s.joint_range[1] - p_s.joint_range[0], grasps=grasps,
                                 v_star=interaction_direction(p_s, grasps.pos[0],
                                                              fixture.goal_sign)))
 

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
 from sage_jax import tasks
 from sage_jax.concepts import transforms as tf
@@ -37,7 +38,7 @@ def _with(env, state, q: float, cube_pos=None, stage: int = 0):
     """The state with the drawer's joint at q, the cube's free joint at `cube_pos` [3]
     (upright; None: where it is), the hand 30 cm above everything with open fingers, and
     the stage index `stage`."""
-    qpos = state.data.qpos.at[int(env._fixture_qadr[0])].set(q)
+    qpos = state.data.qpos.at[int(env._fixture_qadr[env.task.fixture.part])].set(q)
     if cube_pos is not None:
         adr = int(env._object_qadr[CUBE])
         qpos = qpos.at[adr:adr + 3].set(jnp.asarray(cube_pos))
@@ -140,3 +141,27 @@ def test_a_task_reading_a_fixture_needs_one_and_its_articulate_stage():
     with pytest.raises(ValueError, match="on_fixture"):
         StagedTask("t", (cube, cube), (Articulate(), Lift(0)), "lift it", fixture=fixture,
                    on_fixture=(1,))
+
+
+@pytest.mark.parametrize("name", ["drawer_place", "stapler_to_drawer"])
+def test_the_receptacle_lies_on_the_opened_drawers_floor_in_the_simulator(name):
+    """The receptacle is on the top face of the target drawer's floor geom as MuJoCo places
+    it (its instance's fields, the drawer at its stage's goal), outside the carcass's front."""
+    env = tasks.make(name)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(4))
+    fixture, articulate = env.task.fixture, env.task.stages[0]
+    lo, hi = (float(x) for x in state.info.fixture_ps.joint_range)
+    opened = _with(env, state, lo + articulate.fraction * (hi - lo))
+    floor_name = fixture.supports[1]
+    assert floor_name == f"{fixture.blueprint.part_names[fixture.part]}_bottom"
+    floor = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, floor_name)
+    model = opened.info.fields.apply(env.mjx_model)
+    data = jax.jit(mjx.kinematics)(model, opened.data)
+    receptacle = jax.jit(env.view)(opened.data, opened.info).pos[FIXTURE]
+    local = tf.quat_rotate(tf.quat_conj(tf.mat_to_quat(data.geom_xmat[floor])),
+                           receptacle - data.geom_xpos[floor])
+    size = model.geom_size[floor]
+    assert float(local[2]) == pytest.approx(float(size[2]), abs=1e-5)
+    assert np.all(np.abs(np.asarray(local[:2])) < np.asarray(size[:2]))
+    frame = fixture.blueprint.object_pose(opened.info.fixture_params)
+    assert float(tf.quat_rotate(tf.quat_conj(frame.quat), receptacle - frame.pos)[0]) < 0.0
