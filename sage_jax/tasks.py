@@ -13,16 +13,8 @@ from sage_jax.concepts.free_objects import FREE_OBJECTS, coloured_cube
 from sage_jax.guidance.rewards import ConceptReward, RewardConfig, StagedReward
 from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
-from sage_jax.sim.staged import (
-    FIXTURE,
-    Articulate,
-    Carry,
-    DrawerFixture,
-    Lift,
-    Place,
-    StagedEnv,
-    StagedTask,
-)
+from sage_jax.sim.staged import StagedEnv, StagedTask
+from sage_jax.sim.stages import FIXTURE, Articulate, Carry, DrawerFixture, Lift, Place
 
 
 def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sign: float = 1.0,

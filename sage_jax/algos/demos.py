@@ -18,7 +18,8 @@ from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.assets import Grasps
 from sage_jax.concepts.blueprints import interaction_direction
 from sage_jax.sim.env import ArticulationEnv, State
-from sage_jax.sim.staged import FIXTURE, StagedEnv, StagedState
+from sage_jax.sim.staged import StagedEnv, StagedState
+from sage_jax.sim.stages import FIXTURE
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

@@ -14,7 +14,8 @@ from sage_jax.concepts import transforms as tf
 from sage_jax.concepts.free_objects import FREE_OBJECTS
 from sage_jax.sim import mjcf
 from sage_jax.sim.env import EnvConfig
-from sage_jax.sim.staged import FIXTURE, Articulate, Lift, StagedTask
+from sage_jax.sim.staged import StagedTask
+from sage_jax.sim.stages import FIXTURE, Articulate, Lift
 
 CUBE = 0
 
