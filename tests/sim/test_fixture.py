@@ -1,6 +1,7 @@
-"""Staged tasks with an articulated fixture (`drawer_place`): what collides with what, the
-cube's start on the cabinet, the Articulate stage and the receptacle on hand-set drawer
-positions, the place test inside the drawer, and the task's own episode length."""
+"""Staged tasks with an articulated fixture (`drawer_place`, `stapler_to_drawer`): what
+collides with what, the object's start on the cabinet (and, heavy, its rest there untouched),
+the Articulate stage and the receptacle on hand-set drawer positions, the place test inside
+the drawer, and the task's own episode length."""
 
 import jax
 import jax.numpy as jnp
@@ -166,3 +167,21 @@ def test_the_receptacle_lies_on_the_opened_drawers_floor_in_the_simulator(name):
     assert np.all(np.abs(np.asarray(local[:2])) < np.asarray(size[:2]))
     frame = fixture.blueprint.object_pose(opened.info.fixture_params)
     assert float(tf.quat_rotate(tf.quat_conj(frame.quat), receptacle - frame.pos)[0]) < 0.0
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("name", ["drawer_place", "stapler_to_drawer"])
+def test_the_object_rests_on_the_cabinet_and_the_drawer_stays_shut_untouched(name):
+    """With the hand still, over an episode the object stays where it started on the
+    cabinet's top (it rests on the support geom) and the drawer does not move."""
+    env = tasks.make(name)
+    reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+    state = reset(jax.random.split(jax.random.PRNGKey(1), 2))
+    still = jnp.zeros((2, env.action_size)).at[:, 6].set(-1.0)
+    for _ in range(env.config.episode_steps - 1):
+        state = step(state, still)
+    view = jax.vmap(env.view)(state.data, state.info)
+    drift = np.abs(np.asarray(view.pos[:, CUBE] - state.info.start[:, CUBE])).max()
+    assert drift < 1e-3, drift
+    np.testing.assert_allclose(view.fixture.fraction, 0.0, atol=1e-3)
+    assert not bool(jnp.any(state.done))
