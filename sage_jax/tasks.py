@@ -50,6 +50,17 @@ _SMALL_BOWL = _BOWL.with_sizes("bowl", half_width=(0.031, 0.036))
 # never reach the large one's, so only its base meets it (`FreeObject.bottom`).
 _LARGE_BOWL = _BOWL.with_sizes("large_bowl", half_width=(0.075, 0.085), height=(0.04, 0.05),
                                wall=(0.008, 0.01))
+
+
+def _into_fixture(fraction: float) -> tuple:
+    """Open the fixture's part to `fraction` of its range, then lift object 0 5 cm off the
+    fixture's top, carry it to 2 cm of the receptacle and set it there (within 6 cm), from as
+    high as 30 cm above."""
+    return (Articulate(fraction=fraction), Lift(0, height=0.05),
+            Carry(0, near=FIXTURE, within=0.02),
+            Place(0, near=FIXTURE, within=0.06, height=0.3, onto=True))
+
+
 _DISTRACTORS = tuple(coloured_cube(c, edge=(0.035, 0.05)) for c in ("red", "blue", "yellow",
                                                                     "purple"))
 STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
@@ -82,10 +93,7 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
     # SimplerEnv's "open the top drawer and place the object into it": the drawer opened to
     # 70 % of its stroke, the cube taken from the cabinet's top, carried over the drawer's
     # open part and set on its floor. The cabinet stands low and faces the hand.
-    StagedTask("drawer_place", (_CUBE,),
-               (Articulate(fraction=0.7), Lift(0, height=0.05),
-                Carry(0, near=FIXTURE, within=0.02),
-                Place(0, near=FIXTURE, within=0.06, height=0.3, onto=True)),
+    StagedTask("drawer_place", (_CUBE,), _into_fixture(0.7),
                "open the drawer and put the cube into it",
                placements={"cube": {"x": (0.05, 0.08), "y": (-0.06, 0.06), "yaw": (-0.3, 0.3)}},
                fixture=DrawerFixture(library.get("prismatic_drawer"), overrides={
@@ -97,10 +105,7 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
     # The paper's real-world "put the stapler into the lower drawer": a storage cabinet's
     # lower drawer pulled out to 90 % of a long stroke (the stapler is up to 15 cm long), the
     # stapler taken from the cabinet's top, lengthwise, and set on the drawer's floor.
-    StagedTask("stapler_to_drawer", (_STAPLER,),
-               (Articulate(fraction=0.9), Lift(0, height=0.05),
-                Carry(0, near=FIXTURE, within=0.02),
-                Place(0, near=FIXTURE, within=0.06, height=0.3, onto=True)),
+    StagedTask("stapler_to_drawer", (_STAPLER,), _into_fixture(0.9),
                "put the stapler into the lower drawer",
                placements={"stapler": {"x": (0.1, 0.12), "y": (-0.06, 0.06),
                                        "yaw": (-0.15, 0.15)}},

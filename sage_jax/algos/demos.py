@@ -122,7 +122,8 @@ class StagedExpert(ReachGains):
     fixture's part is pulled with `fixture_hold_gain` (its grasp moves with the part, not
     with the hand); once it is let go, the empty hand backs off its handle along the grasp's
     approach until `retreat` m away, then rises to the next grasp's height before it moves
-    across (the fingers would otherwise catch the handle or the drawer's front)."""
+    across, so the open fingers, which collide with the handle and a drawer's front, pass
+    above them."""
 
     env: StagedEnv
     hold_gain: float = dataclasses.field(default=0.0, kw_only=True)
@@ -163,8 +164,8 @@ class StagedExpert(ReachGains):
         """The empty hand's action away from the fixture's handle: back off along its grasp's
         approach while within `retreat` of it, then rise to `g_pos`'s height [3] where it is
         below it, else `act`; [7]."""
-        tcp_pos, _ = self.env.tcp_pose(data)
-        handle, handle_quat = view.fixture.grasps.nearest(*self.env.tcp_pose(data))
+        tcp_pos, tcp_quat = self.env.tcp_pose(data)
+        handle, handle_quat = view.fixture.grasps.nearest(tcp_pos, tcp_quat)
         approach = tf.quat_to_mat(handle_quat)[:, 0]
         back = _action(self.env, -self.pull_speed * approach, jnp.zeros(3), False)
         up = _action(self.env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)

@@ -85,11 +85,11 @@ ROLES = ("graspable", "support", "passive")
 def free_objects_template(objects: tuple[FreeObject, ...], roles: tuple[str, ...] | None = None,
                           table: bool = True) -> ET.Element:
     """An MJCF tree holding the table (unless not `table`) and one body per free object, its
-    geoms `<name>_<suffix>`
-    of the class its role names (`ROLES`; default all "graspable"): a graspable object moves on
-    a free joint `<name>_joint`; a "support" (the bottom geoms of graspable objects rest on
-    it) and a "passive" one (collides with nothing) are static bodies. Poses and sizes are
-    placeholders that `write_layout` fills from each object's `layout`."""
+    geoms `<name>_<suffix>` of the class its role names (`ROLES`; default all "graspable"): a
+    graspable object moves on a free joint `<name>_joint`; a "support" (the bottom geoms of
+    graspable objects rest on it) and a "passive" one (collides with nothing) are static
+    bodies. Poses and sizes are placeholders that `write_layout` fills from each object's
+    `layout`."""
     roles = roles or ("graspable",) * len(objects)
     if len(roles) != len(objects) or not set(roles) <= set(ROLES):
         raise ValueError(f"roles {roles} for {len(objects)} objects; allowed: {ROLES}")
@@ -314,6 +314,13 @@ def build(blueprint: Blueprint, iterations: int = 2, ls_iterations: int = 6,
     tree = with_contacts(compose(blueprint.template), contacts)
     return _scene_model(tree, blueprint.layout(mid_params(blueprint)), blueprint, iterations,
                         ls_iterations, timestep)
+
+
+def collides(mj: mujoco.MjModel, a: str, b: str) -> bool:
+    """Whether MuJoCo's contype/conaffinity filter lets the geoms named `a` and `b` collide."""
+    ga, gb = _ids(mj, mujoco.mjtObj.mjOBJ_GEOM, (a, b))
+    return bool((mj.geom_contype[ga] & mj.geom_conaffinity[gb])
+                or (mj.geom_contype[gb] & mj.geom_conaffinity[ga]))
 
 
 def with_supports(root: ET.Element, names: tuple[str, ...]) -> ET.Element:

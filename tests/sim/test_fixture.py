@@ -21,12 +21,6 @@ from sage_jax.sim.stages import FIXTURE, Articulate, Lift
 CUBE = 0
 
 
-def _can_collide(m, a: str, b: str) -> bool:
-    """MuJoCo's contype/conaffinity filter for two named geoms."""
-    ga, gb = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in (a, b))
-    return bool((m.geom_contype[ga] & m.geom_conaffinity[gb])
-                or (m.geom_contype[gb] & m.geom_conaffinity[ga]))
-
 
 @pytest.fixture(scope="module")
 def drawer_place():
@@ -52,15 +46,16 @@ def _with(env, state, q: float, cube_pos=None, stage: int = 0):
 def test_the_cube_meets_the_cabinets_top_and_the_drawer_and_the_hand_passes_the_carcass():
     task = tasks.STAGED_TASKS["drawer_place"]
     m = tasks.make("drawer_place").mj_model
-    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table") == -1
+    with pytest.raises(mjcf.MJCFError, match=r"lacks .*\['table'\]"):  # no table here
+        mjcf.collides(m, "cube_box", "table")
     for support in ("carcass_top", "part_bottom", "part_left", "part_right", "part_back",
                     "part_front", "floor", "finger_left"):
-        assert _can_collide(m, "cube_box", support), support
+        assert mjcf.collides(m, "cube_box", support), support
     for other in ("carcass_left", "carcass_bottom", "handle_bar"):
-        assert not _can_collide(m, "cube_box", other), other
-    assert not _can_collide(m, "part_bottom", "carcass_bottom")  # the drawer slides freely
-    assert not _can_collide(m, "finger_left", "carcass_top")
-    assert _can_collide(m, "finger_left", "handle_bar")
+        assert not mjcf.collides(m, "cube_box", other), other
+    assert not mjcf.collides(m, "part_bottom", "carcass_bottom")  # the drawer slides freely
+    assert not mjcf.collides(m, "finger_left", "carcass_top")
+    assert mjcf.collides(m, "finger_left", "handle_bar")
     with pytest.raises(mjcf.MJCFError, match=r"support geoms \['carcass_lid'\]"):
         mjcf.build_free(task.objects, roles=task.roles, fixture=task.fixture.blueprint,
                         fixture_supports=("carcass_lid",))

@@ -134,12 +134,6 @@ def test_untouched_objects_stay_at_rest_over_an_episode(move_near):
     assert not bool(jnp.any(state.done))
 
 
-def _can_collide(m, a: str, b: str) -> bool:
-    """MuJoCo's contype/conaffinity filter for two named geoms."""
-    ga, gb = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in (a, b))
-    return bool((m.geom_contype[ga] & m.geom_conaffinity[gb])
-                or (m.geom_contype[gb] & m.geom_conaffinity[ga]))
-
 
 def test_distractors_are_static_and_collide_with_nothing():
     """Only the pairs a stage uses collide: the green cube with the hand and the table; the
@@ -149,12 +143,12 @@ def test_distractors_are_static_and_collide_with_nothing():
     m = mjcf.build_free(task.objects, roles=task.roles).mj_model
     assert m.njnt == len(mjcf.build_free((task.objects[0],)).mj_model.jnt_type)  # hand + green
     for other in ("table", "floor", "blue_cube_box", "green_cube_box", "finger_left", "palm"):
-        assert not _can_collide(m, "red_cube_box", other), other
+        assert not mjcf.collides(m, "red_cube_box", other), other
     for other in ("table", "finger_left", "finger_right"):
-        assert _can_collide(m, "green_cube_box", other), other
+        assert mjcf.collides(m, "green_cube_box", other), other
     move_near = tasks.STAGED_TASKS["move_near"]                # stage objects meet each other
     m = mjcf.build_free(move_near.objects, roles=move_near.roles).mj_model
-    assert move_near.passive == () and _can_collide(m, "cube_box", "can_body")
+    assert move_near.passive == () and mjcf.collides(m, "cube_box", "can_body")
 
 
 def test_the_large_bowl_is_a_static_support_the_small_one_rests_on():
@@ -164,12 +158,12 @@ def test_the_large_bowl_is_a_static_support_the_small_one_rests_on():
     m = mjcf.build_free(task.objects, roles=task.roles).mj_model
     assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "large_bowl_joint") == -1
     for other in ("large_bowl_base", "large_bowl_wall_near", "table", "finger_left"):
-        assert _can_collide(m, "bowl_base", other), other
+        assert mjcf.collides(m, "bowl_base", other), other
     # only the small bowl's base meets the support: 5 box pairs, not 25
-    assert not _can_collide(m, "bowl_wall_far", "large_bowl_base")
-    assert _can_collide(m, "bowl_wall_far", "table")
+    assert not mjcf.collides(m, "bowl_wall_far", "large_bowl_base")
+    assert mjcf.collides(m, "bowl_wall_far", "table")
     for hand in ("finger_left", "finger_right", "palm"):
-        assert not _can_collide(m, "large_bowl_base", hand), hand
+        assert not mjcf.collides(m, "large_bowl_base", hand), hand
     with pytest.raises(ValueError, match="roles"):
         mjcf.free_objects_template(task.objects, ("graspable", "glued"))
 
