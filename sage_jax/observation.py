@@ -42,7 +42,7 @@ VOCABULARY = (
     "kitchen", "bucket", "handle", "cabinet", "storage", "furniture", "upper", "lower",
     "middle", "top", "bottom", "left", "right", "first", "second", "third", "part",
     "raise", "window", "sash", "kettle", "pick", "can", "cube", "move", "near", "place",
-    "put", "into", "on", "bowl", "stapler", "green", "small", "large", "stack",
+    "put", "into", "on", "bowl", "stapler", "green", "small", "large", "stack", "and", "it",
 )
 _INDEX = {w: i for i, w in enumerate(VOCABULARY)}
 

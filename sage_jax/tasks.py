@@ -50,6 +50,10 @@ _SMALL_BOWL = _BOWL.with_sizes("bowl", half_width=(0.031, 0.036))
 # never reach the large one's, so only its base meets it (`FreeObject.bottom`).
 _LARGE_BOWL = _BOWL.with_sizes("large_bowl", half_width=(0.075, 0.085), height=(0.04, 0.05),
                                wall=(0.008, 0.01))
+# The kitchen pot's open tub (the paper's task puts the cube into a pot without its lid): a
+# static support 9–12 cm tall whose inner half width (≥ 8 cm) takes the cube at any yaw.
+_POT = _BOWL.with_sizes("pot", half_width=(0.095, 0.115), height=(0.09, 0.12),
+                        wall=(0.008, 0.012))
 
 
 def _into_fixture(fraction: float) -> tuple:
@@ -89,6 +93,15 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                "put the small bowl into the large bowl",
                placements={"bowl": {"x": (0.32, 0.36), "y": (-0.05, 0.05)},
                            "large_bowl": {"x": (0.53, 0.57), "y": (-0.05, 0.05)}},
+               supports=(1,)),
+    # The paper's real-world "put the cube into the pot": lifted 17 cm (over the pot's walls,
+    # at most 12 cm tall), carried to 2 cm of the pot's centre and set on its base within 4 cm.
+    StagedTask("cube_to_pot", (_CUBE, _POT),
+               (Lift(0, height=0.17), Carry(0, near=1, within=0.02),
+                Place(0, near=1, within=0.04, height=0.17, onto=True)),
+               "put the cube into the pot",
+               placements={"cube": {"x": (0.3, 0.34), "y": (-0.05, 0.05)},
+                           "pot": {"x": (0.55, 0.6), "y": (-0.05, 0.05)}},
                supports=(1,)),
     # SimplerEnv's "open the top drawer and place the object into it": the drawer opened to
     # 70 % of its stroke, the cube taken from the cabinet's top, carried over the drawer's
