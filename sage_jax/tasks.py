@@ -14,7 +14,16 @@ from sage_jax.guidance.rewards import ConceptReward, RewardConfig, StagedReward
 from sage_jax.sim import mjcf, urdf
 from sage_jax.sim.env import ArticulationEnv, EnvConfig, Task
 from sage_jax.sim.staged import StagedEnv, StagedTask
-from sage_jax.sim.stages import FIXTURE, Articulate, Carry, DrawerFixture, Lift, Place
+from sage_jax.sim.stages import (
+    FIXTURE,
+    MOUTH,
+    Articulate,
+    Carry,
+    DrawerFixture,
+    Lift,
+    MicrowaveFixture,
+    Place,
+)
 
 
 def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sign: float = 1.0,
@@ -128,6 +137,20 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
                    "pose": {"x": (0.4, 0.46), "y": (-0.05, 0.05), "z": (0.12, 0.13),
                             "yaw": (-0.2, 0.2)}}),
                on_fixture=(0,), episode_steps=180),
+    # The paper's real-world "put the bowl into the microwave": the microwave on the table,
+    # its door opened to 85 % of its swing; the bowl, in front of the control panel's side
+    # (clear of the door's sweep), lifted 5 cm, carried to the microwave's mouth, in to 2 cm
+    # of its floor's centre and set there within 5 cm.
+    StagedTask("bowl_to_microwave", (_SMALL_BOWL,),
+               (Articulate(fraction=0.85), Lift(0, height=0.05),
+                Carry(0, near=MOUTH, within=0.02), Carry(0, near=FIXTURE, within=0.02),
+                Place(0, near=FIXTURE, within=0.05, height=0.05, onto=True)),
+               "put the bowl into the microwave",
+               placements={"bowl": {"x": (0.24, 0.28), "y": (-0.27, -0.23), "yaw": (-0.15, 0.15)}},
+               fixture=MicrowaveFixture(library.get("microwave"), overrides={
+                   "pose": {"x": (0.36, 0.4), "y": (0.05, 0.1), "z": 0.12,
+                            "yaw": (-0.1, 0.1)}}),
+               episode_steps=300),
 )}
 
 

@@ -81,10 +81,11 @@ class ScriptedExpert(ReachGains):
 
 def reach_then_move(expert: ReachGains, env, data, g_pos: jax.Array, g_quat: jax.Array,
                     holding: jax.Array, step: jax.Array,
-                    release: jax.Array | bool = False, turn_held: bool = True) -> jax.Array:
+                    release: jax.Array | bool = False, turn_held: jax.Array | bool = True
+                    ) -> jax.Array:
     """The experts' rule with their `ReachGains`: approach the grasp (g_pos [3], g_quat [4])
     down the funnel and close on it; while `holding`, move the TCP by `step` [3] (kept on
-    the grasp by `hold_gain`) and, with `turn_held`, keep turning it to the grasp's
+    the grasp by `hold_gain`) and, with `turn_held` [], keep turning it to the grasp's
     orientation; `release` opens the fingers; [7]."""
     tcp_pos, tcp_quat = env.tcp_pose(data)
     approach = tf.quat_to_mat(g_quat)[:, 0]
@@ -97,7 +98,7 @@ def reach_then_move(expert: ReachGains, env, data, g_pos: jax.Array, g_quat: jax
     close = (holding | (jnp.linalg.norm(offset) < expert.close_radius)) & ~release
     target = jnp.where(holding, tcp_pos + step + expert.hold_gain * (g_pos - tcp_pos),
                        g_pos - standoff * approach)
-    turn = rot if turn_held else jnp.where(holding, 0.0, rot)
+    turn = jnp.where(holding & ~jnp.asarray(turn_held), 0.0, rot)
     return _action(env, target - tcp_pos, turn, close)
 
 
@@ -119,11 +120,12 @@ class StagedExpert(ReachGains):
     of it where the last stage let it go. `hold_gain` is 0 and a held object's grasp is not
     turned to: a held free object moves with the hand, and following its grasp would follow
     its slip down or its swing about the fingers (a bowl's, turned further by the wrist). A
-    fixture's part is pulled with `fixture_hold_gain` (its grasp moves with the part, not
-    with the hand); once it is let go, the empty hand backs off its handle along the grasp's
-    approach until `retreat` m away, then rises to the next grasp's height before it moves
-    across, so the open fingers, which collide with the handle and a drawer's front, pass
-    above them."""
+    fixture's part is pulled with `fixture_hold_gain` and its grasp turned to (the grasp moves
+    and turns with the part, not with the hand); once it is let go, the empty hand backs off
+    its handle along the grasp's approach until `retreat` m away, then, while its way to the
+    next grasp crosses the part's footprint grown by `clearance` m (the open fingers' reach),
+    rises over the part before it moves on (`_clear_fixture`), so the open fingers, which
+    collide with the handle, a drawer's front and a door, pass above them."""
 
     env: StagedEnv
     hold_gain: float = dataclasses.field(default=0.0, kw_only=True)
@@ -132,6 +134,7 @@ class StagedExpert(ReachGains):
     overshoot: float = 0.01
     fixture_hold_gain: float = 0.5
     retreat: float = 0.06
+    clearance: float = 0.07
 
     def act(self, state: StagedState) -> jax.Array:
         """The 7-D action for one env state; [7]."""
@@ -140,6 +143,7 @@ class StagedExpert(ReachGains):
         values = env.stage_values(view, info.stage)
         g_pos, g_quat = Grasps(pos=values["grasp_pos"], quat=values["grasp_quat"]).nearest(
             *env.tcp_pose(data))
+        on_fixture = values["obj"] == FIXTURE
         ease = jnp.clip((1.0 - values["progress"]) / self.ease_fraction, self.min_ease, 1.0)
         # Done: keep the object at the last goal (an action of 0 would let the hand sag under
         # its load, the targets being relative to the measured pose), `overshoot` past it.
@@ -147,12 +151,11 @@ class StagedExpert(ReachGains):
                         - values["position"], -self.pull_speed, self.pull_speed)
         done = info.stage >= env.num_stages
         step = jnp.where(done, hold, self.pull_speed * ease * values["v_star"])
-        on_fixture = values["obj"] == FIXTURE
         gains = dataclasses.replace(self, hold_gain=jnp.where(on_fixture,
                                                               self.fixture_hold_gain,
                                                               self.hold_gain))
         act = reach_then_move(gains, env, data, g_pos, g_quat, values["held"], step,
-                              values["releases"], turn_held=False)
+                              values["releases"], turn_held=on_fixture)
         rise = _action(env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
         act = jnp.where(done & values["releases"], rise, act)  # let go: clear the object
         if view.fixture is None:
@@ -161,17 +164,34 @@ class StagedExpert(ReachGains):
                          self._clear_fixture(view, data, g_pos, act))
 
     def _clear_fixture(self, view, data, g_pos: jax.Array, act: jax.Array) -> jax.Array:
-        """The empty hand's action away from the fixture's handle: back off along its grasp's
-        approach while within `retreat` of it, then rise to `g_pos`'s height [3] where it is
-        below it, else `act`; [7]."""
+        """The empty hand's action away from the fixture's part: back off along its handle's
+        grasp approach while within `retreat` of it, then, while the way to `g_pos` [3]
+        crosses the part's footprint grown by `clearance`, rise to `clearance` above the
+        part's top (where `g_pos` is over the part, as an object on the cabinet above the
+        drawer is: to its top or 1 cm under `g_pos`, the higher), else `act`; [7]."""
         tcp_pos, tcp_quat = self.env.tcp_pose(data)
-        handle, handle_quat = view.fixture.grasps.nearest(tcp_pos, tcp_quat)
+        part = view.fixture
+        handle, handle_quat = part.grasps.nearest(tcp_pos, tcp_quat)
         approach = tf.quat_to_mat(handle_quat)[:, 0]
         back = _action(self.env, -self.pull_speed * approach, jnp.zeros(3), False)
         up = _action(self.env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
-        below = tcp_pos[2] < g_pos[2] - 0.01
+        lo, hi = part.part_lo[:2] - self.clearance, part.part_hi[:2] + self.clearance
+        crosses = _segment_meets_box(tcp_pos[:2], g_pos[:2], lo, hi)
+        over_part = jnp.all((g_pos[:2] >= lo) & (g_pos[:2] <= hi))
+        top = part.part_hi[2]
+        height = jnp.where(over_part, jnp.maximum(g_pos[2] - 0.01, top), top + self.clearance)
         away = jnp.linalg.norm(tcp_pos - handle) >= self.retreat
-        return jnp.where(~away, back, jnp.where(below, up, act))
+        return jnp.where(~away, back, jnp.where(crosses & (tcp_pos[2] < height), up, act))
+
+
+def _segment_meets_box(a: jax.Array, b: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
+    """Whether the segment from a to b meets the box between corners lo and hi (slab test);
+    [n] each -> []."""
+    d = b - a
+    d = jnp.where(jnp.abs(d) < 1e-9, 1e-9, d)
+    t1, t2 = (lo - a) / d, (hi - a) / d
+    t_in, t_out = jnp.max(jnp.minimum(t1, t2)), jnp.min(jnp.maximum(t1, t2))
+    return (t_in <= t_out) & (t_out >= 0.0) & (t_in <= 1.0)
 
 
 def scripted_expert(env: ArticulationEnv | StagedEnv) -> ScriptedExpert | StagedExpert:

@@ -342,13 +342,13 @@ def with_supports(root: ET.Element, names: tuple[str, ...]) -> ET.Element:
 def build_free(objects: tuple[FreeObject, ...], iterations: int = SOLVER["solver_iterations"],
                ls_iterations: int = SOLVER["ls_iterations"], timestep: float = 0.01,
                roles: tuple[str, ...] | None = None, fixture: Blueprint | None = None,
-               fixture_supports: tuple[str, ...] = ()) -> SceneModel:
-    """Compile the table and free `objects` (`free_objects_template`, `roles` as there) at
-    their mid-range sizes; per-env sizes are `SceneModel.fields` of the objects' merged
-    layouts. With a `fixture` (an articulated object's blueprint) the scene holds it instead
-    of the table, its `fixture_supports` geoms holding free objects (`with_supports`)."""
+               fixture_supports: tuple[str, ...] = (), table: bool = True) -> SceneModel:
+    """Compile the table (unless not `table`) and free `objects` (`free_objects_template`,
+    `roles` as there) at their mid-range sizes; per-env sizes are `SceneModel.fields` of the
+    objects' merged layouts. A `fixture` (an articulated object's blueprint) has its
+    `fixture_supports` geoms holding free objects (`with_supports`)."""
     layouts = [o.layout(mid_params(o)) for o in objects]
-    templates = [free_objects_template(objects, roles, table=fixture is None)]
+    templates = [free_objects_template(objects, roles, table=table)]
     if fixture is not None:
         layouts.append(fixture.layout(mid_params(fixture)))
         templates.insert(0, fixture.template)

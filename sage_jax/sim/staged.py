@@ -50,7 +50,15 @@ from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
 from sage_jax.sim.env import EPISODE_STEPS, EnvConfig, concluded, first_potential, started
 from sage_jax.sim.hand import Hand
-from sage_jax.sim.stages import FIXTURE, Articulate, Fixture, FixtureView, ObjectsView, Stage
+from sage_jax.sim.stages import (
+    FIXTURE,
+    MOUTH,
+    Articulate,
+    Fixture,
+    FixtureView,
+    ObjectsView,
+    Stage,
+)
 from sage_jax.types import EpisodeContext, PyTreeNode
 
 # Fingers commanded shut but further apart than this fraction of their stroke hold something.
@@ -76,7 +84,8 @@ class StagedTask:
     episode_steps: int = EPISODE_STEPS
 
     def __post_init__(self):
-        uses_fixture = any(FIXTURE in s.objects for s in self.stages) or self.on_fixture
+        uses_fixture = any({FIXTURE, MOUTH} & set(s.objects) for s in self.stages)
+        uses_fixture = uses_fixture or self.on_fixture
         if uses_fixture and self.fixture is None:
             raise ValueError(f"task '{self.name}': a stage or on_fixture reads a fixture, "
                              "and the task has none")
@@ -160,7 +169,8 @@ class StagedEnv:
         self.scene = mjcf.build_free(task.objects, iterations, self.config.ls_iterations,
                                      self.config.sim_dt, task.roles,
                                      fixture.blueprint if fixture else None,
-                                     fixture.supports if fixture else ())
+                                     fixture.supports if fixture else (),
+                                     table=fixture is None or fixture.on_table)
         mj = self.mj_model = self.scene.mj_model
         self.mjx_model = self.scene.mjx_model
         self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
@@ -225,10 +235,11 @@ class StagedEnv:
             qpos, ctrl = self.hand.start(qpos, jitter)
             f_ps = fixture.blueprint.structural_params(f_params) if fixture else None
             start = jnp.stack([p.pos for p in poses])
-            if fixture:  # the receptacle where it will be once opened
+            if fixture:  # its mouth and receptacle where they will be once it is opened
                 stage = next(s for s in self.task.stages if isinstance(s, Articulate))
                 q = fixture.joint_at(f_ps, stage.fraction)
-                start = jnp.concatenate([start, fixture.receptacle(f_params, f_ps, q)[None]])
+                start = jnp.concatenate([start, fixture.mouth(f_params, f_ps, q)[None],
+                                         fixture.receptacle(f_params, f_ps, q)[None]])
             info = StagedInfo(rng=rng, step=jnp.zeros((), jnp.int32), params=params,
                               fields=fields, start=start, stage=jnp.zeros((), jnp.int32),
                               succeeded=jnp.zeros((), bool),
@@ -274,22 +285,26 @@ class StagedEnv:
 
     def _with_fixture(self, view: ObjectsView, data: mjx.Data, info: StagedInfo,
                       closed_on: jax.Array) -> ObjectsView:
-        """The view with the fixture's row (its receptacle) and `FixtureView`; `closed_on`:
-        whether the fingers are shut on something []."""
+        """The view with the fixture's rows (its mouth and receptacle) and `FixtureView`;
+        `closed_on`: whether the fingers are shut on something []."""
         fixture, p, p_s = self.task.fixture, info.fixture_params, info.fixture_ps
         blueprint = fixture.blueprint
         q = data.qpos[jnp.asarray(self._fixture_qadr)[blueprint.target(p)]]
         grasps = blueprint.grasp_set(p, p_s, KinematicParams(q=q))
         held = self.hand.near(grasps.pos, data, self.config.engage_distance) & closed_on
         part = blueprint.part_pose(p_s, KinematicParams(q=q))
-        row = lambda a, b: jnp.concatenate([a, jnp.asarray(b, a.dtype)[None]])
+        rows = lambda a, mouth, receptacle: jnp.concatenate(
+            [a, jnp.stack([jnp.asarray(mouth, a.dtype), jnp.asarray(receptacle, a.dtype)])])
+        lo, hi = fixture.part_bounds(p, p_s, q)
         return view.replace(
-            pos=row(view.pos, fixture.receptacle(p, p_s, q)), quat=row(view.quat, part.quat),
-            held=row(view.held, held), seat=row(view.seat, 0.0),
+            pos=rows(view.pos, fixture.mouth(p, p_s, q), fixture.receptacle(p, p_s, q)),
+            quat=rows(view.quat, part.quat, part.quat), held=rows(view.held, False, held),
+            seat=rows(view.seat, 0.0, 0.0),
             fixture=FixtureView(fraction=fixture.fraction_of(p_s, q),
                                 span=p_s.joint_range[1] - p_s.joint_range[0], grasps=grasps,
                                 v_star=interaction_direction(p_s, grasps.pos[0],
-                                                             fixture.goal_sign)))
+                                                             fixture.goal_sign),
+                                part_lo=lo, part_hi=hi))
 
     def stage_values(self, view: ObjectsView, stage: jax.Array) -> dict[str, jax.Array]:
         """The active stage's progress [] (1 at its goal), v* [3], goal point [3], test [],

@@ -15,8 +15,9 @@ moves, a goal point and a test.
 - `Articulate(fraction)`: open the task's fixture (an articulated object, `Fixture`) to
   `fraction` of its part's range; P_k the joint's fraction of the range, v* the part's.
 
-A stage reads a task's fixture as object `FIXTURE`: its receptacle, the point an object set
-into the part rests at (`Carry`/`Place` with `near=FIXTURE`).
+A stage reads a task's fixture as two objects: `FIXTURE`, its receptacle, the point an object
+set into it rests at (`Carry`/`Place` with `near=FIXTURE`), and `MOUTH`, the point in front of
+its opening that an object is carried to before it goes in (`Carry` with `near=MOUTH`).
 """
 
 from __future__ import annotations
@@ -40,21 +41,28 @@ from sage_jax.concepts.free_objects import TABLE
 from sage_jax.types import PyTreeNode
 
 UP = (0.0, 0.0, 1.0)
+# A fixture's mouth by default: this far above its receptacle (m).
+MOUTH_HEIGHT = 0.1
 # An object rests on the table when its bottom is within this of the table's top (m).
 REST_TOLERANCE = 0.01
-# A stage's object index for the task's fixture: the last row of an `ObjectsView`.
+# A stage's object indices for the task's fixture: its receptacle, the last row of an
+# `ObjectsView`, and its mouth, the row before.
 FIXTURE = -1
+MOUTH = -2
 
 
 class FixtureView(PyTreeNode):
     """What stages read of a task's fixture: its part's joint position as a fraction of the
-    range, signed toward the goal [], the range's length [], v* at the part's first grasp [3]
-    and its world grasps [K, 3], [K, 4]."""
+    range, signed toward the goal [], the range's length [], v* at the part's first grasp [3],
+    its world grasps [K, 3], [K, 4] and the world bounding box of its geoms, lowest and highest
+    corner [3], [3]."""
 
     fraction: jax.Array
     span: jax.Array
     v_star: jax.Array
     grasps: Grasps
+    part_lo: jax.Array
+    part_hi: jax.Array
 
 
 class ObjectsView(PyTreeNode):
@@ -62,8 +70,9 @@ class ObjectsView(PyTreeNode):
     quaternion [n, 4], its position at the episode's start [n, 3], its world grasps
     [n, K, 3], [n, K, 4], whether the gripper holds it [n] and the height above its bottom
     at which an object set on it rests [n]. With a fixture, the rows of pos, quat, start,
-    held and seat have one more, last (`FIXTURE`): its receptacle (at the start: where it is
-    once `Articulate` is done) and whether the part is held; and `fixture` is its view."""
+    held and seat have two more, last: its mouth (`MOUTH`) and its receptacle (`FIXTURE`;
+    at the start, where each is once `Articulate` is done; held: whether the part is); and
+    `fixture` is its view."""
 
     pos: jax.Array
     quat: jax.Array
@@ -245,12 +254,14 @@ class Articulate(Stage):
 @dataclasses.dataclass(frozen=True)
 class Fixture:
     """An articulated object of a staged task: a concept's `blueprint` with its parameter
-    ranges narrowed by `overrides` (as `Blueprint.narrow` takes them), moved toward
-    `goal_sign`."""
+    ranges narrowed by `overrides` (as `Blueprint.narrow` takes them), its part `part` (an
+    index into the blueprint's parts; the overrides must make it the target) moved toward
+    `goal_sign`. It stands in the table's place unless `on_table`."""
 
     blueprint: Blueprint
     overrides: Mapping[str, Mapping[str, object]] = dataclasses.field(default_factory=dict)
     goal_sign: float = 1.0
+    part: int = 0
 
     @property
     def ranges(self) -> RangeTree:
@@ -260,6 +271,11 @@ class Fixture:
     def supports(self) -> tuple[str, ...]:
         """Its geoms that free objects rest on or in."""
         return ()
+
+    @property
+    def on_table(self) -> bool:
+        """Whether it stands on the table (the scene keeps the table) or in its place."""
+        return False
 
     def fraction_of(self, p_s: StructuralParams, q: jax.Array) -> jax.Array:
         """The joint position q as a fraction of the part's range toward the goal; []."""
@@ -271,6 +287,19 @@ class Fixture:
         lo, hi = p_s.joint_range[0], p_s.joint_range[1]
         return lo + fraction * (hi - lo) if self.goal_sign > 0 else hi - fraction * (hi - lo)
 
+    def part_bounds(self, p: Params, p_s: StructuralParams, q: jax.Array
+                    ) -> tuple[jax.Array, jax.Array]:
+        """The world bounding box of the part's geoms (its handle excluded), the part at q:
+        lowest and highest corner [3], [3]."""
+        pose = self.blueprint.part_pose(p_s, KinematicParams(q=q))
+        signs = jnp.asarray([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)],
+                            jnp.float32)
+        corners = jnp.concatenate([
+            g.pos + jax.vmap(lambda c, g=g: tf.quat_rotate(g.quat, c))(signs * g.size)
+            for g in self.blueprint.part_specs(p)[self.part].geoms.values()])
+        world = pose.pos + jax.vmap(lambda c: tf.quat_rotate(pose.quat, c))(corners)
+        return world.min(axis=0), world.max(axis=0)
+
     def top(self, p: Params) -> jax.Array:
         """The height of its top face in the object frame (where objects start); []."""
         raise NotImplementedError
@@ -279,6 +308,11 @@ class Fixture:
         """The world point an object set into the part rests at, the part at q; [3]."""
         raise NotImplementedError
 
+    def mouth(self, p: Params, p_s: StructuralParams, q: jax.Array) -> jax.Array:
+        """The world point an object is carried to before it goes in, the part at q: by
+        default `MOUTH_HEIGHT` above the receptacle (an object goes in from above); [3]."""
+        return self.receptacle(p, p_s, q) + jnp.asarray(UP) * MOUTH_HEIGHT
+
 
 @dataclasses.dataclass(frozen=True)
 class DrawerFixture(Fixture):
@@ -286,8 +320,6 @@ class DrawerFixture(Fixture):
     (an index into the blueprint's parts; the overrides must make it the target) is opened:
     objects start on the carcass's top and go into that drawer's box, on its floor midway
     along the part pulled out of the carcass."""
-
-    part: int = 0
 
     @property
     def supports(self):
@@ -304,3 +336,37 @@ class DrawerFixture(Fixture):
         local = jnp.stack([0.5 * q, 0.0 * q, floor.pos[2] + floor.size[2]])
         part = self.blueprint.part_pose(p_s, KinematicParams(q=q))
         return part.pos + tf.quat_rotate(part.quat, local)
+
+
+@dataclasses.dataclass(frozen=True)
+class MicrowaveFixture(Fixture):
+    """A microwave (`Microwave`) standing on the table, its door opened: objects go in
+    through the front, from its mouth `mouth_distance` m in front of the opening's centre, and
+    rest on the carcass's floor at the middle of the opening and of the depth."""
+
+    mouth_distance: float = 0.12
+
+    @property
+    def supports(self):
+        return ("carcass_bottom", "carcass_left", "carcass_right", "carcass_back")
+
+    @property
+    def on_table(self):
+        return True
+
+    def top(self, p):
+        return p["carcass"]["height"]
+
+    def _on_floor(self, p: Params, x: jax.Array) -> jax.Array:
+        """The world point at depth `x` (object frame) on the floor's height, midway across
+        the opening (beside the control panel); [3]."""
+        c = p["carcass"]
+        local = jnp.stack([x, 0.5 * c["panel"], c["wall"]])
+        frame = self.blueprint.object_pose(p)
+        return frame.pos + tf.quat_rotate(frame.quat, local)
+
+    def receptacle(self, p, p_s, q):
+        return self._on_floor(p, 0.5 * p["carcass"]["depth"])
+
+    def mouth(self, p, p_s, q):
+        return self._on_floor(p, -self.mouth_distance + 0.0 * p["carcass"]["depth"])
