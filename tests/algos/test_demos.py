@@ -2,6 +2,7 @@
 the joint) opens and closes drawers and opens doors in MJX under vmap."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -38,3 +39,15 @@ def test_scripted_expert_succeeds_closing_its_fingers_once(name):
     assert changes.mean() <= 1.5, changes
     assert steps["episode_success"][-1].tolist() == [1.0, 1.0, 1.0, 1.0]  # latched
     assert np.all(steps["blowup"] == 0)
+
+
+@pytest.mark.parametrize("a, b, meets", [
+    ((-1.0, 0.5), (2.0, 0.5), True),     # straight through
+    ((-1.0, 2.0), (2.0, 2.0), False),    # passes beside
+    ((0.5, 0.5), (3.0, 3.0), True),      # starts inside
+    ((-2.0, 0.5), (-1.0, 0.5), False),   # stops short
+    ((0.5, -1.0), (0.5, 2.0), True),     # along one axis only (d_x = 0)
+    ((1.5, -1.0), (1.5, 2.0), False)])
+def test_a_segment_meets_a_box_where_it_crosses_it(a, b, meets):
+    lo, hi = jnp.zeros(2), jnp.ones(2)
+    assert bool(demos._segment_meets_box(jnp.asarray(a), jnp.asarray(b), lo, hi)) == meets

@@ -1,7 +1,8 @@
-"""Staged tasks with an articulated fixture (`drawer_place`, `stapler_to_drawer`): what
-collides with what, the object's start on the cabinet (and, heavy, its rest there untouched),
-the Articulate stage and the receptacle on hand-set drawer positions, the place test inside
-the drawer, and the task's own episode length."""
+"""Staged tasks with an articulated fixture (`drawer_place`, `stapler_to_drawer`,
+`bowl_to_microwave`): what collides with what, the object's start on the cabinet (and, heavy,
+its rest untouched), the Articulate stage and the receptacle on hand-set drawer positions, the
+microwave's mouth and receptacle, the place tests inside the drawer and the microwave, and the
+task's own episode length."""
 
 import jax
 import jax.numpy as jnp
@@ -16,7 +17,7 @@ from sage_jax.concepts.free_objects import FREE_OBJECTS
 from sage_jax.sim import mjcf
 from sage_jax.sim.env import EnvConfig
 from sage_jax.sim.staged import StagedTask
-from sage_jax.sim.stages import FIXTURE, Articulate, Lift
+from sage_jax.sim.stages import FIXTURE, MOUTH, Articulate, Lift
 
 CUBE = 0
 
@@ -164,11 +165,74 @@ def test_the_receptacle_lies_on_the_opened_drawers_floor_in_the_simulator(name):
     assert float(tf.quat_rotate(tf.quat_conj(frame.quat), receptacle - frame.pos)[0]) < 0.0
 
 
+@pytest.fixture(scope="module")
+def bowl_to_microwave():
+    """bowl_to_microwave's env, one reset instance, and jitted view / success."""
+    env = tasks.make("bowl_to_microwave")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    return env, state, jax.jit(env.view), jax.jit(env.success)
+
+
+def test_the_microwave_stands_on_the_table_and_the_bowl_meets_its_floor_and_walls():
+    m = tasks.make("bowl_to_microwave").mj_model
+    for support in ("table", "carcass_bottom", "carcass_left", "carcass_back"):
+        assert mjcf.collides(m, "bowl_base", support), support
+    assert not mjcf.collides(m, "bowl_wall_far", "carcass_bottom")  # its base alone
+    for other in ("carcass_top", "part_panel"):
+        assert not mjcf.collides(m, "bowl_base", other), other
+    assert mjcf.collides(m, "finger_left", "part_panel")
+    assert not mjcf.collides(m, "finger_left", "carcass_top")
+
+
+def test_the_microwaves_mouth_is_in_front_of_its_opening_and_the_receptacle_on_its_floor(
+        bowl_to_microwave):
+    """In the microwave's frame the mouth is `mouth_distance` in front of the opening's
+    centre and the receptacle midway in, both at the floor's height; the floor is the top
+    face of the carcass's bottom as MuJoCo places it; neither moves with the door, so the
+    episode's start rows are the view's."""
+    env, state, view, _ = bowl_to_microwave
+    fixture, p = env.task.fixture, state.info.fixture_params
+    c = p["carcass"]
+    frame = fixture.blueprint.object_pose(p)
+    local = lambda x: tf.quat_rotate(tf.quat_conj(frame.quat), x - frame.pos)
+    v = view(state.data, state.info)
+    np.testing.assert_allclose(local(v.pos[MOUTH]), [-fixture.mouth_distance,
+                                                     0.5 * c["panel"], c["wall"]], atol=1e-5)
+    np.testing.assert_allclose(local(v.pos[FIXTURE]), [0.5 * c["depth"], 0.5 * c["panel"],
+                                                       c["wall"]], atol=1e-5)
+    np.testing.assert_allclose(state.info.start[-2:], v.pos[-2:], atol=1e-5)
+    floor = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "carcass_bottom")
+    model = state.info.fields.apply(env.mjx_model)
+    data = jax.jit(mjx.kinematics)(model, state.data)
+    top = float(data.geom_xpos[floor, 2] + model.geom_size[floor, 2])
+    assert float(v.pos[FIXTURE, 2]) == pytest.approx(top, abs=1e-4)  # yaw ≤ 0.1: ~flat
+
+
+@pytest.mark.parametrize("where, succeeds", [
+    ("inside", True), ("at_the_mouth", False), ("on_the_microwave", False),
+    ("above_the_floor", False)])
+def test_the_bowl_placed_succeeds_on_the_microwaves_floor_only(bowl_to_microwave, where,
+                                                               succeeds):
+    env, state, view, success = bowl_to_microwave
+    lo, hi = (float(x) for x in state.info.fixture_ps.joint_range)
+    q = lo + 0.9 * (hi - lo)
+    v = view(state.data, state.info)
+    receptacle, mouth = v.pos[FIXTURE], v.pos[MOUTH]
+    p = state.info.fixture_params
+    top = env.task.fixture.blueprint.object_pose(p).pos[2] + p["carcass"]["height"]
+    pos = {"inside": receptacle + jnp.array([0.01, 0.01, 0.0]),
+           "at_the_mouth": mouth.at[2].set(state.info.start[CUBE, 2]),
+           "on_the_microwave": receptacle.at[2].set(top),
+           "above_the_floor": receptacle + jnp.array([0.0, 0.0, 0.03])}[where]
+    placed = _with(env, state, q, pos, stage=env.num_stages)
+    assert bool(success(placed.data, placed.info)) == succeeds
+
+
 @pytest.mark.heavy
-@pytest.mark.parametrize("name", ["drawer_place", "stapler_to_drawer"])
-def test_the_object_rests_on_the_cabinet_and_the_drawer_stays_shut_untouched(name):
-    """With the hand still, over an episode the object stays where it started on the
-    cabinet's top (it rests on the support geom) and the drawer does not move."""
+@pytest.mark.parametrize("name", ["drawer_place", "stapler_to_drawer", "bowl_to_microwave"])
+def test_the_object_rests_and_the_part_stays_shut_untouched(name):
+    """With the hand still, over an episode the object stays where it started (on the
+    cabinet's top, a support geom, or on the table) and the fixture's part does not move."""
     env = tasks.make(name)
     reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
     state = reset(jax.random.split(jax.random.PRNGKey(1), 2))

@@ -192,6 +192,22 @@ def test_stacking_succeeds_on_the_large_bowls_base_only(where, succeeds):
                                jnp.linalg.norm(place.goal(view) - view.pos[0]), rtol=1e-5)
 
 
+@pytest.mark.parametrize("where, succeeds", [
+    ("in_the_pot", True), ("on_its_rim", False), ("above_it", False), ("beside_it", False)])
+def test_the_cube_placed_succeeds_on_the_pots_base_only(where, succeeds):
+    env = tasks.make("cube_to_pot")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(1))
+    pot, size = state.info.start[1], state.info.params[1]["size"]
+    seat = float(size["wall"])
+    rim = float(size["half_width"]) - 0.5 * seat
+    pos = {"in_the_pot": pot + jnp.array([0.03, -0.02, seat]),
+           "on_its_rim": pot + jnp.array([-rim, 0.0, float(size["height"])]),
+           "above_it": pot + jnp.array([0.0, 0.0, seat + 0.05]),
+           "beside_it": pot + jnp.array([-0.2, 0.0, 0.0])}[where]
+    placed = _at(_placed(env, state, pos, grip=False, at_grasp=False), env.num_stages)
+    assert bool(jax.jit(env.success)(placed.data, placed.info)) == succeeds
+
+
 def test_distractors_start_apart_and_behind_the_green_cube():
     """At every reset the cubes' footprints (half diagonals, any yaw) do not overlap, and
     every distractor stands behind the green cube, clear of the hand's approach along +x."""
