@@ -14,7 +14,7 @@ data: []           # dataset folders for the offline algos (algo=sft|cql; docs/d
 env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10 ms)
   control_dt: 0.05
   sim_dt: 0.01
-  episode_steps: null # the task's: 100 control steps; 150 for drawer_place, 180 for stapler_to_drawer
+  episode_steps: null # the task's: 100 control steps; 150 drawer_place, 180 stapler_to_drawer, 300 bowl_to_microwave
   max_delta_pos: 0.03
   max_delta_rot: 0.15
   start_jitter: 0.03

@@ -13,8 +13,8 @@ The stages are in `sim/stages.py`.
 A task's objects have roles (`StagedTask.roles`): graspable ones move on free joints; supports
 (`StagedTask.supports`) are static bodies free objects rest on; objects no stage reads are
 static and collide with nothing. A task may also have one fixture (`stages.Fixture`): its
-geoms named in `Fixture.supports` hold free objects (a cabinet's top, a drawer's box), and
-objects listed in `StagedTask.on_fixture` start on its top.
+geoms named in `Fixture.supports` hold free objects (a cabinet's top, a drawer's box, a
+microwave's floor), and objects listed in `StagedTask.on_fixture` start on its top.
 
 An object is held when the TCP is within `engage_distance` of one of its grasps with the
 fingers commanded shut and still apart (closed on something: an empty grip shuts them).
