@@ -121,11 +121,12 @@ class StagedExpert(ReachGains):
     turned to: a held free object moves with the hand, and following its grasp would follow
     its slip down or its swing about the fingers (a bowl's, turned further by the wrist). A
     fixture's part is pulled with `fixture_hold_gain` and its grasp turned to (the grasp moves
-    and turns with the part, not with the hand); once it is let go, the empty hand backs off
-    its handle along the grasp's approach until `retreat` m away, then, while its way to the
-    next grasp crosses the part's footprint grown by `clearance` m (the open fingers' reach),
-    rises over the part before it moves on (`_clear_fixture`), so the open fingers, which
-    collide with the handle, a drawer's front and a door, pass above them."""
+    and turns with the part, not with the hand), a hinged one without the slowing (a door's
+    damping stops it where the pull ends; a drawer slides on). Once the part is let go, the
+    empty hand backs off its handle along the grasp's approach until `retreat` m away, then,
+    while its way to the next grasp crosses the part's footprint grown by `clearance` m (the
+    open fingers' reach), rises over the part and crosses it (`_clear_fixture`), so the open
+    fingers, which collide with the handle, a drawer's front and a door, pass above them."""
 
     env: StagedEnv
     hold_gain: float = dataclasses.field(default=0.0, kw_only=True)
@@ -145,6 +146,8 @@ class StagedExpert(ReachGains):
             *env.tcp_pose(data))
         on_fixture = values["obj"] == FIXTURE
         ease = jnp.clip((1.0 - values["progress"]) / self.ease_fraction, self.min_ease, 1.0)
+        if info.fixture_ps is not None:
+            ease = jnp.where(on_fixture & info.fixture_ps.revolute, 1.0, ease)
         # Done: keep the object at the last goal (an action of 0 would let the hand sag under
         # its load, the targets being relative to the measured pose), `overshoot` past it.
         hold = jnp.clip(values["goal"] + self.overshoot * values["v_star"]
@@ -165,10 +168,11 @@ class StagedExpert(ReachGains):
 
     def _clear_fixture(self, view, data, g_pos: jax.Array, act: jax.Array) -> jax.Array:
         """The empty hand's action away from the fixture's part: back off along its handle's
-        grasp approach while within `retreat` of it, then, while the way to `g_pos` [3]
+        grasp approach while within `retreat` of it; then, while the way to `g_pos` [3]
         crosses the part's footprint grown by `clearance`, rise to `clearance` above the
-        part's top (where `g_pos` is over the part, as an object on the cabinet above the
-        drawer is: to its top or 1 cm under `g_pos`, the higher), else `act`; [7]."""
+        part's top and cross it without descending (where `g_pos` is over the part, as an
+        object on the cabinet above the drawer is: rise to its top or 1 cm under `g_pos`, the
+        higher, then `act`); elsewhere `act`; [7]."""
         tcp_pos, tcp_quat = self.env.tcp_pose(data)
         part = view.fixture
         handle, handle_quat = part.grasps.nearest(tcp_pos, tcp_quat)
@@ -181,7 +185,10 @@ class StagedExpert(ReachGains):
         top = part.part_hi[2]
         height = jnp.where(over_part, jnp.maximum(g_pos[2] - 0.01, top), top + self.clearance)
         away = jnp.linalg.norm(tcp_pos - handle) >= self.retreat
-        return jnp.where(~away, back, jnp.where(crosses & (tcp_pos[2] < height), up, act))
+        # Over the part toward a grasp beyond it: no descent until past it.
+        over = jnp.where(over_part, act, act.at[2].set(jnp.maximum(act[2], 0.0)))
+        return jnp.where(~away, back, jnp.where(crosses, jnp.where(tcp_pos[2] < height, up,
+                                                                    over), act))
 
 
 def _segment_meets_box(a: jax.Array, b: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:

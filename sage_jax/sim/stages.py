@@ -358,7 +358,7 @@ class MicrowaveFixture(Fixture):
         return p["carcass"]["height"]
 
     def _on_floor(self, p: Params, x: jax.Array) -> jax.Array:
-        """The world point at depth `x` (object frame) on the floor's height, midway across
+        """The world point at depth `x` [] (object frame) on the floor's height, midway across
         the opening (beside the control panel); [3]."""
         c = p["carcass"]
         local = jnp.stack([x, 0.5 * c["panel"], c["wall"]])
@@ -369,4 +369,4 @@ class MicrowaveFixture(Fixture):
         return self._on_floor(p, 0.5 * p["carcass"]["depth"])
 
     def mouth(self, p, p_s, q):
-        return self._on_floor(p, -self.mouth_distance + 0.0 * p["carcass"]["depth"])
+        return self._on_floor(p, -self.mouth_distance)
