@@ -185,10 +185,9 @@ class StagedExpert(ReachGains):
         top = part.part_hi[2]
         height = jnp.where(over_part, jnp.maximum(g_pos[2] - 0.01, top), top + self.clearance)
         away = jnp.linalg.norm(tcp_pos - handle) >= self.retreat
-        # Over the part toward a grasp beyond it: no descent until past it.
-        over = jnp.where(over_part, act, act.at[2].set(jnp.maximum(act[2], 0.0)))
-        return jnp.where(~away, back, jnp.where(crosses, jnp.where(tcp_pos[2] < height, up,
-                                                                    over), act))
+        level = jnp.where(over_part, act, act.at[2].set(jnp.maximum(act[2], 0.0)))
+        across = jnp.where(tcp_pos[2] < height, up, level)
+        return jnp.where(~away, back, jnp.where(crosses, across, act))
 
 
 def _segment_meets_box(a: jax.Array, b: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
