@@ -205,7 +205,7 @@ def test_the_microwaves_mouth_is_in_front_of_its_opening_and_the_receptacle_on_i
     model = state.info.fields.apply(env.mjx_model)
     data = jax.jit(mjx.kinematics)(model, state.data)
     top = float(data.geom_xpos[floor, 2] + model.geom_size[floor, 2])
-    assert float(v.pos[FIXTURE, 2]) == pytest.approx(top, abs=1e-4)  # yaw ≤ 0.1: ~flat
+    assert float(v.pos[FIXTURE, 2]) == pytest.approx(top, abs=1e-5)
 
 
 @pytest.mark.parametrize("where, succeeds", [
