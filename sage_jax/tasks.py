@@ -74,6 +74,14 @@ def _into_fixture(fraction: float) -> tuple:
             Place(0, near=FIXTURE, within=0.06, height=0.3, onto=True))
 
 
+def _onto_support(height: float, carry_within: float, place_within: float) -> tuple:
+    """Lift object 0 `height` m (over the support's walls), carry it to `carry_within` of
+    object 1's centre (a support) and set it on its seat within `place_within`, from that
+    height."""
+    return (Lift(0, height=height), Carry(0, near=1, within=carry_within),
+            Place(0, near=1, within=place_within, height=height, onto=True))
+
+
 _DISTRACTORS = tuple(coloured_cube(c, edge=(0.035, 0.05)) for c in ("red", "blue", "yellow",
                                                                     "purple"))
 STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
@@ -96,18 +104,14 @@ STAGED_TASKS: dict[str, StagedTask] = {t.name: t for t in (
     # The large bowl is a static support the small one is lifted 12 cm over (its walls are 4–5
     # cm tall and the carried bowl swings about the fingers' axis), carried to within 1.2 cm
     # of its centre and set down on its base within 1.4 cm.
-    StagedTask("stack_bowls", (_SMALL_BOWL, _LARGE_BOWL),
-               (Lift(0, height=0.12), Carry(0, near=1, within=0.012),
-                Place(0, near=1, within=0.014, height=0.12, onto=True)),
+    StagedTask("stack_bowls", (_SMALL_BOWL, _LARGE_BOWL), _onto_support(0.12, 0.012, 0.014),
                "put the small bowl into the large bowl",
                placements={"bowl": {"x": (0.32, 0.36), "y": (-0.05, 0.05)},
                            "large_bowl": {"x": (0.53, 0.57), "y": (-0.05, 0.05)}},
                supports=(1,)),
     # The paper's real-world "put the cube into the pot": lifted 17 cm (over the pot's walls,
     # at most 12 cm tall), carried to 2 cm of the pot's centre and set on its base within 4 cm.
-    StagedTask("cube_to_pot", (_CUBE, _POT),
-               (Lift(0, height=0.17), Carry(0, near=1, within=0.02),
-                Place(0, near=1, within=0.04, height=0.17, onto=True)),
+    StagedTask("cube_to_pot", (_CUBE, _POT), _onto_support(0.17, 0.02, 0.04),
                "put the cube into the pot",
                placements={"cube": {"x": (0.3, 0.34), "y": (-0.05, 0.05)},
                            "pot": {"x": (0.55, 0.6), "y": (-0.05, 0.05)}},
