@@ -6,6 +6,8 @@ without).
     python -m benchmarks.env_throughput --batch 64 256 1024           # CPU
     python -m benchmarks.env_throughput --batch 4096 16384 32768      # GPU
     python -m benchmarks.env_throughput --tasks drawer pick_can move_near --camera off
+    # one process per task on one GPU: compiles overlap, timings take turns
+    for t in drawer pick_can; do python -m benchmarks.env_throughput --tasks $t --lock L & done
 """
 
 from __future__ import annotations
@@ -21,18 +23,24 @@ from sage_jax.cache import use_compilation_cache
 from sage_jax.sim import mjx  # quiet: sage_jax.sim imports it without the warp lines
 
 
-def seconds_per_call(fn, *args, repeats: int) -> tuple[float, object]:
-    """Seconds per call of a jitted fn after one warm-up (compile) call, and the last call's
-    output (computed: nothing is left running)."""
-    out = jax.block_until_ready(fn(*args))
-    start = time.perf_counter()
-    for _ in range(repeats):
-        out = fn(*args)
-    jax.block_until_ready(out)
-    return (time.perf_counter() - start) / repeats, out
+def seconds_per_call(fn, *args, repeats: int, lock: str | None = None) -> tuple[float, object]:
+    """Seconds per call of fn after one warm-up call, and the last call's output (computed:
+    nothing is left running). A jitted fn is compiled first; the warm-up and timed calls run
+    holding `lock` (report.exclusive), so processes sharing a device compile side by side and
+    time one at a time."""
+    if hasattr(fn, "lower"):
+        fn = fn.lower(*args).compile()
+    with report.exclusive(lock):
+        out = jax.block_until_ready(fn(*args))
+        start = time.perf_counter()
+        for _ in range(repeats):
+            out = fn(*args)
+        jax.block_until_ready(out)
+        return (time.perf_counter() - start) / repeats, out
 
 
-def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Array, object]:
+def env_rate(env, batch: int, steps: int, repeats: int, lock: str | None = None
+             ) -> tuple[float, jax.Array, object]:
     """Control-steps/s of jit(scan(vmap(env.step))) with random actions; also the actuator
     targets it applied [T, B, nu] and the start state, for the physics replay."""
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
@@ -49,11 +57,12 @@ def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Arra
         (state, _), ctrls = jax.lax.scan(body, (state, key), None, length=steps)
         return state, ctrls
 
-    seconds, (_, ctrls) = seconds_per_call(run, state, jax.random.PRNGKey(1), repeats=repeats)
+    seconds, (_, ctrls) = seconds_per_call(run, state, jax.random.PRNGKey(1), repeats=repeats,
+                                           lock=lock)
     return batch * steps / seconds, ctrls, state
 
 
-def physics_rate(env, state, ctrls: jax.Array, repeats: int) -> float:
+def physics_rate(env, state, ctrls: jax.Array, repeats: int, lock: str | None = None) -> float:
     """Control-steps/s of bare mjx.step replaying the env's own actuator targets [T, B, nu]
     from the same start: the same model, per-env fields, substeps and trajectory (so the
     solver works as hard), with no action mapping, reward, observation, bookkeeping or reset."""
@@ -74,7 +83,8 @@ def physics_rate(env, state, ctrls: jax.Array, repeats: int) -> float:
 
         return jax.vmap(one, in_axes=(0, 0, 1))(fields, data, ctrls)
 
-    seconds, _ = seconds_per_call(run, state.info.fields, state.data, ctrls, repeats=repeats)
+    seconds, _ = seconds_per_call(run, state.info.fields, state.data, ctrls, repeats=repeats,
+                                  lock=lock)
     return batch * steps / seconds
 
 
@@ -98,6 +108,8 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
     parser.add_argument("--camera", choices=["off", "on", "both"], default="both")
     parser.add_argument("--json", default=None, help="write the rows to this file")
+    parser.add_argument("--lock", default=None, metavar="FILE",
+                        help="time while holding this file's lock (several processes, one GPU)")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="env settings, e.g. sim_dt=0.0125 ls_iterations=4")
     args = parser.parse_args()
@@ -111,8 +123,8 @@ def main() -> None:
             continue  # no camera on staged tasks yet
         env = tasks.make(name, camera=camera, **overrides)
         for batch in args.batch:
-            full, ctrls, start = env_rate(env, batch, args.steps, args.repeats)
-            bare = physics_rate(env, start, ctrls, args.repeats)
+            full, ctrls, start = env_rate(env, batch, args.steps, args.repeats, args.lock)
+            bare = physics_rate(env, start, ctrls, args.repeats, args.lock)
             row = {"device": device, "task": name, "camera": camera, "batch": batch,
                    **overrides, "substeps": env.config.substeps,
                    "env_steps_per_s": round(full), "physics_steps_per_s": round(bare),
