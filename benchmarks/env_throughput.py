@@ -5,15 +5,14 @@ without).
 
     python -m benchmarks.env_throughput --batch 64 256 1024           # CPU
     python -m benchmarks.env_throughput --batch 4096 16384 32768      # GPU
-    python -m benchmarks.env_throughput --tasks drawer pick_can move_near --camera off
-    # one process per task on one GPU: compiles overlap, timings take turns
-    for t in drawer pick_can; do python -m benchmarks.env_throughput --tasks $t --lock L & done
+    python -m benchmarks.env_throughput --tasks drawer pick_can move_near --camera off --threads 6
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
@@ -23,26 +22,20 @@ from sage_jax.cache import use_compilation_cache
 from sage_jax.sim import mjx  # quiet: sage_jax.sim imports it without the warp lines
 
 
-def seconds_per_call(fn, *args, repeats: int, lock: str | None = None) -> tuple[float, object]:
-    """Seconds per call of fn after one warm-up call, and the last call's output (computed:
-    nothing is left running). A jitted fn is compiled first; the warm-up and timed calls run
-    holding `lock` (report.exclusive), so processes sharing a device compile side by side and
-    time one at a time."""
-    if hasattr(fn, "lower"):
-        fn = fn.lower(*args).compile()
-    with report.exclusive(lock):
-        out = jax.block_until_ready(fn(*args))
-        start = time.perf_counter()
-        for _ in range(repeats):
-            out = fn(*args)
-        jax.block_until_ready(out)
-        return (time.perf_counter() - start) / repeats, out
+def seconds_per_call(fn, *args, repeats: int) -> tuple[float, object]:
+    """Seconds per call of a jitted fn after one warm-up (compile) call, and the last call's
+    output (computed: nothing is left running)."""
+    out = jax.block_until_ready(fn(*args))
+    start = time.perf_counter()
+    for _ in range(repeats):
+        out = fn(*args)
+    jax.block_until_ready(out)
+    return (time.perf_counter() - start) / repeats, out
 
 
-def env_rate(env, batch: int, steps: int, repeats: int, lock: str | None = None
-             ) -> tuple[float, jax.Array, object]:
-    """Control-steps/s of jit(scan(vmap(env.step))) with random actions; also the actuator
-    targets it applied [T, B, nu] and the start state, for the physics replay."""
+def env_program(env, batch: int, steps: int):
+    """jit(scan(vmap(env.step))) over `steps` random actions, and its arguments (start state
+    [B], key); it returns the final state and the actuator targets it applied [T, B, nu]."""
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
 
     @jax.jit
@@ -57,17 +50,15 @@ def env_rate(env, batch: int, steps: int, repeats: int, lock: str | None = None
         (state, _), ctrls = jax.lax.scan(body, (state, key), None, length=steps)
         return state, ctrls
 
-    seconds, (_, ctrls) = seconds_per_call(run, state, jax.random.PRNGKey(1), repeats=repeats,
-                                           lock=lock)
-    return batch * steps / seconds, ctrls, state
+    return run, (state, jax.random.PRNGKey(1))
 
 
-def physics_rate(env, state, ctrls: jax.Array, repeats: int, lock: str | None = None) -> float:
-    """Control-steps/s of bare mjx.step replaying the env's own actuator targets [T, B, nu]
-    from the same start: the same model, per-env fields, substeps and trajectory (so the
-    solver works as hard), with no action mapping, reward, observation, bookkeeping or reset."""
+def physics_program(env, state, ctrls: jax.Array):
+    """Bare mjx.step replaying the env's own actuator targets [T, B, nu] from the same start
+    state [B]: the same model, per-env fields, substeps and trajectory (so the solver works as
+    hard), with no action mapping, reward, observation, bookkeeping or reset; and its
+    arguments."""
     substeps = env.config.substeps
-    steps, batch = ctrls.shape[:2]
 
     @jax.jit
     def run(fields, data, ctrls):
@@ -83,9 +74,33 @@ def physics_rate(env, state, ctrls: jax.Array, repeats: int, lock: str | None = 
 
         return jax.vmap(one, in_axes=(0, 0, 1))(fields, data, ctrls)
 
-    seconds, _ = seconds_per_call(run, state.info.fields, state.data, ctrls, repeats=repeats,
-                                  lock=lock)
-    return batch * steps / seconds
+    return run, (state.info.fields, state.data, ctrls)
+
+
+def prepare(env, batch: int, steps: int) -> list[tuple]:
+    """The env program and its physics replay, each compiled, as (executable, args) pairs; the
+    env program runs once for the control tape the replay follows."""
+    run, args = env_program(env, batch, steps)
+    env_exe = run.lower(*args).compile()
+    _, ctrls = jax.block_until_ready(env_exe(*args))
+    replay, replay_args = physics_program(env, args[0], ctrls)
+    return [(env_exe, args), (replay.lower(*replay_args).compile(), replay_args)]
+
+
+def prepare_then_time(items: list, prepare_one, time_one, threads: int) -> list:
+    """prepare_one(item) for every item, `threads` at a time, then time_one(prepared) for each
+    in turn: compiles overlap (XLA compiles outside the GIL), and nothing runs beside a timing."""
+    with ThreadPoolExecutor(max(1, threads)) as pool:
+        prepared = list(pool.map(prepare_one, items))
+    return [time_one(p) for p in prepared]
+
+
+def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Array, object]:
+    """Control-steps/s of env_program; also the actuator targets it applied [T, B, nu] and the
+    start state, for the physics replay."""
+    (env_exe, args), _ = prepare(env, batch, steps)
+    seconds, (_, ctrls) = seconds_per_call(env_exe, *args, repeats=repeats)
+    return batch * steps / seconds, ctrls, args[0]
 
 
 def type_value(text: str):
@@ -108,28 +123,36 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=["drawer"])
     parser.add_argument("--camera", choices=["off", "on", "both"], default="both")
     parser.add_argument("--json", default=None, help="write the rows to this file")
-    parser.add_argument("--lock", default=None, metavar="FILE",
-                        help="time while holding this file's lock (several processes, one GPU)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="programs compiled side by side before any is timed")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="env settings, e.g. sim_dt=0.0125 ls_iterations=4")
     args = parser.parse_args()
     use_compilation_cache()
     device = jax.devices()[0].device_kind
     overrides = {k: type_value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
-    rows = []
+    rows, items = [], []
     cams = {"off": [False], "on": [True], "both": [False, True]}[args.camera]
     for name, camera in ((n, c) for n in args.tasks for c in cams):
         if camera and name in tasks.STAGED_TASKS:
             continue  # no camera on staged tasks yet
         env = tasks.make(name, camera=camera, **overrides)
-        for batch in args.batch:
-            full, ctrls, start = env_rate(env, batch, args.steps, args.repeats, args.lock)
-            bare = physics_rate(env, start, ctrls, args.repeats, args.lock)
-            row = {"device": device, "task": name, "camera": camera, "batch": batch,
-                   **overrides, "substeps": env.config.substeps,
-                   "env_steps_per_s": round(full), "physics_steps_per_s": round(bare),
-                   "ratio": round(full / bare, 3)}
-            report.emit(rows, row)
+        items += [(name, camera, env, batch) for batch in args.batch]
+
+    def rate(program, batch: int) -> float:
+        exe, program_args = program
+        return batch * args.steps / seconds_per_call(exe, *program_args, repeats=args.repeats)[0]
+
+    def time_one(item_and_programs) -> None:
+        (name, camera, env, batch), (env_program, replay) = item_and_programs
+        full, bare = rate(env_program, batch), rate(replay, batch)
+        report.emit(rows, {"device": device, "task": name, "camera": camera, "batch": batch,
+                           **overrides, "substeps": env.config.substeps,
+                           "env_steps_per_s": round(full), "physics_steps_per_s": round(bare),
+                           "ratio": round(full / bare, 3)})
+
+    prepare_then_time(items, lambda it: (it, prepare(it[2], it[3], args.steps)), time_one,
+                      args.threads)
     report.save(rows, args.json)
 
 

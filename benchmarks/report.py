@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
 import os
 import pathlib
@@ -30,18 +28,3 @@ def cpu_model() -> str:
     except OSError:
         pass
     return os.uname().machine
-
-
-@contextlib.contextmanager
-def exclusive(path: str | None):
-    """Hold an exclusive lock on `path` (created if missing) for the block, so that benchmark
-    processes sharing one accelerator time their work one at a time; no lock where None."""
-    if path is None:
-        yield
-        return
-    with open(path, "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)

@@ -1,12 +1,12 @@
 """The throughput benchmarks' timer: it hands back the work it timed, finished."""
 
-import fcntl
+import threading
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks.env_throughput import seconds_per_call
+from benchmarks.env_throughput import prepare_then_time, seconds_per_call
 
 
 def test_the_timer_returns_the_last_calls_finished_output():
@@ -27,23 +27,19 @@ def test_the_timer_returns_the_last_calls_finished_output():
     np.testing.assert_array_equal(out, [0.0, 2.0, 4.0, 6.0])
 
 
-def test_a_jitted_fn_is_compiled_before_the_lock_and_timed_holding_it(tmp_path):
-    lock = tmp_path / "device.lock"
-    held = []
+def test_every_item_is_prepared_side_by_side_before_any_is_timed():
+    both_preparing = threading.Barrier(2, timeout=20)  # breaks unless two prepare at once
+    events = []
 
-    @jax.jit
-    def double(x):
-        other = open(lock, "a")  # traced once, at compile: the lock must be free then
-        try:
-            fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            fcntl.flock(other, fcntl.LOCK_UN)
-            held.append(False)
-        except BlockingIOError:
-            held.append(True)
-        finally:
-            other.close()
-        return 2 * x
+    def prepare_one(item):
+        both_preparing.wait()
+        events.append(("prepared", item))
+        return item * 10
 
-    seconds, out = seconds_per_call(double, jnp.arange(3.0), repeats=2, lock=str(lock))
-    assert held == [False]
-    np.testing.assert_array_equal(out, [0.0, 2.0, 4.0])
+    def time_one(prepared):
+        events.append(("timed", prepared))
+        return prepared + 1
+
+    assert prepare_then_time([1, 2], prepare_one, time_one, threads=2) == [11, 21]
+    assert sorted(events[:2]) == [("prepared", 1), ("prepared", 2)]
+    assert events[2:] == [("timed", 10), ("timed", 20)]
