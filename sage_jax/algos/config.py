@@ -34,8 +34,9 @@ class ConfigError(ValueError):
 class RLConfig:
     """What PPO and GRPO share: Adam's learning rate (annealed linearly to 0 with
     `anneal_lr`), `epochs` × `minibatches` gradient steps per iteration, the ratio's clip range,
-    the entropy bonus, gradient clipping, and `min_std`, a floor on the policy's std in
-    rollouts and losses (0: no floor)."""
+    the entropy bonus, gradient clipping, `min_std`, a floor on the policy's std in rollouts
+    and losses (0: no floor), and `target_kl`, the approximate KL to the rollout policy at
+    which an iteration's gradient steps stop (None: all of them)."""
 
     name: ClassVar[str]
     learning_rate: float = 3e-4
@@ -46,10 +47,14 @@ class RLConfig:
     entropy_coef: float = 0.0
     max_grad_norm: float = 0.5
     min_std: float = 0.0
+    target_kl: float | None = None
 
     def __post_init__(self):
         if not self.min_std >= 0.0:
             raise ValueError(f"min_std must be >= 0 (0: no floor), got {self.min_std}")
+        if self.target_kl is not None and not self.target_kl > 0.0:
+            raise ValueError(f"algo.target_kl must be > 0 or null (no limit), got "
+                             f"{self.target_kl}")
         if self.epochs < 1 or self.minibatches < 1:
             raise ValueError("epochs and minibatches must be >= 1")
 

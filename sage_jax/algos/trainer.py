@@ -215,7 +215,7 @@ class Trainer:
             loss = lambda p, b: self._loss(p, b, runner.hyper, lambda_align, runner.reference)
             params, opt_state, loss_metrics = minibatch_epochs(
                 loss, self.optimizer, params, runner.opt_state, batch, k_update,
-                self.algo_cfg.epochs, self.algo_cfg.minibatches)
+                self.algo_cfg.epochs, self.algo_cfg.minibatches, self.algo_cfg.target_kl)
         metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
         if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
@@ -398,26 +398,36 @@ def with_learning_rate(opt_state: tuple, learning_rate: jax.Array) -> tuple:
 
 
 def minibatch_epochs(loss_fn, optimizer: optax.GradientTransformation, params: dict,
-                     opt_state, batch, key: jax.Array, epochs: int, minibatches: int):
+                     opt_state, batch, key: jax.Array, epochs: int, minibatches: int,
+                     target_kl: float | None = None):
     """`epochs` passes of `minibatches` gradient steps of `loss_fn(params, minibatch) ->
-    (loss, metrics)` over a shuffled flat batch [N, ...]; params, opt_state, mean metrics."""
+    (loss, metrics)` over a shuffled flat batch [N, ...]; params, opt_state, mean metrics.
+    With `target_kl`, the iteration's steps stop at the first minibatch whose approximate KL
+    to the rollout policy (metrics["approx_kl"]) exceeds it, that one not applied; the
+    fraction of steps taken is logged as "update_fraction"."""
     n = jax.tree.leaves(batch)[0].shape[0]
     size = n // minibatches
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
     def minibatch_step(carry, indices):
-        params, opt_state = carry
+        params, opt_state, stopped = carry
         (_, metrics), grads = grad_fn(params, jax.tree.map(lambda x: x[indices], batch))
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state), metrics
+        updates, new_opt_state = optimizer.update(grads, opt_state, params)
+        new_params = optax.apply_updates(params, updates)
+        if target_kl is not None:
+            stopped = stopped | (metrics["approx_kl"] > target_kl)
+            keep = lambda old, new: jax.tree.map(lambda o, u: jnp.where(stopped, o, u), old, new)
+            new_params, new_opt_state = keep(params, new_params), keep(opt_state, new_opt_state)
+            metrics = {**metrics, "update_fraction": 1.0 - stopped.astype(jnp.float32)}
+        return (new_params, new_opt_state, stopped), metrics
 
     def epoch(carry, k):
         # Each step gathers its own minibatch: no shuffled copy of the whole batch.
         indices = jax.random.permutation(k, n)[: size * minibatches].reshape(minibatches, size)
         return jax.lax.scan(minibatch_step, carry, indices)
 
-    (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state),
-                                                jax.random.split(key, epochs))
+    (params, opt_state, _), metrics = jax.lax.scan(
+        epoch, (params, opt_state, jnp.asarray(False)), jax.random.split(key, epochs))
     return params, opt_state, jax.tree.map(jnp.mean, metrics)
 
 

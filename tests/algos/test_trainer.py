@@ -9,6 +9,7 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 from sage_jax.algos import config, grpo, loop, ppo, warm_start
@@ -20,7 +21,7 @@ from sage_jax.algos.config import (
     SFTConfig,
     TrainConfig,
 )
-from sage_jax.algos.trainer import Trainer
+from sage_jax.algos.trainer import Trainer, minibatch_epochs
 from sage_jax.io import checkpoint
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import EnvConfig
@@ -74,6 +75,19 @@ def test_kcs_term_only_where_engaged():
     _, m0 = ppo.ppo_loss({"m": jnp.float32(1.0)}, _apply(mean),
                          _batch(mask=jnp.zeros(4, bool)), cfg, 0.5)
     assert float(m0["loss_kcs"]) == 0.0
+
+
+def test_target_kl_stops_an_iterations_steps_at_the_first_minibatch_past_it():
+    # loss −w climbs w by 1 a step (SGD, lr 1); the "KL" reported is w before the step
+    loss = lambda p, _: (-p["w"], {"approx_kl": p["w"]})
+    run = lambda target: minibatch_epochs(loss, optax.sgd(1.0), {"w": jnp.array(0.0)},
+                                          optax.sgd(1.0).init({"w": 0.0}), jnp.zeros((6, 1)),
+                                          jax.random.PRNGKey(0), 2, 3, target)
+    params, _, metrics = run(None)
+    assert float(params["w"]) == 6.0 and "update_fraction" not in metrics
+    params, _, metrics = run(2.5)  # steps at w = 0, 1, 2 are taken; w = 3 > 2.5 stops the rest
+    assert float(params["w"]) == 3.0
+    assert float(metrics["update_fraction"]) == pytest.approx(3 / 6)
 
 
 def test_grpo_advantages_standardised_within_groups():
@@ -237,6 +251,8 @@ def test_config_errors_name_the_key():
         build({"algo": {"name": "sac"}})
     with pytest.raises(config.ConfigError, match=r"'algo'.*min_std must be >= 0"):
         build({"algo": {"name": "grpo", "min_std": -0.1}})
+    with pytest.raises(config.ConfigError, match=r"algo.target_kl must be > 0 or null"):
+        build({"algo": {"name": "ppo", "target_kl": 0.0}})
     with pytest.raises(config.ConfigError, match=r"'sft'.*expert_envs must be in \[0, 1\)"):
         build({"sft": {"expert_envs": 1.0}})
     with pytest.raises(config.ConfigError, match=r"'sft'.*student_action 'greedy' unknown"):

@@ -10,4 +10,5 @@ entropy_coef: 0.0
 max_grad_norm: 0.5
 eps: 1.0e-6
 min_std: 0.0         # the RL policy's std floor (a warm-up fits it far below RL's steps)
+target_kl: null      # stop an iteration's gradient steps once the KL to the rollout policy passes it
 advantage: group      # or split: success part within the group, dense part centred over the batch
