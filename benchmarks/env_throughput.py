@@ -98,8 +98,8 @@ def prepare_then_time(items: list, prepare_one, time_one, threads: int) -> list:
 def env_rate(env, batch: int, steps: int, repeats: int) -> tuple[float, jax.Array, object]:
     """Control-steps/s of env_program; also the actuator targets it applied [T, B, nu] and the
     start state, for the physics replay."""
-    (env_exe, args), _ = prepare(env, batch, steps)
-    seconds, (_, ctrls) = seconds_per_call(env_exe, *args, repeats=repeats)
+    run, args = env_program(env, batch, steps)
+    seconds, (_, ctrls) = seconds_per_call(run, *args, repeats=repeats)
     return batch * steps / seconds, ctrls, args[0]
 
 
