@@ -288,7 +288,7 @@ class RunConfig:
 SWEEPABLE: dict[str, tuple[str, ...]] = {
     "reward": ("alpha", "w_prog", "w_afford", "sigma", "rho", "w_p", "w_q", "lambda_shape"),
     "sage": ("lambda_kcs", "lambda_align", "align_horizon"),
-    "algo": ("learning_rate", "entropy_coef", "clip_eps"),
+    "algo": ("learning_rate", "entropy_coef", "clip_eps", "target_kl"),
 }
 SWEEP_KEYS = tuple(f"{section}.{name}" for section, names in SWEEPABLE.items() for name in names)
 SWEEP_GRIDS = ("product", "zip")
@@ -428,11 +428,13 @@ class TrainConfig:
 
 
 def hyper_of(cfg: TrainConfig) -> dict[str, float]:
-    """The value of every sweepable key (SWEEP_KEYS) the config's algorithm has; {key: value}."""
+    """The value of every sweepable key (SWEEP_KEYS) the config's algorithm has; {key: value}
+    (algo.target_kl's null, no limit, as inf)."""
     sections = {"reward": cfg.sage.reward, "sage": cfg.sage, "algo": cfg.algo}
-    return {f"{section}.{name}": float(getattr(sections[section], name))
-            for section, names in SWEEPABLE.items() for name in names
-            if hasattr(sections[section], name)}
+    values = {f"{section}.{name}": getattr(sections[section], name)
+              for section, names in SWEEPABLE.items() for name in names
+              if hasattr(sections[section], name)}
+    return {k: float("inf") if v is None else float(v) for k, v in values.items()}
 
 
 def with_values(cfg: TrainConfig, values: Mapping[str, float]) -> TrainConfig:

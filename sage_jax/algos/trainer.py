@@ -215,7 +215,7 @@ class Trainer:
             loss = lambda p, b: self._loss(p, b, runner.hyper, lambda_align, runner.reference)
             params, opt_state, loss_metrics = minibatch_epochs(
                 loss, self.optimizer, params, runner.opt_state, batch, k_update,
-                self.algo_cfg.epochs, self.algo_cfg.minibatches, self.algo_cfg.target_kl)
+                self.algo_cfg.epochs, self.algo_cfg.minibatches, runner.hyper["algo.target_kl"])
         metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
         if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
@@ -402,9 +402,9 @@ def minibatch_epochs(loss_fn, optimizer: optax.GradientTransformation, params: d
                      target_kl: float | None = None):
     """`epochs` passes of `minibatches` gradient steps of `loss_fn(params, minibatch) ->
     (loss, metrics)` over a shuffled flat batch [N, ...]; params, opt_state, mean metrics.
-    With `target_kl`, the iteration's steps stop at the first minibatch whose approximate KL
-    to the rollout policy (metrics["approx_kl"]) exceeds it, that one not applied; the
-    fraction of steps taken is logged as "update_fraction"."""
+    With `target_kl` (a float, traced or not; inf: no limit), the iteration's steps stop at the
+    first minibatch whose approximate KL to the rollout policy (metrics["approx_kl"]) exceeds
+    it, that one not applied; the fraction of steps taken is logged as "update_fraction"."""
     n = jax.tree.leaves(batch)[0].shape[0]
     size = n // minibatches
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)

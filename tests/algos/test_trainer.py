@@ -85,9 +85,19 @@ def test_target_kl_stops_an_iterations_steps_at_the_first_minibatch_past_it():
                                           jax.random.PRNGKey(0), 2, 3, target)
     params, _, metrics = run(None)
     assert float(params["w"]) == 6.0 and "update_fraction" not in metrics
-    params, _, metrics = run(2.5)  # steps at w = 0, 1, 2 are taken; w = 3 > 2.5 stops the rest
+    params, _, metrics = jax.jit(run)(2.5)  # w = 0, 1, 2 are taken; w = 3 > 2.5 stops the rest
     assert float(params["w"]) == 3.0
     assert float(metrics["update_fraction"]) == pytest.approx(3 / 6)
+    params, _, metrics = jax.jit(run)(jnp.inf)  # a swept member without a limit
+    assert float(params["w"]) == 6.0 and float(metrics["update_fraction"]) == 1.0
+
+
+def test_target_kl_sweeps_with_inf_for_no_limit():
+    cfg = config.from_overrides(["algo=ppo", "sweep.algo.target_kl=[inf,0.02]"])
+    assert cfg.sweep.values == (("algo.target_kl", (float("inf"), 0.02)),)
+    assert config.hyper_of(cfg)["algo.target_kl"] == float("inf")  # null: no limit
+    assert config.hyper_of(config.with_values(cfg, {"algo.target_kl": 0.02})
+                           )["algo.target_kl"] == 0.02
 
 
 def test_grpo_advantages_standardised_within_groups():
