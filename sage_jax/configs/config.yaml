@@ -104,7 +104,7 @@ sweep:             # a population trained side by side in one program (docs/swee
     learning_rate: null
     entropy_coef: null
     clip_eps: null
-    target_kl: null  # e.g. [.inf,0.02]: .inf is no limit
+    target_kl: null  # e.g. [inf,0.02] (inf: no limit)
 
 run_dir: null      # default runs/<task>-<algo>-<time>
 resume: null       # a run directory to continue from its last checkpoint
