@@ -35,8 +35,9 @@ class RLConfig:
     """What PPO and GRPO share: Adam's learning rate (annealed linearly to 0 with
     `anneal_lr`), `epochs` × `minibatches` gradient steps per iteration, the ratio's clip range,
     the entropy bonus, gradient clipping, `min_std`, a floor on the policy's std in rollouts
-    and losses (0: no floor), and `target_kl`, the approximate KL to the rollout policy at
-    which an iteration's gradient steps stop (None: all of them)."""
+    and losses (0: no floor), `target_kl`, the approximate KL to the rollout policy at which
+    an iteration's gradient steps stop (None: all of them), and `obs_norm_in_rl`, whether RL's
+    batches update the observation normaliser (False: it stays as the warm-up left it)."""
 
     name: ClassVar[str]
     learning_rate: float = 3e-4
@@ -48,6 +49,7 @@ class RLConfig:
     max_grad_norm: float = 0.5
     min_std: float = 0.0
     target_kl: float | None = None
+    obs_norm_in_rl: bool = True
 
     def __post_init__(self):
         if not self.min_std >= 0.0:

@@ -210,7 +210,8 @@ class Trainer:
         batch = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
         with jax.named_scope("update"):
             # The state statistics take in this batch before the update (as brax does).
-            params = state_policy.update_obs_norm(runner.params, traj.obs)
+            params = (state_policy.update_obs_norm(runner.params, traj.obs)
+                      if self.algo_cfg.obs_norm_in_rl else runner.params)
             lambda_align = self.align_weight(runner.iteration, runner.hyper)
             loss = lambda p, b: self._loss(p, b, runner.hyper, lambda_align, runner.reference)
             params, opt_state, loss_metrics = minibatch_epochs(

@@ -131,16 +131,19 @@ TINY = dict(num_envs=8, env=EnvConfig(episode_steps=10), warmup="none")
 
 @pytest.mark.heavy
 def test_grpo_groups_share_their_initial_state():
-    """Also: `min_std` above the initial std (exp(-0.5)) sets the RL policy's std."""
+    """Also: `min_std` above the initial std (exp(-0.5)) sets the RL policy's std, and with
+    `obs_norm_in_rl` off an RL iteration leaves the observation normaliser as it was."""
     trainer = Trainer(TrainConfig(total_steps=160, algo=GRPOConfig(
-        group_size=4, epochs=1, minibatches=2, min_std=0.7), **TINY))
+        group_size=4, epochs=1, minibatches=2, min_std=0.7, obs_norm_in_rl=False), **TINY))
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     qpos = np.asarray(runner.env_state.data.qpos)
     width = np.asarray(runner.env_state.info.params["carcass"]["width"])
     np.testing.assert_array_equal(qpos[0], qpos[3])
     np.testing.assert_array_equal(width[:4], width[0])
     assert width[0] != width[4]
+    before = runner.params["obs_norm"]
     runner, metrics = jax.jit(trainer.iteration)(runner)
+    jax.tree.map(np.testing.assert_array_equal, runner.params["obs_norm"], before)
     assert int(metrics["episodes"]) == 8  # one fixed-horizon episode per env
     assert np.isfinite(float(metrics["loss"]))
     action_dim = trainer.env.action_size
