@@ -163,6 +163,12 @@ class Trainer:
         """λ_k of L_kcs (0 with sage.kcs off)."""
         return hyper["sage.lambda_kcs"] if self.cfg.sage.kcs else 0.0
 
+    def _target_kl(self, hyper: dict) -> jax.Array | None:
+        """The KL limit of an RL iteration's steps: `hyper`'s where the config sets one or a
+        sweep varies it, else None (the steps compiled without the limit's bookkeeping)."""
+        swept = any(key == "algo.target_kl" for key, _ in self.cfg.sweep.values)
+        return hyper["algo.target_kl"] if swept or self.algo_cfg.target_kl is not None else None
+
     @property
     def uses_reference(self) -> bool:
         """Whether the RL loss has a KL to a reference policy (GRPO with kl_beta > 0)."""
@@ -216,7 +222,7 @@ class Trainer:
             loss = lambda p, b: self._loss(p, b, runner.hyper, lambda_align, runner.reference)
             params, opt_state, loss_metrics = minibatch_epochs(
                 loss, self.optimizer, params, runner.opt_state, batch, k_update,
-                self.algo_cfg.epochs, self.algo_cfg.minibatches, runner.hyper["algo.target_kl"])
+                self.algo_cfg.epochs, self.algo_cfg.minibatches, self._target_kl(runner.hyper))
         metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
         if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)

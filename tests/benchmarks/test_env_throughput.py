@@ -1,4 +1,5 @@
-"""The throughput benchmarks' timer: it hands back the work it timed, finished."""
+"""The throughput benchmarks' timer: it hands back the work it timed, finished; and items
+are all prepared, side by side, before any is timed."""
 
 import threading
 
