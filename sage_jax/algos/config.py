@@ -14,7 +14,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
-from sage_jax.expert.concept_expert import GUIDANCE
+from sage_jax.expert.concept_expert import GUIDANCE, PATHS
 from sage_jax.expert.tracker import TrackerConfig
 from sage_jax.guidance.rewards import RewardConfig
 from sage_jax.policy.state_policy import StatePolicyConfig
@@ -211,10 +211,12 @@ class SageConfig:
     `lambda_align` to 0 over `align_horizon` of the RL iterations; `expert`, a pre-trained
     structural head (python -m sage_jax.expert.pretrain), turns on the concept expert (structural
     head + Adapter + dynamic head), and `params` says which parameters guide (GUIDANCE; `auto`:
-    estimated with an expert, else gt_all). `fit_steps` > 0 fits the expert's instance to the first
-    frame's points (expert/fit.py) once per episode, at its first step: there all envs when all
-    start together, else at most `fit_share` of the batch (those beyond it keep the head's estimate
-    for that episode)."""
+    estimated with an expert, else gt_all) and `path` how the first frame is instantiated
+    (expert/concept_expert.py's PATHS: the task's concept, or its concept class's generic part;
+    `auto`: the class for a concept held out of pre-training). `fit_steps` > 0 fits the
+    expert's instance to the first frame's points (expert/fit.py) once per episode, at its first
+    step: there all envs when all start together, else at most `fit_share` of the batch (those
+    beyond it keep the head's estimate for that episode)."""
 
     reward: RewardConfig = RewardConfig()
     kcs: bool = True
@@ -225,6 +227,7 @@ class SageConfig:
     align_horizon: float = 1.0
     expert: str | None = None
     params: str = "auto"
+    path: str = "auto"
     fit_steps: int = 0
     fit_share: float = 0.125
 
@@ -238,6 +241,8 @@ class SageConfig:
         if self.params not in ("auto",) + GUIDANCE:
             raise ValueError(f"sage.params '{self.params}' unknown; allowed: auto, "
                              f"{', '.join(GUIDANCE)}")
+        if self.path not in PATHS:
+            raise ValueError(f"sage.path '{self.path}' unknown; allowed: {', '.join(PATHS)}")
         if self.fit_steps < 0 or not 0.0 < self.fit_share <= 1.0:
             raise ValueError("sage.fit_steps must be >= 0 (0: no fit) and sage.fit_share in "
                              f"(0, 1]; got {self.fit_steps} and {self.fit_share}")
@@ -289,10 +294,12 @@ class RunConfig:
 # runner state's `hyper`, never baked into the program. Section -> field names.
 SWEEPABLE: dict[str, tuple[str, ...]] = {
     "reward": ("alpha", "w_prog", "w_afford", "sigma", "rho", "w_p", "w_q", "lambda_shape"),
-    "sage": ("lambda_kcs", "lambda_align", "align_horizon"),
+    "sage": ("lambda_kcs", "lambda_align", "align_horizon", "params"),
     "algo": ("learning_rate", "entropy_coef", "clip_eps", "target_kl"),
 }
 SWEEP_KEYS = tuple(f"{section}.{name}" for section, names in SWEEPABLE.items() for name in names)
+# Swept keys whose values are names, carried in `hyper` as their index among these.
+SWEEP_CHOICES: dict[str, tuple[str, ...]] = {"sage.params": GUIDANCE}
 SWEEP_GRIDS = ("product", "zip")
 
 
@@ -305,7 +312,7 @@ class SweepConfig:
     member and no values: an ordinary run."""
 
     seeds: int = 1
-    values: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    values: tuple[tuple[str, tuple[float | str, ...]], ...] = ()
     grid: str = "product"
 
     def __post_init__(self):
@@ -429,14 +436,23 @@ class TrainConfig:
 
 
 
+def hyper_value(key: str, value: float | str | None) -> float:
+    """A swept key's value as `hyper` carries it: a name as its index among SWEEP_CHOICES,
+    algo.target_kl's null (no limit) as inf, else the number."""
+    if key in SWEEP_CHOICES:
+        return float(SWEEP_CHOICES[key].index(value))
+    return float("inf") if value is None else float(value)
+
+
 def hyper_of(cfg: TrainConfig) -> dict[str, float]:
-    """The value of every sweepable key (SWEEP_KEYS) the config's algorithm has; {key: value}
-    (algo.target_kl's null, no limit, as inf)."""
+    """The value of every sweepable key (SWEEP_KEYS) the config's algorithm has, as `hyper`
+    carries it (`hyper_value`); {key: value}."""
     sections = {"reward": cfg.sage.reward, "sage": cfg.sage, "algo": cfg.algo}
     values = {f"{section}.{name}": getattr(sections[section], name)
               for section, names in SWEEPABLE.items() for name in names
               if hasattr(sections[section], name)}
-    return {k: float("inf") if v is None else float(v) for k, v in values.items()}
+    values["sage.params"] = cfg.sage.guidance  # `auto` resolved
+    return {k: hyper_value(k, v) for k, v in values.items()}
 
 
 def with_values(cfg: TrainConfig, values: Mapping[str, float]) -> TrainConfig:
@@ -447,13 +463,13 @@ def with_values(cfg: TrainConfig, values: Mapping[str, float]) -> TrainConfig:
         reward = dataclasses.replace(cfg.sage.reward, **by_section["reward"])
         sage = dataclasses.replace(cfg.sage, reward=reward, **by_section["sage"])
         algo = dataclasses.replace(cfg.algo, **by_section["algo"])
+        return dataclasses.replace(cfg, sage=sage, algo=algo)
     except TypeError:
         missing = [k for k in by_section["algo"] if not hasattr(cfg.algo, k)]
         raise ConfigError(f"sweep: algo={cfg.algo.name} has no {', '.join(missing)} to "
                           f"sweep") from None
     except ValueError as e:
         raise ConfigError(f"sweep: {e}") from e
-    return dataclasses.replace(cfg, sage=sage, algo=algo)
 
 
 def member_config(cfg: TrainConfig, member: int) -> TrainConfig:
@@ -489,12 +505,23 @@ def _sweep(values: Mapping, path: str = "sweep") -> SweepConfig:
             options = options if isinstance(options, (list, tuple)) else [options]
             key = f"{path}.{section}.{name}"
             swept.append((f"{section}.{name}",
-                          tuple(_value(float, v, key) for v in options)))
+                          tuple(_swept_value(f"{section}.{name}", v, key) for v in options)))
     try:
         return SweepConfig(seeds=_value(int, seeds, f"{path}.seeds"), values=tuple(swept),
                            grid=_value(str, grid, f"{path}.grid"))
     except ValueError as e:
         raise ConfigError(str(e)) from e
+
+
+def _swept_value(name: str, value: Any, key: str) -> float | str:
+    """One option of the swept key `name` (config path `key`): a name among SWEEP_CHOICES, or a
+    number."""
+    if name not in SWEEP_CHOICES:
+        return _value(float, value, key)
+    if value not in SWEEP_CHOICES[name]:
+        raise ConfigError(f"{key}: '{value}' unknown; allowed: "
+                          f"{', '.join(SWEEP_CHOICES[name])}")
+    return value
 
 
 def _sweep_mapping(sweep: SweepConfig) -> dict:

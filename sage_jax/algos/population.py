@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sage_jax.algos import distributed, trainers
-from sage_jax.algos.config import TrainConfig, hyper_of, member_config
+from sage_jax.algos.config import TrainConfig, hyper_of, hyper_value, member_config
 from sage_jax.algos.trainer import RunnerState
 from sage_jax.io.metrics import acted_alone, mean_ci95, setting_label, steps_to
 
@@ -33,9 +33,14 @@ class Population:
             raise ValueError(f"the sweep's {self.size} members must split evenly over the "
                              f"{mesh.devices.size} devices")
         self.trainer = trainers.make(member_config(cfg, 0))  # shapes and programs shared
+        expert = getattr(self.trainer, "concept_expert", None)
+        for _, values in self.members if expert else ():
+            if "sage.params" in values:  # the arms are one program: each checked here
+                expert.check(values["sage.params"])
         base = hyper_of(cfg)
-        self.hyper = {k: jnp.asarray([values.get(k, base[k]) for _, values in self.members],
-                                     jnp.float32) for k in base}
+        self.hyper = {k: jnp.asarray([hyper_value(k, values[k]) if k in values else base[k]
+                                      for _, values in self.members], jnp.float32)
+                      for k in base}
         self.keys = jnp.stack([jax.random.PRNGKey(seed) for seed, _ in self.members])
 
     def init(self, keys: jax.Array) -> RunnerState:

@@ -92,9 +92,8 @@ def kcs_targets(env: ArticulationEnv, state: State, until_goal: bool = False
             return v_star, kcs_gate(holding, s.info.succeeded, until_goal)
         tcp_pos, tcp_quat = env.tcp_pose(s.data)
         q = env.kinematic_params(s.data, s.info).q
-        grasps = guided_grasps(env.blueprint, s.info.guide, q)
-        v_star = kcs_target(env.blueprint, env.task.goal_sign, s.info.guide, tcp_pos,
-                            tcp_quat, q, grasps)
+        grasps = guided_grasps(s.info.guide, q)
+        v_star = kcs_target(env.task.goal_sign, s.info.guide, tcp_pos, tcp_quat, q, grasps)
         return v_star, kcs_gate(env.holds(grasps, s.data), s.info.succeeded, until_goal)
     return jax.vmap(one)(state)
 

@@ -5,6 +5,7 @@ iteration too). Python only runs the outer loop (loop.py)."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -90,16 +91,21 @@ class Trainer:
         self.align = cfg.sage.align
         self.concept_expert = (ConceptExpert(cfg.sage.expert, self.env.blueprint.name,
                                              cfg.sage.guidance, cfg.tracker,
-                                             FitConfig(steps=cfg.sage.fit_steps))
+                                             FitConfig(steps=cfg.sage.fit_steps),
+                                             cfg.sage.path)
                                if cfg.sage.expert else None)
+        # Fitted under every sage.params (gt_all's guide ignores it), so that a sweep's arms
+        # share one program.
         fits_per_step = (max(1, int(cfg.sage.fit_share * cfg.num_envs))
-                         if cfg.sage.fit_steps and cfg.sage.guidance != "gt_all" else 0)
-        if (self.concept_expert and self.concept_expert.held_out and fits_per_step
+                         if cfg.sage.fit_steps else 0)
+        if (self.concept_expert and self.concept_expert.held_out
+                and self.concept_expert.path == "concept" and fits_per_step
                 and fits_per_step < cfg.num_envs):
             raise ValueError(
                 f"sage.fit_share={cfg.sage.fit_share}: the task's concept is held out of the "
                 "expert's pre-training, so an episode left unfitted would be guided by an "
-                "untrained estimate; set sage.fit_share=1 (every starting episode fitted)")
+                "untrained estimate; set sage.fit_share=1 (every starting episode fitted) or "
+                "guide by its class (sage.path=class)")
         # The teacher L_align aligns to: the expert's encoder, else random features.
         self.teacher_dim = (self.concept_expert.token_dim if self.concept_expert
                             else cfg.vla.dim)
@@ -139,7 +145,7 @@ class Trainer:
         hyper = {k: jnp.asarray(v, jnp.float32) for k, v in (hyper or self.hyper).items()}
         k_params, k_env, key = jax.random.split(key, 3)
         params = self._init_params(k_params)
-        env_state = self._reset(self.env_for(hyper), self._reset_keys(k_env), params)
+        env_state = self._reset(self.env_for(hyper), self._reset_keys(k_env), params, hyper)
         opt_state = (self.sft_optimizer.init(params) if self.sft_iterations
                      else self._rl_opt_state(params, hyper))
         return RunnerState(params=params, opt_state=opt_state, env_state=env_state, key=key,
@@ -180,11 +186,18 @@ class Trainer:
         (GRPO has no critic: the default γ, weighted 0)."""
         return self.algo_cfg.gamma if self.is_ppo else PPOConfig().gamma
 
-    def _reset(self, env, keys: jax.Array, params: dict):
+    def _reset(self, env, keys: jax.Array, params: dict, hyper: dict):
         """Fresh envs [B], one per key, guided (by the concept expert with `params`' dynamic
-        head) and split over the mesh's devices when there is one."""
+        head, `hyper`'s sage.params) and split over the mesh's devices when there is one."""
         state = distributed.constrain_envs(jax.vmap(env.reset)(keys), self.mesh)
-        return rollout.guided(self.guide, params, state)
+        return rollout.guided(self.guide_for(hyper), params, state)
+
+    def guide_for(self, hyper: dict) -> rollout.GuideFn | None:
+        """The concept expert's guide under `hyper`'s sage.params, read as data so that a
+        sweep's arms that differ in what guides share one program; None without an expert."""
+        if self.guide is None:
+            return None
+        return functools.partial(self.guide, mode=hyper["sage.params"].astype(jnp.int32))
 
     def _reset_keys(self, key: jax.Array) -> jax.Array:
         if not self.is_ppo:
@@ -197,11 +210,13 @@ class Trainer:
         env, env_state = self.env_for(runner.hyper), runner.env_state
         if not self.is_ppo:
             # Every group restarts together on one fresh object: returns are comparable.
-            env_state = self._reset(env, self._reset_keys(k_reset), runner.params)
+            env_state = self._reset(env, self._reset_keys(k_reset), runner.params,
+                                    runner.hyper)
         with jax.named_scope("rollout"):
             env_state, traj, last = rollout.run(env, rollout.sampling(self.rl_apply),
                                                 runner.params, env_state, k_roll,
-                                                self.rollout_steps, self.guide,
+                                                self.rollout_steps,
+                                                self.guide_for(runner.hyper),
                                                 kcs_until_goal=self.cfg.sage.kcs_until_goal)
         with jax.named_scope("advantages"):
             advantage, target = self._advantages(traj, last["value"])
@@ -331,12 +346,13 @@ class Trainer:
         key, k_reset, k_roll, k_update = jax.random.split(runner.key, 4)
         env = self.env_for(runner.hyper)
         env_state = self._reset(env, jax.random.split(k_reset, self.cfg.num_envs),
-                                runner.params)
+                                runner.params, runner.hyper)
         beta = sft.expert_share(runner.iteration, c)
         with jax.named_scope("demonstrations"):
             env_state, demo = sft.collect(env, self.expert, self.apply, runner.params,
                                           env_state, k_roll, self.env.config.episode_steps,
-                                          beta, c.expert_noise, self.warmup_gamma, self.guide,
+                                          beta, c.expert_noise, self.warmup_gamma,
+                                          self.guide_for(runner.hyper),
                                           c.student_action == "mean", self.sft_expert_envs,
                                           self.cfg.sage.kcs_until_goal)
         value_coef = self.algo_cfg.value_coef if self.is_ppo else 0.0

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 
 from sage_jax.concepts import blueprints as bp
 from sage_jax.concepts import transforms as tf
-from sage_jax.concepts.assets import GeomPose
+from sage_jax.concepts.assets import GeomPose, Grasps
 from sage_jax.types import PyTreeNode
 
 CLASSES = ("slide", "vertical_hinge", "horizontal_hinge")
@@ -87,11 +87,54 @@ def generic_part(blueprint: bp.Blueprint, p: bp.Params) -> GenericPart:
                        box_center=center, box_half=half, joint_range=ps.joint_range)
 
 
+def structural_params(part: GenericPart, revolute: jax.Array) -> bp.StructuralParams:
+    """P_s of a generic part (on a hinge where `revolute` [], else a slide): its joint, its
+    part frame and its body box's half extents, the handle frame at the handle box's centre."""
+    heading = tf.yaw_quat(part.yaw)
+    return bp.StructuralParams(
+        axis_origin=part.origin, axis_dir=part.axis, joint_range=part.joint_range,
+        revolute=revolute, part_pos=part.origin, part_quat=heading,
+        part_extents=part.box_half[0],
+        handle_pos=part.origin + tf.quat_rotate(heading, part.box_center[1]),
+        handle_quat=heading)
+
+
 def part_pose(part: GenericPart, revolute: jax.Array, q: jax.Array) -> bp.BodyPose:
     """World pose of the generic part's frame at joint position q."""
+    ps = structural_params(part, revolute)
+    return bp.moved_pose(ps, bp.KinematicParams(q=q), ps.part_pos, ps.part_quat)
+
+
+# Where along the grasped bar the generic G_set's three grasps lie: a side-on bar's, as
+# fractions of its half length from its middle; a lever's, in bar radii in from its tip.
+_ALONG_BAR = (-0.4, 0.0, 0.4)
+_FROM_TIP = (1.5, 2.5, 3.5)
+
+
+def generic_grasps(part: GenericPart) -> Grasps:
+    """A generic part's G_set at P_k = 0 in the world frame, K = 6: its handle box read as a
+    bar, as the blueprints' handles are grasped. Every blueprint's gripper approaches along
+    the part frame's +x (the handle faces −x), so the part frame's heading carries the
+    approach. The fingers close across the thinner of the box's y and z extents; the bar runs
+    along the other, or along x where the box is longest in x (a lever, grasped end-on); the
+    bar's radius is the box's smallest half extent. The grasps lie on the bar's axis at its
+    outer side (toward −x), on the box's far side from the body across the fingers (a knob
+    on posts), at three points along it, each with the fingers either way."""
+    center, half = part.box_center[1], part.box_half[1]
+    radius = jnp.min(half)
+    closes_z = half[2] < half[1]
+    along = jnp.where(closes_z, 1, 2)  # the bar's axis: y or z (x for a lever)
+    close = 3 - along
+    eye = jnp.eye(3)
+    across = (jnp.sign(center[close] - part.box_center[0][close])
+              * (half[close] - radius) * eye[close])
+    outer = center.at[0].set(center[0] - half[0] + radius) + across
+    side = outer + jnp.asarray(_ALONG_BAR)[:, None] * (half[along] - radius) * eye[along]
+    tip = outer + (jnp.asarray(_FROM_TIP)[:, None] - 1.0) * radius * eye[0]
+    pos = jnp.where(half[0] > half[along], tip, side)
+    # The TCP's x is the approach (+x), its z the closing axis, ±z or ±y: a turn about x.
+    turns = jnp.where(closes_z, jnp.array([0.0, jnp.pi]), jnp.array([-0.5, 0.5]) * jnp.pi)
+    local = jax.vmap(lambda a: tf.axis_angle_quat(eye[0], a))(turns)
     heading = tf.yaw_quat(part.yaw)
-    ps = bp.StructuralParams(axis_origin=part.origin, axis_dir=part.axis,
-                          joint_range=part.joint_range, revolute=revolute,
-                          part_pos=part.origin, part_quat=heading, part_extents=part.box_half[0],
-                          handle_pos=part.origin, handle_quat=heading)
-    return bp.moved_pose(ps, bp.KinematicParams(q=q), part.origin, heading)
+    return Grasps(pos=jnp.tile(pos, (2, 1)),
+                  quat=jnp.repeat(local, 3, axis=0)).transform(part.origin, heading)

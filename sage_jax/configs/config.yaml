@@ -52,6 +52,8 @@ sage:
   align_horizon: 1.0 # λ_a reaches 0 after this fraction of the RL iterations
   expert: null     # a pre-trained structural head (python -m sage_jax.expert.pretrain --out DIR)
   params: auto     # estimated | gt_k | gt_all (auto: estimated with an expert, else gt_all)
+  path: auto       # concept | class: the task's concept or its class's generic part (auto:
+                   # the class where the concept is held out of the expert's pre-training)
   fit_steps: 0     # Adam steps fitting the expert's instance to its first frame (0: no fit)
   fit_share: 0.125 # the most envs fitted in a step where not all start (share of num_envs)
 sft:               # sage_jax.algos.sft.SFTConfig
@@ -100,6 +102,7 @@ sweep:             # a population trained side by side in one program (docs/swee
     lambda_kcs: null
     lambda_align: null
     align_horizon: null
+    params: null     # e.g. [estimated,gt_k,gt_all]: the ablation's arms in one program
   algo:
     learning_rate: null
     entropy_coef: null

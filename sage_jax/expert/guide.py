@@ -5,6 +5,7 @@ with test-time fitting, each episode's instance is fitted once, at its first ste
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -13,7 +14,7 @@ import jax.numpy as jnp
 
 from sage_jax.expert import alignment
 from sage_jax.expert.concept_expert import ConceptExpert
-from sage_jax.guidance.guide import Guide, true_guide
+from sage_jax.guidance.guide import Guide
 
 # (policy params, batched observations [B, ...]) -> F_VLA [B, T, D]
 Features = Callable[[dict, dict[str, jax.Array]], jax.Array]
@@ -22,7 +23,7 @@ Features = Callable[[dict, dict[str, jax.Array]], jax.Array]
 class ExpertGuide:
     """`guide(params, state) -> state` for a batched env state [B]: the concept expert's guide
     in `state.info.guide`, and its first-frame instance in the observation
-    (`object_estimate` [B, MAX_PARAMS + 1], `object_tokens` [B, G, D]), where the dynamic
+    (`object_estimate` [B, E], `object_tokens` [B, G, D]), where the dynamic
     head's loss reads it. `fits_per_step` > 0 fits at most that many starting episodes per
     step (all of them when the whole batch starts)."""
 
@@ -43,21 +44,24 @@ class ExpertGuide:
                                            o["object_tokens"])
         return jax.vmap(one)(f_vla, obs)
 
-    def __call__(self, params: dict, state: Any) -> Any:
+    def __call__(self, params: dict, state: Any, mode: jax.Array | None = None) -> Any:
+        """The guided state; `mode`: an index into GUIDANCE [] (a sweep member's), else the
+        expert's own."""
         own, tokens = jax.vmap(self.expert.instance)(state.obs["object_points"])
         obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
         fraction = jax.nn.sigmoid(self.track_logits(params, self.features(params, obs), obs))
-        guide = (self._fitted(own, fraction, state) if self.fits_per_step
-                 else self._guides(own, fraction, state.info))
+        guide = (self._fitted(own, fraction, state, mode) if self.fits_per_step
+                 else self._guides(own, fraction, state.info, mode))
         return state.replace(obs=obs, info=state.info.replace(guide=guide))
 
-    def _guides(self, own: jax.Array, fraction: jax.Array, info: Any) -> Guide:
-        """The guides [B] from the estimates [B, MAX_PARAMS + 1] and tracked fractions [B]."""
-        def one(o, f, params, p_s, q0):
-            return self.expert.guide(self.blueprint, o, f, true_guide(params, p_s, q0))
+    def _guides(self, own: jax.Array, fraction: jax.Array, info: Any,
+                mode: jax.Array | None = None) -> Guide:
+        """The guides [B] from the estimates [B, E] and tracked fractions [B]."""
+        one = functools.partial(self.expert.guide, self.blueprint, mode=mode)
         return jax.vmap(one)(own, fraction, info.params, info.p_s, info.q0)
 
-    def _fitted(self, own: jax.Array, fraction: jax.Array, state: Any) -> Guide:
+    def _fitted(self, own: jax.Array, fraction: jax.Array, state: Any,
+                mode: jax.Array | None = None) -> Guide:
         """The guides [B] with each episode's instance fitted once, at its first step: the
         starting envs' estimates `own` are fitted to their first frame's points (all when all
         start, else at most `fits_per_step`; the rest keep the head's); an env further into its
@@ -75,7 +79,7 @@ class ExpertGuide:
         branch = jnp.where(jnp.all(starting), 2, jnp.where(jnp.any(starting), 1, 0))
         fitted = jax.lax.switch(branch, [lambda: own, fit_some,
                                          lambda: jax.vmap(expert.fit)(own, points)])
-        new = self._guides(fitted, fraction, info)
+        new = self._guides(fitted, fraction, info, mode)
         lo, hi = info.guide.p_s.joint_range[:, 0], info.guide.p_s.joint_range[:, 1]
         kept = info.guide.replace(q=lo + fraction * (hi - lo))
         return jax.tree.map(lambda n, k: jnp.where(

@@ -219,15 +219,6 @@ def decode(cfg: StructuralConfig, concept: jax.Array, estimate: jax.Array) -> ja
     return lo + estimate[:MAX_PARAMS] * (hi - lo)
 
 
-def instantiate(params: Params, cfg: StructuralConfig, concept: int, points: jax.Array
-                ) -> tuple[jax.Array, jax.Array]:
-    """`concept`'s estimate for a cloud [N, 3] — its free parameters and P_k^0 as fractions
-    of their ranges [MAX_PARAMS + 1] (`decode` gives the parameters) — and the object tokens
-    [G, D]."""
-    out = apply(params, cfg, points)
-    return out.estimates[concept], out.tokens
-
-
 def loss(params: Params, cfg: StructuralConfig, batch: dict[str, jax.Array]
          ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Cross-entropy of the concept and of its class + squared error of the true concept's

@@ -117,16 +117,15 @@ def shaped_dense(potential: jax.Array, previous: jax.Array, weight: float | jax.
     return weight * (gamma * potential - previous)
 
 
-def reward_terms(cfg: RewardConfig, blueprint: Blueprint, goal_sign: float, guide: Guide,
-                 tcp_pos: jax.Array, tcp_quat: jax.Array, q_sim: jax.Array,
-                 success: jax.Array, episode: EpisodeContext, gamma: float = 1.0
-                 ) -> dict[str, jax.Array]:
+def reward_terms(cfg: RewardConfig, goal_sign: float, guide: Guide, tcp_pos: jax.Array,
+                 tcp_quat: jax.Array, q_sim: jax.Array, success: jax.Array,
+                 episode: EpisodeContext, gamma: float = 1.0) -> dict[str, jax.Array]:
     """Every reward term of one state and the total r_t = reward_success + reward_dense: the
     simulator's success [] and φ_prog, φ_afford from the guide at the simulator's P_k^t `q_sim`
     and TCP pose; with shaping, also Φ(s') ("potential") for the next step."""
     lo, hi = guide.p_s.joint_range[0], guide.p_s.joint_range[1]
     dpk = (guided_q(guide, q_sim) - guide.q0) / (hi - lo)
-    grasps = guided_grasps(blueprint, guide, q_sim)
+    grasps = guided_grasps(guide, q_sim)
     return combined_terms(cfg, progress_term(cfg, dpk, goal_sign),
                           phi_afford(tcp_pos, tcp_quat, grasps.pos, grasps.quat, cfg.rho,
                                      cfg.w_p, cfg.w_q),
@@ -213,15 +212,15 @@ class ConceptReward:
 
     def initial_guide(self, params: Params, p_s: StructuralParams, q0: jax.Array) -> Guide:
         """The guide a new episode starts with: the true instance."""
-        return true_guide(params, p_s, q0)
+        return true_guide(self.blueprint, params, p_s, q0)
 
     def __call__(self, guide: Guide, tcp_pos: jax.Array, tcp_quat: jax.Array,
                  q_sim: jax.Array, joint_range: jax.Array, success: jax.Array,
                  episode: EpisodeContext) -> dict[str, jax.Array]:
         """The terms of one state: TCP pose [3], [4], the simulator's P_k^t [], the true joint
         range [2], success [] and the episode's context; {name: []}."""
-        terms = reward_terms(self.config, self.blueprint, self.goal_sign, guide, tcp_pos,
-                             tcp_quat, q_sim, success, episode, self.gamma)
+        terms = reward_terms(self.config, self.goal_sign, guide, tcp_pos, tcp_quat, q_sim,
+                             success, episode, self.gamma)
         if self.log_tracking:
             terms["tracking_error"] = tracking_error(guide, q_sim, joint_range)
         return terms

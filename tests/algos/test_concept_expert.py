@@ -2,6 +2,7 @@
 the dynamic head supervised by the simulator's P_k^t, and `sage.params` choosing which
 parameters guide the rewards and v*."""
 
+import dataclasses
 import functools
 
 import jax
@@ -102,8 +103,8 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     def guides(points, info):  # one program for the three modes
         def guide(expert):
             own, _ = jax.vmap(expert.instance)(points)
-            return jax.vmap(lambda o, f, i: expert.guide(env.blueprint, o, f, i))(
-                own, fraction, info)
+            return jax.vmap(lambda o, f, i: expert.guide(env.blueprint, o, f, i.params, i.p_s,
+                                                         i.q0))(own, fraction, info)
         return {mode: guide(expert) for mode, expert in experts.items()}
 
     for mode, guide in guides(points, info).items():
@@ -116,11 +117,53 @@ def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     with pytest.raises(ValueError, match="does not know the concept 'urdf_object'"):
         ConceptExpert(expert_dir, "urdf_object", "estimated", TrackerConfig())
     with pytest.raises(ValueError, match="'bucket' is held out of the concept expert's"):
-        ConceptExpert(expert_dir, "bucket", "gt_k", TrackerConfig())
-    # Fitted to the first frame, a held-out concept's instance may guide.
+        ConceptExpert(expert_dir, "bucket", "gt_k", TrackerConfig(), path="concept")
+    with pytest.raises(ValueError, match="sage.path 'part' unknown"):
+        ConceptExpert(expert_dir, "bucket", "gt_k", TrackerConfig(), path="part")
+    # Fitted to the first frame, a held-out concept's own instance may guide; by default
+    # its class's guides.
     assert ConceptExpert(expert_dir, "bucket", "estimated", TrackerConfig(),
-                         FitConfig(steps=10)).held_out
+                         FitConfig(steps=10), path="concept").held_out
+    assert ConceptExpert(expert_dir, "bucket", "gt_k", TrackerConfig()).path == "class"
+    assert ConceptExpert(expert_dir, "prismatic_drawer", "gt_k",
+                         TrackerConfig()).path == "concept"
     assert ConceptExpert(expert_dir, "bucket", "gt_all", TrackerConfig()).mode == "gt_all"
+
+
+def test_the_class_path_guides_by_the_identified_class_s_generic_part(expert_dir, env_fns):
+    """`sage.path=class`: the first frame's estimate is the class the head names, the cloud's
+    centroid and that class's generic estimate; the guide is the generic part it decodes to
+    (P_s, G_set from its handle box), its P_k^0 from the estimate under `estimated`."""
+    from sage_jax.concepts import classes
+    from sage_jax.expert.concept_expert import CLASS_OUTPUTS, ConceptExpert
+
+    env, reset, _ = env_fns("bucket", camera=True, camera_width=16, camera_height=16,
+                            object_points=64)
+    state = reset(jax.random.split(jax.random.PRNGKey(2), 2))
+    info, points = state.info, state.obs["object_points"]
+    expert = ConceptExpert(expert_dir, env.blueprint.name, "estimated", TrackerConfig())
+    saved, cfg, _ = st.load(expert_dir)
+
+    @jax.jit
+    def run(points, info):
+        own, _ = jax.vmap(expert.instance)(points)
+        guide = jax.vmap(lambda o, i: expert.guide(env.blueprint, o, jnp.float32(0.5),
+                                                   i.params, i.p_s, i.q0))(own, info)
+        return own, guide, jax.vmap(lambda x: st.apply(saved, cfg, x))(points)
+
+    own, guide, out = run(points, info)
+    assert own.shape == (2, CLASS_OUTPUTS) == (2, expert.estimate_dim)
+    for b in range(2):
+        named = int(np.argmax(out.class_logits[b]))
+        part, u0 = st.decode_generic(out.generic[b, named], jnp.int32(named), out.centroid[b])
+        lo, hi = part.joint_range
+        assert bool(guide.p_s.revolute[b]) == (named != classes.SLIDE)
+        np.testing.assert_allclose(guide.p_s.axis_origin[b], part.origin, atol=1e-6)
+        np.testing.assert_allclose(guide.q0[b], lo + u0 * (max(hi, lo + 0.01) - lo),
+                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(guide.grasps.pos[b], classes.generic_grasps(part).pos,
+                                   atol=1e-6)
+    assert not np.allclose(guide.p_s.axis_origin, info.p_s.axis_origin, atol=1e-3)
 
 
 @pytest.mark.heavy
@@ -155,27 +198,37 @@ def test_the_guide_fits_each_episode_once_and_keeps_it(expert_dir):
 
 
 @pytest.mark.heavy
-def test_a_held_out_task_runs_guided_by_its_fitted_instance(expert_dir):
+def test_a_held_out_task_runs_guided_by_its_class(expert_dir):
     """The bucket's concept is held out of pre-training: `sage.params=estimated` runs there
-    with every episode's instance fitted to its first frame (`sage.fit_share=1`), and the
-    guide's part lies on the points where the untrained head's does not."""
-    from sage_jax.expert import fit, metrics
+    through the class path (the default for it), every episode's generic part fitted to its
+    first frame, which lies closer to the points than the head's; guiding by the bucket's own
+    untrained concept needs every episode fitted."""
+    from sage_jax.expert import fit
+    from sage_jax.expert.concept_expert import split_class_estimate
 
-    cfg = _config(expert_dir, "estimated", task="bucket", fit_steps=50, fit_share=0.5)
     with pytest.raises(ValueError, match="set sage.fit_share=1"):
-        Trainer(cfg)
+        Trainer(_config(expert_dir, "estimated", task="bucket", path="concept", fit_steps=50,
+                        fit_share=0.5))
     trainer = Trainer(_config(expert_dir, "estimated", task="bucket", fit_steps=50,
                               fit_share=1.0))
+    assert trainer.concept_expert.path == "class"
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     _, metrics_ = jax.jit(trainer.iteration)(runner)
     assert np.isfinite(float(metrics_["loss_track"]))
+    assert np.isfinite(float(metrics_["reward/phi_afford"]))
     first = runner.env_state  # guided at the reset
     expert, points, info = trainer.concept_expert, first.obs["object_points"], first.info
-    head = jax.vmap(functools.partial(fit.concept_distance, expert.cfg, expert.concept_id))(
-        first.obs["object_estimate"], points)
-    guided = jax.vmap(lambda p, q, x: jnp.mean(metrics.part_surface_distance(
-        trainer.env.blueprint, p, q, x)))(info.guide.params, info.guide.q0, points)
-    assert np.all(np.asarray(guided) < 0.7 * np.asarray(head)), (head, guided)
+
+    def distance(own, x):
+        concept_class, centroid, generic = split_class_estimate(own)
+        return fit.class_distance(generic, concept_class, centroid, x)
+
+    head = jax.vmap(distance)(first.obs["object_estimate"], points)
+    fitted = jax.vmap(expert.fit)(first.obs["object_estimate"], points)
+    assert np.all(np.asarray(jax.vmap(distance)(fitted, points)) < 0.7 * np.asarray(head))
+    np.testing.assert_allclose(info.guide.p_s.axis_origin,
+                               trainer.guide._guides(fitted, jnp.zeros(4), info).p_s.axis_origin,
+                               atol=1e-5)
     assert bool(jnp.all(info.guide.tracked))
 
 
@@ -247,3 +300,25 @@ def test_the_sage_loss_runs_the_vla_once_per_minibatch(expert_dir, monkeypatch):
     loss = jax.grad(lambda p, b: trainer._loss(p, b, trainer.hyper, jnp.float32(0.5))[0])
     jax.make_jaxpr(loss)(runner.params, batch)
     assert len(calls) == 1
+
+
+def test_the_ablation_s_arms_are_one_population(expert_dir):
+    """`sweep.sage.params`: the arms that differ in what guides share one program; each
+    member's guide is its own arm's (the estimate, tracked; the simulator's), and an arm a
+    held-out concept cannot take is refused by name."""
+    from sage_jax.algos.config import SweepConfig
+    from sage_jax.algos.population import Population
+
+    arms = SweepConfig(values=(("sage.params", ("estimated", "gt_all")),))
+    cfg = dataclasses.replace(_config(expert_dir), sweep=arms)
+    members = Population(cfg)
+    np.testing.assert_array_equal(members.hyper["sage.params"], [0.0, 2.0])
+    runner = jax.jit(members.init)(members.keys)
+    guide, info = runner.env_state.info.guide, runner.env_state.info
+    assert np.asarray(guide.tracked).tolist() == [[True, True], [False, False]]
+    np.testing.assert_allclose(guide.p_s.part_pos[1], info.p_s.part_pos[1], atol=1e-6)
+    assert not np.allclose(guide.p_s.part_pos[0], info.p_s.part_pos[0], atol=1e-3)
+    held_out = dataclasses.replace(_config(expert_dir, "gt_all", task="bucket", path="concept"),
+                                   sweep=arms)
+    with pytest.raises(ValueError, match="'bucket' is held out"):
+        Population(held_out)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sage_jax.algos import rollout
+from sage_jax.guidance import guide as guidance
 from tests.algos.episodes import expert_recording
 
 
@@ -33,9 +34,10 @@ def test_the_kcs_mask_holds_where_the_guide_s_grasp_is(env_fns):
         return s.replace(data=s.data.replace(qpos=qpos))
 
     def shifted(s):
-        params = s.info.guide.params
+        params = s.info.params
         params = {**params, "pose": {**params["pose"], "x": params["pose"]["x"] + 0.05}}
-        guide = s.info.guide.replace(params=params, p_s=env.blueprint.structural_params(params))
+        guide = guidance.true_guide(env.blueprint, params,
+                                    env.blueprint.structural_params(params), s.info.q0)
         return s.replace(info=s.info.replace(guide=guide))
 
     @jax.jit

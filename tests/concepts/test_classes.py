@@ -9,6 +9,8 @@ import pytest
 
 from sage_jax.concepts import classes, library
 from sage_jax.concepts import transforms as tf
+from sage_jax.concepts.assets import Grasps
+from sage_jax.concepts.blueprints import KinematicParams
 from sage_jax.expert import dataset, metrics
 from sage_jax.expert import structural as st
 
@@ -84,3 +86,33 @@ def test_the_true_generic_part_explains_the_points(category):
     off = distance(truth, revolute, d["p_k0"] + 0.2 * span, d["points"])[seen]
     assert float(jnp.mean(floor)) < 6e-3
     assert float(jnp.mean(off)) > float(jnp.mean(floor)) + 5e-3
+
+
+def _nearest(true: Grasps, generic: Grasps) -> tuple[np.ndarray, np.ndarray]:
+    """For each true grasp, the distance (m) to the nearest generic grasp by position and the
+    angle (°) to the nearest by orientation among those within 2 cm of it."""
+    d = np.linalg.norm(np.asarray(true.pos)[:, None] - np.asarray(generic.pos)[None], axis=-1)
+    dot = np.abs(np.asarray(true.quat) @ np.asarray(generic.quat).T)
+    angle = np.degrees(2 * np.arccos(np.clip(dot, 0.0, 1.0)))
+    return d.min(1), np.where(d < d.min(1, keepdims=True) + 0.02, angle, 360.0).min(1)
+
+
+@pytest.mark.parametrize("category", sorted(EXPECTED))
+def test_the_generic_grasp_set_lies_at_the_handle_s_grasps(category):
+    """The G_set a generic part gives (`classes.generic_grasps`, from its handle box alone)
+    lies within 2 cm of every grasp of the blueprint's own G_set, at its orientation: the
+    class path's affordance, without the category's handle asset."""
+    blueprint = library.get(library.CATEGORIES[category].concept)
+    for seed in range(3):
+        p = blueprint.sample(jax.random.PRNGKey(seed))
+        ps = blueprint.structural_params(p)
+        true = blueprint.grasp_set(p, ps, KinematicParams(q=jnp.float32(0.0)))
+        generic = classes.generic_grasps(classes.generic_part(blueprint, p))
+        assert generic.pos.shape == true.pos.shape
+        distance, angle = _nearest(true, generic)
+        assert distance.max() < 0.02 and angle.max() < 1.0, (seed, distance, angle)
+    # Off the handle box, the set moves with it: a box 5 cm further out (−x) moves it 5 cm.
+    part = classes.generic_part(blueprint, p)
+    shifted = part.replace(box_center=part.box_center.at[1, 0].add(-0.05))
+    moved = classes.generic_grasps(shifted).pos - classes.generic_grasps(part).pos
+    np.testing.assert_allclose(np.linalg.norm(moved, axis=-1), 0.05, atol=1e-5)

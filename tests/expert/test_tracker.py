@@ -9,7 +9,7 @@ import pytest
 
 from sage_jax.expert import tracker
 from sage_jax.expert.metrics import part_surface_distance
-from sage_jax.guidance.guide import kcs_target
+from sage_jax.guidance.guide import kcs_target, true_guide
 
 CFG = tracker.TrackerConfig(dim=16, depth=2, heads=2)
 
@@ -106,14 +106,14 @@ def test_guidance_follows_the_guide_and_success_the_simulator(env_fns):
     # Its P_s moves G_set and v*: a drawer estimated 10 cm further left.
     params = jax.tree.map(lambda x: x, info.params)
     params["pose"] = {**params["pose"], "y": params["pose"]["y"] + 0.1}
-    moved = info.replace(guide=info.guide.replace(params=params,
-                                                  p_s=env.blueprint.structural_params(params)))
+    moved = info.replace(guide=true_guide(env.blueprint, params,
+                                          env.blueprint.structural_params(params), info.q0))
     assert float(terms(state.data, moved)["phi_afford"]) != pytest.approx(
         float(true["phi_afford"]))
     flipped = info.replace(guide=info.guide.replace(p_s=info.p_s.replace(
         axis_dir=-info.p_s.axis_dir)))
-    v_star = lambda i: kcs_target(env.blueprint, env.task.goal_sign, i.guide,
-                                  *env.tcp_pose(state.data), env.kinematic_params(state.data, i).q)
+    v_star = lambda i: kcs_target(env.task.goal_sign, i.guide, *env.tcp_pose(state.data),
+                                  env.kinematic_params(state.data, i).q)
     v_true, v_flipped = v_star(info), v_star(flipped)
     np.testing.assert_allclose(v_flipped, -v_true, atol=1e-6)
 
