@@ -2,13 +2,17 @@
 mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone),
 the learning curve's mean (every student row's success: where the finals saturate, the arms
 still differ in how fast they got there) and the env steps to 90 % success; then each arm
-against `sage` paired by seed (the same warm-up), since the seed moves every arm of it together.
+against `sage` paired by seed, with the 95 % t-interval of the mean difference, since the seed
+moves every arm of it together.
 
     python -m experiments.ablation_table experiments/results/ablation_long/s0 \
         experiments/results/ablation_long/s1
 
-Each argument is an `experiments.learning --out` folder (its summary.json and run dirs). A run
-given twice, or arms of one (algo, seed) whose rows name different warm-ups, are refused.
+Each argument is an `experiments.learning --out` folder (its summary.json and run dirs, the
+arms of one seed from one shared warm-up), or the run directory of a train.py population
+whose members are the arms (`sweep.sage.params`, with `sweep.sage.lambda_align` 0 for
+`no_align`; docs/concept_expert.md). A run given twice, or arms of one (algo, seed) whose rows
+name different warm-ups, are refused.
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ import numpy as np
 
 from benchmarks import report
 from experiments.learning import student_rows
-from sage_jax.io.metrics import MetricsLog
+from sage_jax.algos import config, population
+from sage_jax.io.metrics import MetricsLog, mean_ci95, steps_to
 
 ARMS = ("sage", "no_align", "gt_k", "gt_all")
 # SAGE's ablation on drawer (paper, Table "ablation"): success rate of each arm.
@@ -30,18 +35,54 @@ PAPER = {"ppo": {"sage": 0.91, "no_align": 0.86, "gt_k": 0.94, "gt_all": 0.93},
 
 
 def runs_of(folders: list[pathlib.Path]) -> list[dict]:
-    """The summary rows of these sweeps, each with `handover` (its first student row's success)
-    and `curve_mean` (the mean of its student rows' success)."""
+    """The runs of these sweeps (`experiments.learning` folders or population run dirs), each
+    with `handover` (its first student row's success) and `curve_mean` (the mean of its
+    student rows' success)."""
     runs = []
     for folder in folders:
+        if (folder / "config.json").is_file():
+            runs += population_runs(folder)
+            continue
         for row in json.loads((folder / "summary.json").read_text()):
             metrics = folder / row["run"] / "metrics.jsonl"
             if not metrics.is_file():
                 raise SystemExit(f"{folder}/summary.json names run {row['run']}, which has no "
                                  "metrics.jsonl")
-            alone = [r["success"] for r in student_rows(MetricsLog(metrics).read())]
-            runs.append({**row, "folder": str(folder), "handover": alone[0] if alone else None,
-                         "curve_mean": float(np.mean(alone)) if alone else None})
+            runs.append({**row, "folder": str(folder),
+                         **curve_of(MetricsLog(metrics).read())})
+    return runs
+
+
+def curve_of(rows: list[dict]) -> dict:
+    """A run's hand-over (its first student row's success) and curve mean (None without a
+    student row)."""
+    alone = [r["success"] for r in student_rows(rows)]
+    return {"handover": alone[0] if alone else None,
+            "curve_mean": float(np.mean(alone)) if alone else None}
+
+
+def arm_of(cfg: config.TrainConfig) -> str:
+    """The ablation arm a member's config is: what guides, and L_align on or off."""
+    if cfg.sage.guidance == "estimated":
+        return "sage" if cfg.sage.align and cfg.sage.lambda_align > 0 else "no_align"
+    return cfg.sage.guidance
+
+
+def population_runs(run_dir: pathlib.Path) -> list[dict]:
+    """Each member of a train.py population as a run of its arm (`arm_of`), its final success
+    the mean of its last three student rows; members of one seed share one program and RNG."""
+    cfg = config.from_mapping(json.loads((run_dir / "config.json").read_text()))
+    rows = MetricsLog(run_dir / "metrics.jsonl").read()
+    runs = []
+    for m, (seed, _) in enumerate(cfg.sweep.members(cfg.seed)):
+        mine = population.member_rows(rows, m) if cfg.sweep.size > 1 else rows
+        tail = student_rows(mine)[-3:]
+        if not tail:
+            continue
+        runs.append({"run": f"{run_dir.name}/member-{m}", "folder": str(run_dir),
+                     "algo": cfg.algo.name, "variant": arm_of(config.member_config(cfg, m)),
+                     "seed": seed, "final_success": float(np.mean([r["success"] for r in tail])),
+                     "steps_to_90": steps_to(mine, 0.9), **curve_of(mine)})
     return runs
 
 
@@ -88,7 +129,8 @@ def table(runs: list[dict]) -> list[dict]:
 
 def paired(runs: list[dict]) -> list[dict]:
     """One line per (algo, arm other than `sage`) with a `sage` run of the same seed: those
-    seeds, and the arm's final success and curve mean minus `sage`'s, per seed and mean ± std."""
+    seeds, and the arm's final success and curve mean minus `sage`'s, per seed, their mean and
+    its 95 % t-interval's half-width (None for one seed)."""
     lines = []
     for algo in PAPER:
         sage = {r["seed"]: r for r in runs if r["algo"] == algo and r["variant"] == "sage"}
@@ -100,8 +142,9 @@ def paired(runs: list[dict]) -> list[dict]:
             line = {"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine]}
             for key in ("final_success", "curve_mean"):
                 delta = np.array([r[key] - sage[r["seed"]][key] for r in mine], dtype=float)
-                line |= {f"{key}_delta": delta.tolist(), f"{key}_delta_mean": float(delta.mean()),
-                         f"{key}_delta_std": float(delta.std())}
+                mean, half = mean_ci95(delta)
+                line |= {f"{key}_delta": delta.tolist(), f"{key}_delta_mean": mean,
+                         f"{key}_delta_ci95": half}
             line["paper_delta"] = PAPER[algo][arm] - PAPER[algo]["sage"]
             lines.append(line)
     return lines
@@ -134,13 +177,15 @@ def points(delta: float, sign: str = "+") -> str:
 
 
 def paired_markdown(lines: list[dict]) -> str:
-    """The paired differences as Markdown, in points of success (signed, one decimal)."""
-    out = ["| algo | arm − sage | seeds | final, per seed | final, mean ± std | "
-           "curve mean, mean ± std | paper |",
+    """The paired differences as Markdown, in points of success (signed, one decimal): the
+    mean ± its 95 % half-width."""
+    out = ["| algo | arm − sage | seeds | final, per seed | final, mean ± 95 % | "
+           "curve mean, mean ± 95 % | paper |",
            "| --- | --- | --- | --- | ---: | ---: | ---: |"]
     for x in lines:
         per_seed = " / ".join(points(v) for v in x["final_success_delta"])
-        spread = {key: f"{points(x[f'{key}_delta_mean'])} ± {points(x[f'{key}_delta_std'], '')}"
+        spread = {key: points(x[f"{key}_delta_mean"]) + (
+            "" if x[f"{key}_delta_ci95"] is None else f" ± {points(x[f'{key}_delta_ci95'], '')}")
                   for key in ("final_success", "curve_mean")}
         out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {per_seed} | "
                    f"{spread['final_success']} | {spread['curve_mean']} | "

@@ -5,6 +5,7 @@ import json
 import pytest
 
 from experiments import ablation_table
+from sage_jax.algos import config
 
 
 def _sweep(folder, algo, arm, finals, digest=None):
@@ -55,10 +56,11 @@ def test_each_arm_is_set_against_sage_of_the_same_seed(tmp_path):
     assert (line["algo"], line["arm"], line["seeds"]) == ("ppo", "gt_k", [0, 1])
     assert line["final_success_delta"] == pytest.approx([0.06, -0.3])
     assert line["final_success_delta_mean"] == pytest.approx(-0.12)
-    assert line["final_success_delta_std"] == pytest.approx(0.18)
+    # the 95 % t-interval of two differences: t(1) = 12.706, sd 0.2546 / √2
+    assert line["final_success_delta_ci95"] == pytest.approx(2.2871, abs=1e-4)
     assert line["curve_mean_delta"] == pytest.approx([0.03, -0.15])  # (0.1 + final) / 2
     assert line["paper_delta"] == pytest.approx(0.03)
-    assert ("| ppo | gt_k | 2 | +6.0 / -30.0 | -12.0 ± 18.0 | -6.0 ± 9.0 | +3 |"
+    assert ("| ppo | gt_k | 2 | +6.0 / -30.0 | -12.0 ± 228.7 | -6.0 ± 114.4 | +3 |"
             in ablation_table.paired_markdown([line]))
     assert ablation_table.points(-0.0004) == "+0.0"
 
@@ -87,3 +89,28 @@ def test_a_run_given_twice_is_refused(tmp_path):
     _sweep(tmp_path / "b", "grpo", "sage", [0.6])
     with pytest.raises(SystemExit, match=r"drawer-grpo-sage-s0 is given twice"):
         ablation_table.check_comparable(ablation_table.runs_of([tmp_path / "a", tmp_path / "b"]))
+
+
+def test_a_population_s_members_are_its_arms(tmp_path):
+    """A train.py population whose members are the arms (sweep.sage.params, λ_a 0 for
+    no_align) reads as one run per (arm, seed), paired with `sage` of its seed."""
+    cfg = config.from_overrides([
+        "task=bucket", "sage.expert=pretrained/concept_expert_h100_32", "policy.kind=vla",
+        "env.camera=true", "sage.align=true", "num_envs=128", "sweep.grid=zip",
+        "sweep.seeds=2", "sweep.sage.params=[estimated,estimated,gt_k,gt_all]",
+        "sweep.sage.lambda_align=[0.5,0,0.5,0.5]"])
+    (tmp_path / "config.json").write_text(json.dumps(config.to_mapping(cfg)))
+    finals = [0.8, 0.6, 0.7, 0.5, 0.9, 0.9, 1.0, 0.8]  # members: arm-major, seeds 0 and 1
+    rows = [{"member": m, "iteration": i, "env_steps": 1e5 * (i + 1), "warmup": 0.0,
+             "success": final if i else 0.1} for m, final in enumerate(finals)
+            for i in range(4)]
+    (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    runs = ablation_table.runs_of([tmp_path])
+    arms = {(r["variant"], r["seed"]): r["final_success"] for r in runs}
+    assert arms == pytest.approx({("sage", 0): 0.8, ("sage", 1): 0.6, ("no_align", 0): 0.7,
+                    ("no_align", 1): 0.5, ("gt_k", 0): 0.9, ("gt_k", 1): 0.9,
+                    ("gt_all", 0): 1.0, ("gt_all", 1): 0.8})
+    ablation_table.check_comparable(runs)
+    pairs = {x["arm"]: x["final_success_delta"] for x in ablation_table.paired(runs)}
+    assert pairs["no_align"] == pytest.approx([-0.1, -0.1])
+    assert pairs["gt_k"] == pytest.approx([0.1, 0.3])
