@@ -2,8 +2,8 @@
 estimate, Adam steps on the parameters lower the mean distance from the observed part's
 points to the surface of the part rebuilt from them (the reliability metric of metrics.py).
 A concept's parameters stay inside their ranges (the steps act on the logits of their range
-fractions); a class's generic parameters are free. The head gives the start, the points the
-detail it misses."""
+fractions); a class's generic part moves rigidly (`CLASS_FITTED`). The head gives the start,
+the points the detail it misses."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from sage_jax.concepts import classes, library
@@ -54,6 +55,16 @@ def class_distance(estimate: jax.Array, concept_class: jax.Array, centroid: jax.
                                                  points))
 
 
+# What the fit moves of a generic part (structural.GENERIC_OUTPUTS' layout): its joint origin
+# and heading, a rigid registration of the head's part onto the points. Its axis, range and
+# P_k^0 stay, since the part's surface at P_k^0 does not pin them (a slide's shift along its
+# axis is the origin's or P_k^0's, a turn about a vertical hinge the heading's or P_k^0's; a
+# free fit turned a drawer's axis by ~60°); so do its boxes, since the body's points would
+# pull the small handle box off the handle (experiments/RESULTS.md, the class path).
+CLASS_FITTED = np.zeros(st.GENERIC_OUTPUTS, bool)
+CLASS_FITTED[0:5] = True
+
+
 def _descend(loss, start: jax.Array, mask: jax.Array, cfg: FitConfig) -> jax.Array:
     """`cfg.steps` Adam steps on `loss` from `start` [F], moving only where `mask` [F]."""
     optimizer = optax.adam(cfg.learning_rate)
@@ -82,6 +93,7 @@ def fit_concept(cfg: st.StructuralConfig, concept: int, estimate: jax.Array, poi
 
 def fit_class(estimate: jax.Array, concept_class: jax.Array, centroid: jax.Array,
               points: jax.Array, fit: FitConfig) -> jax.Array:
-    """A class's generic estimate [GENERIC_OUTPUTS] fitted to the points [N, 3]."""
+    """A class's generic estimate [GENERIC_OUTPUTS] fitted to the points [N, 3]: its origin
+    and heading (`CLASS_FITTED`) move, the rest stays."""
     return _descend(lambda e: class_distance(e, concept_class, centroid, points), estimate,
-                    jnp.ones_like(estimate, bool), fit)
+                    jnp.asarray(CLASS_FITTED), fit)

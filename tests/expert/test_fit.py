@@ -69,6 +69,9 @@ def test_class_fit_moves_the_generic_part_onto_its_points():
     after = distance(fitted, batch["concept_class"], centroid, batch["points"])
     assert bool(jnp.all(jnp.isfinite(after)))
     assert float(jnp.mean(after)) < 0.3 * float(jnp.mean(before))
+    # The joint's axis, range and P_k^0, which the points do not pin, stay as they started.
+    kept = ~fit.CLASS_FITTED
+    np.testing.assert_array_equal(np.asarray(fitted)[:, kept], np.asarray(start)[:, kept])
 
 
 def test_the_surface_distance_s_min_sends_its_gradient_to_one_entry():
