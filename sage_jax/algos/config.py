@@ -216,7 +216,8 @@ class SageConfig:
     `auto`: the class for a concept held out of pre-training). `fit_steps` > 0 fits the
     expert's instance to the first frame's points (expert/fit.py) once per episode, at its first
     step: there all envs when all start together, else at most `fit_share` of the batch (those
-    beyond it keep the head's estimate for that episode)."""
+    beyond it keep the head's estimate for that episode); under every `params`, gt_all's guide
+    ignoring it, so that a sweep's arms share one program."""
 
     reward: RewardConfig = RewardConfig()
     kcs: bool = True

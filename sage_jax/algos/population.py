@@ -16,7 +16,7 @@ import numpy as np
 from sage_jax.algos import distributed, trainers
 from sage_jax.algos.config import TrainConfig, hyper_of, hyper_value, member_config
 from sage_jax.algos.trainer import RunnerState
-from sage_jax.io.metrics import acted_alone, mean_ci95, setting_label, steps_to
+from sage_jax.io.metrics import acted_alone, mean_ci95, setting_label, steps_to, value_text
 
 
 class Population:
@@ -152,7 +152,7 @@ def table(summary_: dict) -> str:
             "Δ final success vs first", "Δ steps to 80 % vs first (pairs)"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for s in summary_["settings"]:
-        cells = [f"{s['values'][k]:g}" for k in keys] + [str(len(s["seeds"]))]
+        cells = [value_text(s["values"][k]) for k in keys] + [str(len(s["seeds"]))]
         if warmup:
             cells.append(interval_text(s["warmup_success"], 1.0, 3))
         cells.append(interval_text(s["final_success"], 1.0, 3))

@@ -93,7 +93,12 @@ def mean_ci95(values: list[float]) -> tuple[float, float | None]:
     return float(x.mean()), float(t * x.std(ddof=1) / np.sqrt(x.size))
 
 
-def setting_label(values: dict[str, float], sep: str = ", ") -> str:
+def value_text(value: float | str) -> str:
+    """A swept value as text: a number in its shortest form (0.1, 1e-05), a name as it is."""
+    return f"{value:g}" if isinstance(value, (int, float)) else str(value)
+
+
+def setting_label(values: dict[str, float | str], sep: str = ", ") -> str:
     """A sweep setting's name from its swept values: {"reward.sigma": 0.1} -> "sigma=0.1"."""
-    return sep.join(f"{key.split('.', 1)[1]}={value:g}" if isinstance(value, float) else
-                    f"{key.split('.', 1)[1]}={value}" for key, value in values.items())
+    return sep.join(f"{key.split('.', 1)[1]}={value_text(value)}"
+                    for key, value in values.items())

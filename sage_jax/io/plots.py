@@ -20,7 +20,13 @@ from collections import defaultdict
 import matplotlib
 import numpy as np
 
-from sage_jax.io.metrics import MetricsLog, acted_alone, setting_label, training_seconds
+from sage_jax.io.metrics import (
+    MetricsLog,
+    acted_alone,
+    setting_label,
+    training_seconds,
+    value_text,
+)
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -163,8 +169,8 @@ def _heatmaps(settings: list[dict], keys: list[str], path: pathlib.Path) -> path
             dark = not np.isnan(v) and v > (scale["vmin"] + scale["vmax"]) / 2
             ax.text(j, i, f"{label}\n{reached[p, i, j]}/{seeds[p, i, j]}", ha="center",
                     va="center", color="w" if dark else "k", fontsize=8)
-        ax.set_xticks(range(len(axes_values[1])), [f"{v:g}" for v in axes_values[1]])
-        ax.set_yticks(range(len(axes_values[0])), [f"{v:g}" for v in axes_values[0]])
+        ax.set_xticks(range(len(axes_values[1])), [value_text(v) for v in axes_values[1]])
+        ax.set_yticks(range(len(axes_values[0])), [value_text(v) for v in axes_values[0]])
         ax.set(xlabel=keys[1].split(".", 1)[1], ylabel=keys[0].split(".", 1)[1],
                title=setting_label(dict(zip(keys[2:], rest, strict=True)))
                or "steps to 80 % (M)")

@@ -11,7 +11,7 @@ import pytest
 
 from sage_jax.algos import config, loop, population
 from sage_jax.algos.config import ConfigError, SweepConfig
-from sage_jax.io import checkpoint
+from sage_jax.io import checkpoint, metrics
 
 TINY = ["num_envs=4", "algo=ppo", "algo.rollout_steps=4", "env.episode_steps=8", "warmup=none",
         "algo.epochs=1", "algo.minibatches=1", "total_steps=24", "checkpoint_every=1",
@@ -181,6 +181,20 @@ def test_the_summary_reports_the_students_own_success_at_the_warm_ups_end():
     assert "| 0.8 | 2 | 0.700 ± 1.271 | " in population.table(summary)
     no_warmup = [r for r in rows if not r["warmup"]]
     assert "after the warm-up" not in population.table(population.summary(no_warmup, cfg))
+
+
+def test_a_sweep_of_names_is_summarised_and_tabled_by_name():
+    """sweep.sage.params sweeps names: the summary, the table and the label give them as
+    they are (a number as its shortest form)."""
+    cfg = config.from_overrides(["num_envs=64", "sage.expert=some/expert", "policy.kind=vla",
+                                 "env.camera=true", "sweep.sage.params=[estimated,gt_all]",
+                                 "sweep.reward.rho=[1,0.05]", "sweep.grid=zip"])
+    rows = [{"member": m, "iteration": 0, "env_steps": 100, "success": 0.5, "warmup": 0.0}
+            for m in range(2)]
+    table = population.table(population.summary(rows, cfg))
+    assert "| 1 | estimated | 1 |" in table and "| 0.05 | gt_all | 1 |" in table
+    assert metrics.setting_label({"sage.params": "gt_k", "reward.rho": 1e-05}) == (
+        "params=gt_k, rho=1e-05")
 
 
 def test_the_one_line_summary_names_the_member_with_the_best_measured_success():
