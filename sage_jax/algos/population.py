@@ -89,16 +89,17 @@ def member_rows(rows: list[dict], member: int) -> list[dict]:
 
 def summary(rows: list[dict], cfg: TrainConfig, thresholds=(0.8, 0.9)) -> dict:
     """Per member: env steps to each success threshold (None: not reached), final success
-    (its last 3 rows) and the student's own success at the warm-up's end (its last warm-up
-    row; None without a warm-up); per setting (members equal but for the seed): the mean
-    and 95 % interval over seeds of the final and warm-up success, and of the steps to each
-    threshold over the seeds that reached it, with how many did; and each of these paired
-    by seed against the first setting ("vs_first", the baseline of a zip sweep)."""
+    (its last 3 rows the expert did not drive) and the student's own success at the warm-up's
+    end (its last warm-up row; None without a warm-up); per setting (members equal but for the
+    seed): the mean and 95 % interval over seeds of the final and warm-up success, and of the
+    steps to each threshold over the seeds that reached it, with how many did; and each of
+    these paired by seed against the first setting ("vs_first", the baseline of a zip sweep)."""
     members = []
     for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
         mine = [r for r in member_rows(rows, m) if r.get("success") is not None]
-        tail = [r["success"] for r in mine[-3:]]
-        warmup = [r["success"] for r in mine if r.get("warmup") and acted_alone(r)]
+        alone = [r for r in mine if acted_alone(r)]  # the expert drove none of them
+        tail = [r["success"] for r in alone[-3:]]
+        warmup = [r["success"] for r in alone if r.get("warmup")]
         members.append({"member": m, "seed": seed, "values": values,
                         **{_to(t): steps_to(mine, t) for t in thresholds},
                         "final_success": float(np.mean(tail)) if tail else None,

@@ -175,6 +175,8 @@ def test_the_summary_reports_the_students_own_success_at_the_warm_ups_end():
              for m in warm]
     summary = population.summary(rows, cfg)
     assert [m["warmup_success"] for m in summary["members"]] == [0.7, 0.9, 0.8, 0.6]
+    # The final success is the student's too: member 3's expert-driven row (β = 0.5) is out.
+    assert summary["members"][3]["final_success"] == pytest.approx(0.75)
     first, second = summary["settings"]
     assert first["warmup_success"]["mean"] == pytest.approx(0.8)
     assert second["vs_first"]["warmup_success"]["mean"] == pytest.approx(-0.1)
