@@ -447,12 +447,16 @@ def hyper_value(key: str, value: float | str | None) -> float:
 
 def hyper_of(cfg: TrainConfig) -> dict[str, float]:
     """The value of every sweepable key (SWEEP_KEYS) the config's algorithm has, as `hyper`
-    carries it (`hyper_value`); {key: value}."""
+    carries it (`hyper_value`); {key: value}. sage.params only with a concept expert (without
+    one the simulator's instance guides)."""
     sections = {"reward": cfg.sage.reward, "sage": cfg.sage, "algo": cfg.algo}
     values = {f"{section}.{name}": getattr(sections[section], name)
               for section, names in SWEEPABLE.items() for name in names
               if hasattr(sections[section], name)}
-    values["sage.params"] = cfg.sage.guidance  # `auto` resolved
+    if cfg.sage.expert:
+        values["sage.params"] = cfg.sage.guidance  # `auto` resolved
+    else:
+        del values["sage.params"]
     return {k: hyper_value(k, v) for k, v in values.items()}
 
 

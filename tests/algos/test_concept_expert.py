@@ -313,6 +313,7 @@ def test_the_ablation_s_arms_are_one_population(expert_dir):
     cfg = dataclasses.replace(_config(expert_dir), sweep=arms)
     members = Population(cfg)
     np.testing.assert_array_equal(members.hyper["sage.params"], [0.0, 2.0])
+    assert "sage.params" not in config.hyper_of(TrainConfig())  # no expert: nothing to pick
     runner = jax.jit(members.init)(members.keys)
     guide, info = runner.env_state.info.guide, runner.env_state.info
     assert np.asarray(guide.tracked).tolist() == [[True, True], [False, False]]
