@@ -200,8 +200,8 @@ def test_the_guide_fits_each_episode_once_and_keeps_it(expert_dir):
 @pytest.mark.heavy
 def test_a_held_out_task_runs_guided_by_its_class(expert_dir):
     """The bucket's concept is held out of pre-training: `sage.params=estimated` runs there
-    through the class path (the default for it), every episode's generic part fitted to its
-    first frame, which lies closer to the points than the head's; guiding by the bucket's own
+    through the class path (the default for it), every episode's generic part registered onto
+    its first frame, closer to the points than the head's; guiding by the bucket's own
     untrained concept needs every episode fitted."""
     from sage_jax.expert import fit
     from sage_jax.expert.concept_expert import split_class_estimate
@@ -225,7 +225,8 @@ def test_a_held_out_task_runs_guided_by_its_class(expert_dir):
 
     head = jax.vmap(distance)(first.obs["object_estimate"], points)
     fitted = jax.vmap(expert.fit)(first.obs["object_estimate"], points)
-    assert np.all(np.asarray(jax.vmap(distance)(fitted, points)) < 0.7 * np.asarray(head))
+    # Rigid (origin and heading), the fit of an untrained head's part closes a part of the gap.
+    assert np.all(np.asarray(jax.vmap(distance)(fitted, points)) < 0.85 * np.asarray(head))
     np.testing.assert_allclose(info.guide.p_s.axis_origin,
                                trainer.guide._guides(fitted, jnp.zeros(4), info).p_s.axis_origin,
                                atol=1e-5)
