@@ -10,7 +10,7 @@
 # DEADLINE seconds after it starts. Runs and logs go under OUT.
 #
 #   OUT=runs/ablation bash experiments/ablation_study.sh
-#   REGIMES=held_out ALGOS=grpo SEEDS=2 ENVS=64 STEPS=6400 bash experiments/ablation_study.sh  # a CPU smoke run
+#   REGIMES=kernels ALGOS=grpo SEEDS=2 ENVS=64 STEPS=6400 bash experiments/ablation_study.sh  # a CPU smoke run
 set -u
 PY=${PYTHON:-python}
 OUT=${OUT:-runs/ablation_study}
