@@ -24,9 +24,10 @@ import pathlib
 import numpy as np
 
 from benchmarks import report
+from experiments.guidance_speedup import load, own_rows
 from experiments.learning import student_rows
 from sage_jax.algos import config, population
-from sage_jax.io.metrics import MetricsLog, mean_ci95, steps_to
+from sage_jax.io.metrics import MetricsLog, mean_ci95
 
 ARMS = ("sage", "no_align", "gt_k", "gt_all")
 # SAGE's ablation on drawer (paper, Table "ablation"): success rate of each arm.
@@ -69,20 +70,20 @@ def arm_of(cfg: config.TrainConfig) -> str:
 
 
 def population_runs(run_dir: pathlib.Path) -> list[dict]:
-    """Each member of a train.py population as a run of its arm (`arm_of`), its final success
-    the mean of its last three student rows; members of one seed share one program and RNG."""
-    cfg = config.from_mapping(json.loads((run_dir / "config.json").read_text()))
-    rows = MetricsLog(run_dir / "metrics.jsonl").read()
+    """Each member of a train.py population as a run of its arm (`arm_of`), with the final
+    success and steps to 90 % of the population's own summary; members of one seed share one
+    program and RNG."""
+    cfg, rows = load(run_dir)
     runs = []
-    for m, (seed, _) in enumerate(cfg.sweep.members(cfg.seed)):
-        mine = population.member_rows(rows, m) if cfg.sweep.size > 1 else rows
-        tail = student_rows(mine)[-3:]
-        if not tail:
+    for m in population.summary(rows, cfg)["members"]:
+        if m["final_success"] is None:
             continue
-        runs.append({"run": f"{run_dir.name}/member-{m}", "folder": str(run_dir),
-                     "algo": cfg.algo.name, "variant": arm_of(config.member_config(cfg, m)),
-                     "seed": seed, "final_success": float(np.mean([r["success"] for r in tail])),
-                     "steps_to_90": steps_to(mine, 0.9), **curve_of(mine)})
+        runs.append({"run": f"{run_dir.name}/member-{m['member']}", "folder": str(run_dir),
+                     "algo": cfg.algo.name,
+                     "variant": arm_of(config.member_config(cfg, m["member"])),
+                     "seed": m["seed"], "final_success": m["final_success"],
+                     "steps_to_90": m["steps_to_90"],
+                     **curve_of(own_rows(cfg, rows, m["member"]))})
     return runs
 
 
