@@ -8,7 +8,7 @@
 #   kernels:  drawer from one warm-up iteration at the task-scale kernels σ = ρ = 0.1.
 # JOBS populations share the accelerator at a time (their compiles overlap), each stopped with
 # SIGTERM (a checkpoint, its rows so far) DEADLINE seconds after it starts; TASKS replaces each
-# regime's tasks. Runs and logs go under OUT.
+# regime's tasks; EXTRA holds more overrides for every population. Runs and logs go under OUT.
 #
 #   OUT=runs/ablation bash experiments/ablation_study.sh
 #   REGIMES=revolute ALGOS=grpo JOBS=2 DEADLINE=540 bash experiments/ablation_study.sh  # one GPU call
@@ -49,7 +49,7 @@ run_population() {  # regime task algo: train the population, then its table
   # shellcheck disable=SC2046,SC2086
   timeout -s TERM -k 30 "$DEADLINE" $PY train.py task="$2" algo="$3" \
     recipe=vla_ablation num_envs="$ENVS" total_steps="$STEPS" checkpoint_every=5 \
-    $(settings_of "$1") $extra $ARMS run_dir="$OUT/$name" > "$OUT/$name.log" 2>&1
+    $(settings_of "$1") $extra $ARMS ${EXTRA:-} run_dir="$OUT/$name" > "$OUT/$name.log" 2>&1
   echo "$name: rc $?"
   $PY -m experiments.ablation_table "$OUT/$name" --json "$OUT/$name.table.json"
 }

@@ -159,7 +159,7 @@ def mean_of(values: list) -> float | None:
 def markdown(lines: list[dict]) -> str:
     """The table as Markdown (final success to 3 decimals: converged arms differ in the third)."""
     out = ["| algo | arm | seeds | hand-over, student alone | final success, per seed | "
-           "final, mean ± std | curve mean | steps to 90 % | paper |",
+           "final, mean ± std | curve mean | steps to 90 % | paper (Open Drawer) |",
            "| --- | --- | --- | ---: | --- | ---: | ---: | ---: | ---: |"]
     for x in lines:
         per_seed = " / ".join(f"{v:.3f}" for v in x["final"])
@@ -181,7 +181,7 @@ def paired_markdown(lines: list[dict]) -> str:
     """The paired differences as Markdown, in points of success (signed, one decimal): the
     mean ± its 95 % half-width."""
     out = ["| algo | arm − sage | seeds | final, per seed | final, mean ± 95 % | "
-           "curve mean, mean ± 95 % | paper |",
+           "curve mean, mean ± 95 % | paper (Open Drawer) |",
            "| --- | --- | --- | --- | ---: | ---: | ---: |"]
     for x in lines:
         per_seed = " / ".join(points(v) for v in x["final_success_delta"])
