@@ -64,13 +64,15 @@ def episode_contacts(env, keys: jax.Array, hand_ids: np.ndarray, steps: int):
     return jax.tree.map(np.asarray, run(keys))
 
 
-def first_contacts(env, names: list[str], batch: int, seed: int, depth_m: float) -> list[dict]:
-    """Per instance: its success and its first penetration deeper than `depth_m` (None if
-    none): step, hand geom, object geom, depth (mm), the TCP's distance to the grasp (mm)."""
+def first_contacts(env, names: list[str], batch: int, seed: int, depth_m: float,
+                   steps: int | None = None) -> list[dict]:
+    """Per instance, over `steps` control steps (an episode by default): its success and its
+    first penetration deeper than `depth_m` (None if none): step, hand geom, object geom,
+    depth (mm), the TCP's distance to the grasp (mm)."""
     hand_ids = np.array([names.index(n) for n in HAND_GEOMS])
     keys = jax.random.split(jax.random.PRNGKey(seed), batch)
     depth, pair, to_grasp, success = episode_contacts(env, keys, hand_ids,
-                                                      env.config.episode_steps)
+                                                      steps or env.config.episode_steps)
     rows = []
     for b in range(batch):
         hits = np.flatnonzero(depth[:, b] > depth_m)
