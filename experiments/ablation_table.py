@@ -1,4 +1,4 @@
-"""The paper's ablation table from learning-benchmark sweeps: final success per (algo, arm),
+"""The paper's ablation table from learning-benchmark sweeps: final success per (task, algo, arm),
 mean ± std over seeds, beside the paper's, with the hand-over (the student's first row alone),
 the learning curve's mean (every student row's success: where the finals saturate, the arms
 still differ in how fast they got there) and the env steps to 90 % success; then each arm
@@ -8,16 +8,18 @@ moves every arm of it together.
     python -m experiments.ablation_table experiments/results/ablation_long/s0 \
         experiments/results/ablation_long/s1
 
+Tasks are kept apart: one table may hold several (experiments/ablation_study.sh's regimes).
 Each argument is an `experiments.learning --out` folder (its summary.json and run dirs, the
 arms of one seed from one shared warm-up), or the run directory of a train.py population
 whose members are the arms (`sweep.sage.params`, with `sweep.sage.lambda_align` 0 for
-`no_align`; docs/concept_expert.md). A run given twice, or arms of one (algo, seed) whose rows
-name different warm-ups, are refused.
+`no_align`; docs/concept_expert.md). A run given twice, or arms of one (task, algo, seed) whose
+rows name different warm-ups, are refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import pathlib
 
@@ -79,7 +81,7 @@ def population_runs(run_dir: pathlib.Path) -> list[dict]:
         if m["final_success"] is None:
             continue
         runs.append({"run": f"{run_dir.name}/member-{m['member']}", "folder": str(run_dir),
-                     "algo": cfg.algo.name,
+                     "task": cfg.task, "algo": cfg.algo.name,
                      "variant": arm_of(config.member_config(cfg, m["member"])),
                      "seed": m["seed"], "final_success": m["final_success"],
                      "steps_to_90": m["steps_to_90"],
@@ -88,38 +90,43 @@ def population_runs(run_dir: pathlib.Path) -> list[dict]:
 
 
 def check_comparable(runs: list[dict]) -> None:
-    """Exit naming the runs where an (algo, arm, seed) is given twice, or where the arms of one
-    (algo, seed) started from different warm-ups (their `warmup_digest`s differ)."""
+    """Exit naming the runs where a (task, algo, arm, seed) is given twice, or where the arms of
+    one (task, algo, seed) started from different warm-ups (their `warmup_digest`s differ)."""
     seen, digests = {}, {}
     for r in runs:
-        key = (r["algo"], r["variant"], r["seed"])
+        key = (r["task"], r["algo"], r["variant"], r["seed"])
         if key in seen:
             raise SystemExit(f"{r['run']} is given twice ({seen[key]} and {r['folder']}); "
-                             "each (algo, arm, seed) may appear once")
+                             "each (task, algo, arm, seed) may appear once")
         seen[key] = r["folder"]
         if r.get("warmup_digest"):
-            digests.setdefault((r["algo"], r["seed"]), {}).setdefault(
+            digests.setdefault((r["task"], r["algo"], r["seed"]), {}).setdefault(
                 r["warmup_digest"], []).append(r["run"])
-    for (algo, seed), by_digest in digests.items():
+    for (task, algo, seed), by_digest in digests.items():
         if len(by_digest) > 1:
             apart = "; ".join(f"{', '.join(names)} from {d}" for d, names in by_digest.items())
-            raise SystemExit(f"{algo} seed {seed}: the arms started from different warm-ups "
-                             f"({apart}); they differ in more than RL")
+            raise SystemExit(f"{task} {algo} seed {seed}: the arms started from different "
+                             f"warm-ups ({apart}); they differ in more than RL")
+
+
+def tasks_of(runs: list[dict]) -> list[str]:
+    """The runs' tasks in the order they first appear."""
+    return list(dict.fromkeys(r["task"] for r in runs))
 
 
 def table(runs: list[dict]) -> list[dict]:
-    """One line per (algo, arm) present: its seeds, final success per seed and its mean ± std;
-    the means of the hand-over and of the curve (None where a run has no student row) and of
-    the steps to 90 % (None where a seed never got there)."""
+    """One line per (task, algo, arm) present: its seeds, final success per seed and its mean ±
+    std; the means of the hand-over and of the curve (None where a run has no student row) and
+    of the steps to 90 % (None where a seed never got there)."""
     lines = []
-    for algo in PAPER:
-        for arm in ARMS:
-            mine = sorted((r for r in runs if r["algo"] == algo and r["variant"] == arm),
-                          key=lambda r: r["seed"])
-            if not mine:
-                continue
+    for task, algo, arm in itertools.product(tasks_of(runs), PAPER, ARMS):
+        mine = sorted((r for r in runs
+                       if (r["task"], r["algo"], r["variant"]) == (task, algo, arm)),
+                      key=lambda r: r["seed"])
+        if mine:
             final = np.array([r["final_success"] for r in mine])
-            lines.append({"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine],
+            lines.append({"task": task, "algo": algo, "arm": arm,
+                          "seeds": [r["seed"] for r in mine],
                           "final": final.tolist(), "final_mean": float(final.mean()),
                           "final_std": float(final.std()),
                           **{f"{key}_mean": mean_of([r.get(key) for r in mine])
@@ -129,18 +136,19 @@ def table(runs: list[dict]) -> list[dict]:
 
 
 def paired(runs: list[dict]) -> list[dict]:
-    """One line per (algo, arm other than `sage`) with a `sage` run of the same seed: those
-    seeds, and the arm's final success and curve mean minus `sage`'s, per seed, their mean and
-    its 95 % t-interval's half-width (None for one seed)."""
+    """One line per (task, algo, arm other than `sage`) with a `sage` run of the same seed:
+    those seeds, and the arm's final success and curve mean minus `sage`'s, per seed, their
+    mean and its 95 % t-interval's half-width (None for one seed)."""
     lines = []
-    for algo in PAPER:
-        sage = {r["seed"]: r for r in runs if r["algo"] == algo and r["variant"] == "sage"}
+    for task, algo in itertools.product(tasks_of(runs), PAPER):
+        ours = [r for r in runs if (r["task"], r["algo"]) == (task, algo)]
+        sage = {r["seed"]: r for r in ours if r["variant"] == "sage"}
         for arm in ARMS[1:]:
-            mine = sorted((r for r in runs if r["algo"] == algo and r["variant"] == arm
-                           and r["seed"] in sage), key=lambda r: r["seed"])
+            mine = sorted((r for r in ours if r["variant"] == arm and r["seed"] in sage),
+                          key=lambda r: r["seed"])
             if not mine:
                 continue
-            line = {"algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine]}
+            line = {"task": task, "algo": algo, "arm": arm, "seeds": [r["seed"] for r in mine]}
             for key in ("final_success", "curve_mean"):
                 delta = np.array([r[key] - sage[r["seed"]][key] for r in mine], dtype=float)
                 mean, half = mean_ci95(delta)
@@ -158,15 +166,16 @@ def mean_of(values: list) -> float | None:
 
 def markdown(lines: list[dict]) -> str:
     """The table as Markdown (final success to 3 decimals: converged arms differ in the third)."""
-    out = ["| algo | arm | seeds | hand-over, student alone | final success, per seed | "
+    out = ["| task | algo | arm | seeds | hand-over, student alone | final success, per seed | "
            "final, mean ± std | curve mean | steps to 90 % | paper (Open Drawer) |",
-           "| --- | --- | --- | ---: | --- | ---: | ---: | ---: | ---: |"]
+           "| --- | --- | --- | --- | ---: | --- | ---: | ---: | ---: | ---: |"]
     for x in lines:
         per_seed = " / ".join(f"{v:.3f}" for v in x["final"])
         handover = "—" if x["handover_mean"] is None else f"{100 * x['handover_mean']:.1f} %"
         curve = "—" if x["curve_mean_mean"] is None else f"{x['curve_mean_mean']:.3f}"
         to_90 = "—" if x["steps_to_90_mean"] is None else f"{x['steps_to_90_mean'] / 1e6:.2f} M"
-        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {handover} | {per_seed} | "
+        out.append(f"| {x['task']} | {x['algo']} | {x['arm']} | {len(x['seeds'])} | {handover} | "
+                   f"{per_seed} | "
                    f"{x['final_mean']:.3f} ± {x['final_std']:.3f} | {curve} | {to_90} | "
                    f"{x['paper']:.2f} |")
     return "\n".join(out)
@@ -180,15 +189,15 @@ def points(delta: float, sign: str = "+") -> str:
 def paired_markdown(lines: list[dict]) -> str:
     """The paired differences as Markdown, in points of success (signed, one decimal): the
     mean ± its 95 % half-width."""
-    out = ["| algo | arm − sage | seeds | final, per seed | final, mean ± 95 % | "
+    out = ["| task | algo | arm − sage | seeds | final, per seed | final, mean ± 95 % | "
            "curve mean, mean ± 95 % | paper (Open Drawer) |",
-           "| --- | --- | --- | --- | ---: | ---: | ---: |"]
+           "| --- | --- | --- | --- | --- | ---: | ---: | ---: |"]
     for x in lines:
         per_seed = " / ".join(points(v) for v in x["final_success_delta"])
         spread = {key: points(x[f"{key}_delta_mean"]) + (
             "" if x[f"{key}_delta_ci95"] is None else f" ± {points(x[f'{key}_delta_ci95'], '')}")
                   for key in ("final_success", "curve_mean")}
-        out.append(f"| {x['algo']} | {x['arm']} | {len(x['seeds'])} | {per_seed} | "
+        out.append(f"| {x['task']} | {x['algo']} | {x['arm']} | {len(x['seeds'])} | {per_seed} | "
                    f"{spread['final_success']} | {spread['curve_mean']} | "
                    f"{100 * x['paper_delta']:+.0f} |")
     return "\n".join(out)

@@ -8,17 +8,17 @@ from experiments import ablation_table
 from sage_jax.algos import config
 
 
-def _sweep(folder, algo, arm, finals, digest=None):
+def _sweep(folder, algo, arm, finals, digest=None, task="drawer"):
     """A learning-benchmark folder: one run per seed, a warm-up row (β = 0.5) then RL rows."""
     summary = []
     for seed, final in enumerate(finals):
-        run = f"drawer-{algo}-{arm}-s{seed}"
+        run = f"{task}-{algo}-{arm}-s{seed}"
         (folder / run).mkdir(parents=True)
         rows = [{"iteration": 0, "warmup": 1.0, "sft_beta": 0.5, "success": 0.99},
                 {"iteration": 1, "warmup": 0.0, "success": 0.1 * (seed + 1)},
                 {"iteration": 2, "warmup": 0.0, "success": final}]
         (folder / run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-        summary.append({"run": run, "algo": algo, "variant": arm, "seed": seed,
+        summary.append({"run": run, "task": task, "algo": algo, "variant": arm, "seed": seed,
                         "final_success": final, "warmup_digest": digest,
                         "steps_to_90": 1e6 * (seed + 1) if final >= 0.9 else None})
     (folder / "summary.json").write_text(json.dumps(summary))
@@ -39,8 +39,8 @@ def test_the_table_averages_each_arms_seeds(tmp_path):
     assert grpo["steps_to_90_mean"] is None  # two seeds never reach 90 %
     assert grpo["paper"] == 0.79
     table = ablation_table.markdown(lines)
-    assert ("| grpo | sage | 3 | 20.0 % | 0.600 / 0.800 / 1.000 | 0.800 ± 0.163 | 0.500 | — "
-            "| 0.79 |") in table
+    assert ("| drawer | grpo | sage | 3 | 20.0 % | 0.600 / 0.800 / 1.000 | 0.800 ± 0.163 | "
+            "0.500 | — | 0.79 |") in table
     _sweep(tmp_path / "fast", "grpo", "gt_k", [0.9, 0.95])
     fast = ablation_table.table(ablation_table.runs_of([tmp_path / "fast"]))[0]
     assert fast["steps_to_90_mean"] == pytest.approx(1.5e6)
@@ -60,9 +60,25 @@ def test_each_arm_is_set_against_sage_of_the_same_seed(tmp_path):
     assert line["final_success_delta_ci95"] == pytest.approx(2.2871, abs=1e-4)
     assert line["curve_mean_delta"] == pytest.approx([0.03, -0.15])  # (0.1 + final) / 2
     assert line["paper_delta"] == pytest.approx(0.03)
-    assert ("| ppo | gt_k | 2 | +6.0 / -30.0 | -12.0 ± 228.7 | -6.0 ± 114.4 | +3 |"
+    assert ("| drawer | ppo | gt_k | 2 | +6.0 / -30.0 | -12.0 ± 228.7 | -6.0 ± 114.4 | +3 |"
             in ablation_table.paired_markdown([line]))
     assert ablation_table.points(-0.0004) == "+0.0"
+
+
+def test_tasks_are_kept_apart(tmp_path):
+    _sweep(tmp_path / "door", "grpo", "sage", [0.6, 0.8], task="door")
+    _sweep(tmp_path / "door_gt", "grpo", "gt_k", [0.7, 1.0], task="door")
+    _sweep(tmp_path / "bucket", "grpo", "sage", [0.2, 0.4], task="bucket")
+    _sweep(tmp_path / "bucket_gt", "grpo", "gt_k", [0.6, 0.4], task="bucket")
+    runs = ablation_table.runs_of([tmp_path / d for d in ("door", "door_gt", "bucket",
+                                                          "bucket_gt")])
+    ablation_table.check_comparable(runs)  # the same (algo, arm, seed) in two tasks
+    finals = {(x["task"], x["arm"]): x["final_mean"] for x in ablation_table.table(runs)}
+    assert finals == pytest.approx({("door", "sage"): 0.7, ("door", "gt_k"): 0.85,
+                                    ("bucket", "sage"): 0.3, ("bucket", "gt_k"): 0.5})
+    deltas = {x["task"]: x["final_success_delta"] for x in ablation_table.paired(runs)}
+    assert deltas["door"] == pytest.approx([0.1, 0.2])
+    assert deltas["bucket"] == pytest.approx([0.4, 0.0])
 
 
 def test_a_run_without_its_metrics_is_named(tmp_path):
@@ -76,7 +92,7 @@ def test_arms_of_one_seed_from_different_warm_ups_are_refused(tmp_path):
     _sweep(tmp_path / "a", "grpo", "sage", [0.6], digest="aaaa")
     _sweep(tmp_path / "b", "grpo", "gt_all", [0.7], digest="bbbb")
     runs = ablation_table.runs_of([tmp_path / "a", tmp_path / "b"])
-    with pytest.raises(SystemExit, match=r"grpo seed 0: the arms started from different "
+    with pytest.raises(SystemExit, match=r"drawer grpo seed 0: the arms started from different "
                                          r"warm-ups \(drawer-grpo-sage-s0 from aaaa; "
                                          r"drawer-grpo-gt_all-s0 from bbbb\)"):
         ablation_table.check_comparable(runs)
