@@ -51,7 +51,8 @@ run_population() {  # regime task algo: train the population, then its table
     recipe=vla_ablation num_envs="$ENVS" total_steps="$STEPS" checkpoint_every=5 \
     $(settings_of "$1") $extra $ARMS ${EXTRA:-} run_dir="$OUT/$name" > "$OUT/$name.log" 2>&1
   echo "$name: rc $?"
-  $PY -m experiments.ablation_table "$OUT/$name" --json "$OUT/$name.table.json"
+  $PY -m experiments.ablation_table "$OUT/$name" --json "$OUT/$name.table.json" \
+    > "$OUT/$name.table.md" && cat "$OUT/$name.table.md"
 }
 
 for regime in $REGIMES; do
