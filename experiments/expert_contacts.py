@@ -20,8 +20,7 @@ from benchmarks import report
 from sage_jax import tasks
 from sage_jax.algos import demos
 from sage_jax.cache import use_compilation_cache
-
-HAND_GEOMS = ("palm", "wrist", "finger_left", "finger_right")
+from sage_jax.sim.mjcf import HAND_GEOMS
 
 
 def contacts_of(data):
