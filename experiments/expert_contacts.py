@@ -93,6 +93,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--contacts", default="full", help="env.contacts: minimal or full")
+    parser.add_argument("--gripper", default="binary", help="env.gripper: binary or position")
     parser.add_argument("--depth", type=float, default=0.001,
                         help="penetration (m) that counts as running into the object")
     parser.add_argument("--json", default=None, help="write the rows to this file")
@@ -100,13 +101,14 @@ def main() -> None:
     use_compilation_cache()
     rows = []
     for name in args.tasks:
-        env = tasks.make(name, contacts=args.contacts)
+        env = tasks.make(name, contacts=args.contacts, gripper=args.gripper)
         instances = first_contacts(env, geom_names(env.mj_model), args.batch, args.seed,
                                    args.depth)
         pairs = collections.Counter(f"{r['first']['hand']}-{r['first']['object']}"
                                     for r in instances if r["first"])
         report.emit(rows, {
-            "task": name, "contacts": args.contacts, "batch": args.batch, "seed": args.seed,
+            "task": name, "contacts": args.contacts, "gripper": args.gripper,
+            "batch": args.batch, "seed": args.seed,
             "success": float(np.mean([r["success"] for r in instances])),
             "first_contact_pairs": dict(pairs.most_common()),
             "median_tcp_to_grasp_mm": float(np.median(

@@ -4,6 +4,7 @@ object with several parts also per target part. `--urdf` adds imported folders.
     python -m experiments.expert_success --batch 256 --tasks drawer drawer_close door
     python -m experiments.expert_success --batch 256 --tasks --urdf /tmp/partnet/drawer
     python -m experiments.expert_success --batch 64 --contacts full   # the whole hand collides
+    python -m experiments.expert_success --batch 64 --contacts full --gripper position
 """
 
 from __future__ import annotations
@@ -27,18 +28,20 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="*", default=tasks.names())
     parser.add_argument("--urdf", nargs="*", default=[], help="PartNet-Mobility style folders")
     parser.add_argument("--contacts", default="minimal", help="env.contacts: minimal or full")
+    parser.add_argument("--gripper", default="binary", help="env.gripper: binary or position")
     parser.add_argument("--json", default=None, help="write the rows to this file")
     args = parser.parse_args()
     use_compilation_cache()
     rows = []
-    envs = ([(n, tasks.make(n, contacts=args.contacts)) for n in args.tasks]
-            + [(f, tasks.make_urdf(f, contacts=args.contacts)) for f in args.urdf])
+    settings = {"contacts": args.contacts, "gripper": args.gripper}
+    envs = ([(n, tasks.make(n, **settings)) for n in args.tasks]
+            + [(f, tasks.make_urdf(f, **settings)) for f in args.urdf])
     for name, env in envs:
         keys = jax.random.split(jax.random.PRNGKey(args.seed), args.batch)
         start = time.perf_counter()
         _, metrics = demos.run_expert(env, keys)
         solved = np.asarray(metrics["episode_success"][-1])
-        row = {"task": name, "contacts": args.contacts, "batch": args.batch, "seed": args.seed,
+        row = {"task": name, **settings, "batch": args.batch, "seed": args.seed,
                "success": float(solved.mean()),
                "seconds": round(time.perf_counter() - start, 1),
                "device": jax.devices()[0].device_kind}

@@ -33,7 +33,8 @@ class ReachGains:
     while the env says the gripper holds it, which is also when the move runs, the TCP pulled
     toward the grasp by `hold_gain`. The hold is what makes the fingers imitable: without it
     they would open whenever the move drifts the TCP past `close_radius`, a few millimetres
-    no camera resolves."""
+    no camera resolves. Before the grasp the fingers stand `pregrasp_opening` of their stroke
+    apart where the gripper sets its opening (`env.gripper=position`), fully open otherwise."""
 
     pregrasp_distance: float = 0.07
     funnel_radius: float = 0.02
@@ -41,6 +42,7 @@ class ReachGains:
     close_radius: float = 0.012
     pull_speed: float = 0.02
     hold_gain: float = 0.5
+    pregrasp_opening: float = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +57,9 @@ class ScriptedExpert(ReachGains):
     env: ArticulationEnv
     turn_fraction: float = 0.5
     ease_fraction: float = 0.05
+    # 16 mm a finger: past the thickest handle's half (a 12 mm bar radius) with 4 mm for the
+    # approach's error; the free objects' staged expert opens fully (ReachGains' 1.0).
+    pregrasp_opening: float = dataclasses.field(default=0.35, kw_only=True)
 
     def act(self, state: State) -> jax.Array:
         """The 7-D action for one env state; [7]."""
@@ -99,16 +104,20 @@ def reach_then_move(expert: ReachGains, env, data, g_pos: jax.Array, g_quat: jax
     target = jnp.where(holding, tcp_pos + step + expert.hold_gain * (g_pos - tcp_pos),
                        g_pos - standoff * approach)
     turn = jnp.where(holding & ~jnp.asarray(turn_held), 0.0, rot)
-    return _action(env, target - tcp_pos, turn, close)
+    gripper = jnp.where(close, 1.0, env.hand.command(expert.pregrasp_opening))
+    return _action(env, target - tcp_pos, turn, gripper)
 
 
-def _action(env, move: jax.Array, rot: jax.Array, close: jax.Array) -> jax.Array:
+_OPEN = -1.0  # the gripper entry that opens the fingers fully, either gripper
+
+
+def _action(env, move: jax.Array, rot: jax.Array, gripper: jax.Array) -> jax.Array:
     """The 7-D action of a TCP move [3] (m), a rotation [3] (axis-angle, rad) and the
-    fingers' state [] (True: shut); [7]."""
+    gripper entry [] (`Hand.command`); [7]."""
     cfg = env.config
     return jnp.concatenate([jnp.clip(move / cfg.max_delta_pos, -1.0, 1.0),
                             jnp.clip(rot / cfg.max_delta_rot, -1.0, 1.0),
-                            jnp.where(close, 1.0, -1.0)[None]])
+                            jnp.asarray(gripper, jnp.float32)[None]])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -159,7 +168,7 @@ class StagedExpert(ReachGains):
                                                               self.hold_gain))
         act = reach_then_move(gains, env, data, g_pos, g_quat, values["held"], step,
                               values["releases"], turn_held=on_fixture)
-        rise = _action(env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
+        rise = _action(env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), _OPEN)
         act = jnp.where(done & values["releases"], rise, act)  # let go: clear the object
         if view.fixture is None:
             return act
@@ -177,8 +186,8 @@ class StagedExpert(ReachGains):
         part = view.fixture
         handle, handle_quat = part.grasps.nearest(tcp_pos, tcp_quat)
         approach = tf.quat_to_mat(handle_quat)[:, 0]
-        back = _action(self.env, -self.pull_speed * approach, jnp.zeros(3), False)
-        up = _action(self.env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), False)
+        back = _action(self.env, -self.pull_speed * approach, jnp.zeros(3), _OPEN)
+        up = _action(self.env, jnp.asarray([0.0, 0.0, self.pull_speed]), jnp.zeros(3), _OPEN)
         lo, hi = part.part_lo[:2] - self.clearance, part.part_hi[:2] + self.clearance
         crosses = _segment_meets_box(tcp_pos[:2], g_pos[:2], lo, hi)
         over_part = jnp.all((g_pos[:2] >= lo) & (g_pos[:2] <= hi))

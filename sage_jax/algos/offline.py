@@ -36,6 +36,7 @@ from sage_jax.io.dataset import Dataset, DatasetError
 from sage_jax.nn import layers, normalize
 from sage_jax.nn.distributions import TanhNormal
 from sage_jax.policy import state_policy
+from sage_jax.sim.env import EnvConfig
 from sage_jax.types import PyTreeNode
 
 CONCEPT_KEYS = ("tcp_pos", "tcp_quat", "q", "q0", "joint_range", "grasp_pos", "grasp_quat")
@@ -66,7 +67,9 @@ class Transitions(PyTreeNode):
 
 def load(paths: tuple[str, ...], task: str, env_config: dict) -> Transitions:
     """The transitions of every dataset folder in `paths`, joined; each must be of `task`,
-    recorded under the same env settings (but the cameras) and hold the arrays used here."""
+    recorded under the same env settings (but the cameras) and hold the arrays used here. A
+    setting the dataset's metadata lacks (recorded before the setting existed) was its default."""
+    defaults = dataclasses.asdict(EnvConfig())
     parts = []
     for path in paths:
         data = Dataset(path)
@@ -74,11 +77,12 @@ def load(paths: tuple[str, ...], task: str, env_config: dict) -> Transitions:
             raise DatasetError(f"{path}: recorded on task '{data.meta.get('task')}', this run "
                                f"trains '{task}'")
         recorded = data.meta.get("env", {})
+        recorded = {k: recorded.get(k, defaults.get(k)) for k in env_config}
         differ = sorted(k for k, v in env_config.items()
-                        if k not in IGNORED_ENV_KEYS and recorded.get(k) != v)
+                        if k not in IGNORED_ENV_KEYS and recorded[k] != v)
         if differ:
             raise DatasetError(f"{path}: recorded with other env settings: "
-                               + ", ".join(f"env.{k}={recorded.get(k)!r} (this run: "
+                               + ", ".join(f"env.{k}={recorded[k]!r} (this run: "
                                            f"{env_config[k]!r})" for k in differ))
         needed = [f"{prefix}/{k}" for prefix in ("obs", "next_obs")
                   for k in state_policy.STATE_KEYS]

@@ -30,9 +30,14 @@ _Z_TO_X = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)
 # The grasp of a bar along +y from the outward side: approach -x, fingers closing along ±z.
 _GRASP_QUATS = ((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 1.0, 0.0))  # Rz(π), Ry(π)
 _H = math.sqrt(0.5)
-# A bar along +y approached side-on along -z, fingers closing along ±x: Ry(π/2) and the
-# half-turn about (1, 0, -1)/√2.
-_SIDE_GRASP_QUATS = ((_H, 0.0, _H, 0.0), (0.0, _H, 0.0, -_H))
+# A lid knob's bar (along +y, standing off the lid along +x) is approached from the robot's
+# side (-z, level) and above, pitched KNOB_TILT below level, the fingers closing across the bar
+# in the plane of the approach: Ry(π/2 + tilt), and that turned about its own x by π (the
+# fingers the other way up). Level (tilt 0), the open lower finger would reach into the lid:
+# it stands 5.7 cm below the TCP, the bar 3.2–4.2 cm above the lid.
+KNOB_TILT = 1.1
+_C, _S = math.cos(0.5 * (0.5 * math.pi + KNOB_TILT)), math.sin(0.5 * (0.5 * math.pi + KNOB_TILT))
+_KNOB_GRASP_QUATS = ((_C, 0.0, _S, 0.0), (0.0, _C, 0.0, -_S))
 # An arm along +x approached end-on along -x, fingers closing along ±y: half-turns about
 # (0, 1, 1)/√2 and (0, 1, -1)/√2.
 _END_GRASP_QUATS = ((0.0, 0.0, _H, _H), (0.0, 0.0, _H, -_H))
@@ -175,16 +180,16 @@ def _bar_grasps(standoff: jax.Array, ys: jax.Array) -> Grasps:
 
 @dataclasses.dataclass(frozen=True)
 class LoopKnob(Asset):
-    """A lid knob: a short bar (capsule along +y) on two posts, grasped side-on: the gripper
-    comes in level with the lid (along -z of the knob frame) and pinches the bar between one
-    finger above it and one below."""
+    """A lid knob: a short bar (capsule along +y) on two posts, grasped from the front and
+    above (KNOB_TILT below level), the fingers closing across the bar, the lower one in front
+    of and under it."""
 
     name: str = "loop_knob"
     param_ranges: dict[str, Range] = dataclasses.field(default_factory=lambda: {
         "length": (0.06, 0.10), "radius": (0.007, 0.010), "standoff": (0.032, 0.042)})
     geom_types: dict[str, str] = dataclasses.field(default_factory=lambda: {
         "bar": "capsule", "post_a": "box", "post_b": "box"})
-    approach: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    approach: tuple[float, float, float] = (-math.sin(KNOB_TILT), 0.0, -math.cos(KNOB_TILT))
 
     @staticmethod
     def geoms(p: Params) -> dict[str, GeomPose]:
@@ -193,10 +198,10 @@ class LoopKnob(Asset):
 
     @staticmethod
     def grasps(p: Params) -> Grasps:
-        """Side-on grasps at three points along the bar, fingers either way up: K = 6."""
+        """Grasps at three points along the bar, fingers either way up: K = 6."""
         ys = jnp.array([-0.3, 0.0, 0.3]) * (0.5 * p["length"] - p["radius"])
         pos = jnp.stack([jnp.full_like(ys, p["standoff"]), ys, jnp.zeros_like(ys)], axis=-1)
-        return _grasps(pos, _SIDE_GRASP_QUATS)
+        return _grasps(pos, _KNOB_GRASP_QUATS)
 
 
 @dataclasses.dataclass(frozen=True)

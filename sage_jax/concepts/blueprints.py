@@ -618,8 +618,8 @@ class SlidingWindow(Blueprint):
 @dataclasses.dataclass(frozen=True, eq=False)
 class KitchenPot(Blueprint):
     """An open pot with a lid on top, lifted straight up (+z) by a loop knob. Origin: the bottom
-    of the pot's front face. The lid itself is not touchable (the lower finger passes under the
-    knob's bar): only the knob is."""
+    of the pot's front face. With minimal contacts only the knob collides with the fingers,
+    not the lid."""
 
     name: str = "kitchen_pot"
     template: str = "kitchen_pot"

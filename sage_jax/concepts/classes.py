@@ -11,7 +11,7 @@ import jax.numpy as jnp
 
 from sage_jax.concepts import blueprints as bp
 from sage_jax.concepts import transforms as tf
-from sage_jax.concepts.assets import GeomPose, Grasps
+from sage_jax.concepts.assets import KNOB_TILT, GeomPose, Grasps
 from sage_jax.types import PyTreeNode
 
 CLASSES = ("slide", "vertical_hinge", "horizontal_hinge")
@@ -119,7 +119,8 @@ def generic_grasps(part: GenericPart) -> Grasps:
     along the other, or along x where the box is longest in x (a lever, grasped end-on); the
     bar's radius is the box's smallest half extent. The grasps lie on the bar's axis at its
     outer side (toward −x), on the box's far side from the body across the fingers (a knob
-    on posts), at three points along it, each with the fingers either way."""
+    on posts), at three points along it, each with the fingers either way; a knob standing
+    up from its part is approached from above, pitched `assets.KNOB_TILT` below level."""
     center, half = part.box_center[1], part.box_half[1]
     radius = jnp.min(half)
     closes_z = half[2] < half[1]
@@ -135,6 +136,9 @@ def generic_grasps(part: GenericPart) -> Grasps:
     # The TCP's x is the approach (+x), its z the closing axis, ±z or ±y: a turn about x.
     turns = jnp.where(closes_z, jnp.array([0.0, jnp.pi]), jnp.array([-0.5, 0.5]) * jnp.pi)
     local = jax.vmap(lambda a: tf.axis_angle_quat(eye[0], a))(turns)
+    knob_up = closes_z & (across[2] > 0.0)
+    pitch = tf.axis_angle_quat(eye[1], jnp.where(knob_up, KNOB_TILT, 0.0))
+    local = jax.vmap(lambda q: tf.quat_mul(pitch, q))(local)
     heading = tf.yaw_quat(part.yaw)
     return Grasps(pos=jnp.tile(pos, (2, 1)),
                   quat=jnp.repeat(local, 3, axis=0)).transform(part.origin, heading)

@@ -21,6 +21,7 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   solver_iterations: null  # the task's: 2 for an articulated part, 4 with free objects
   ls_iterations: 6
   contacts: minimal  # or full: the whole hand against every object geom, parts against each other
+  gripper: binary    # or position: the action's last entry g sets each finger to (1 − g)/2 of its stroke
   camera: false
   camera_width: 32
   camera_height: 32

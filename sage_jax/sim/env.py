@@ -44,7 +44,7 @@ from sage_jax.concepts.blueprints import (
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
 from sage_jax.sim import mjcf
-from sage_jax.sim.hand import Hand
+from sage_jax.sim.hand import GRIPPERS, Hand
 from sage_jax.types import EpisodeContext, PyTreeNode
 
 SUCCESS_MODES = ("half_range", "absolute")
@@ -110,6 +110,7 @@ class EnvConfig:
     # or free_objects.SOLVER's with free objects: a pinched box needs more)
     ls_iterations: int = 6
     contacts: str = "minimal"  # or full: the whole hand against every object geom (mjcf.CONTACTS)
+    gripper: str = "binary"  # or position: the action's last entry sets the opening (hand.GRIPPERS)
     camera: bool = False
     camera_width: int = 32
     camera_height: int = 32
@@ -145,6 +146,8 @@ class EnvConfig:
         if self.contacts not in mjcf.CONTACTS:
             raise ValueError(f"contacts '{self.contacts}' unknown; allowed: "
                              f"{', '.join(mjcf.CONTACTS)}")
+        if self.gripper not in GRIPPERS:
+            raise ValueError(f"gripper '{self.gripper}' unknown; allowed: {', '.join(GRIPPERS)}")
         if self.wrist_camera and not self.camera:
             raise ValueError("wrist_camera needs camera=true (the front camera gives the "
                              "concept expert its first-frame points)")
@@ -257,7 +260,8 @@ class ArticulationEnv:
         mj = self.scene.mj_model
         self.mj_model = mj
         self.mjx_model = self.scene.mjx_model
-        self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
+        self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot,
+                         self.config.gripper)
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
         self._part_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in self.blueprint.joint_names])
         self._data0 = mjx.make_data(mj)
@@ -406,9 +410,10 @@ class ArticulationEnv:
 
     def holds(self, grasps: Grasps, data: mjx.Data) -> jax.Array:
         """Whether the gripper holds a part with grasp set `grasps` (world frame): TCP within
-        `engage_distance` of one of them and the fingers closed below `grasp_opening` of their
-        stroke; []."""
+        `engage_distance` of one of them and the fingers commanded shut and closed below
+        `grasp_opening` of their stroke; []."""
         return (self.hand.near(grasps.pos, data, self.config.engage_distance)
+                & self.hand.closing(data)
                 & (self.gripper_opening(data) < self.config.grasp_opening))
 
     def success(self, data: mjx.Data, info: EpisodeInfo) -> jax.Array:

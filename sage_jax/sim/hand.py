@@ -14,6 +14,12 @@ from sage_jax.concepts import transforms as tf
 
 HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "hand_pitch", "hand_roll")
 FINGER_JOINTS = ("finger_left", "finger_right")
+# The action's last entry g: `binary` shuts the fingers for g > 0 and opens them fully
+# otherwise; `position` sets each finger's target to (1 − g)/2 of its stroke.
+GRIPPERS = ("binary", "position")
+# Fingers targeted below this fraction of their stroke are commanded shut: a binary target is
+# 0 or 1, and a position target this narrow (11 mm a finger) squeezes every handle.
+SHUT_FRACTION = 0.25
 
 
 def _wrap_angle(x: jax.Array) -> jax.Array:
@@ -21,12 +27,17 @@ def _wrap_angle(x: jax.Array) -> jax.Array:
 
 
 class Hand:
-    """The gripper's joints in `mj` (names resolved once) and its control limits (`max_delta_pos`
-    m and `max_delta_rot` rad per control step at a full action)."""
+    """The gripper's joints in `mj` (names resolved once), its control limits (`max_delta_pos`
+    m and `max_delta_rot` rad per control step at a full action) and how the action sets the
+    fingers (`gripper`, one of GRIPPERS)."""
 
-    def __init__(self, mj: mujoco.MjModel, max_delta_pos: float, max_delta_rot: float):
+    def __init__(self, mj: mujoco.MjModel, max_delta_pos: float, max_delta_rot: float,
+                 gripper: str = "binary"):
+        if gripper not in GRIPPERS:
+            raise ValueError(f"gripper '{gripper}' unknown; allowed: {', '.join(GRIPPERS)}")
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
         self.max_delta_pos, self.max_delta_rot = max_delta_pos, max_delta_rot
+        self.gripper = gripper
         self.qadr = np.array([mj.jnt_qposadr[jid(n)] for n in HAND_JOINTS])
         self.vadr = np.array([mj.jnt_dofadr[jid(n)] for n in HAND_JOINTS])
         self.finger_qadr = np.array([mj.jnt_qposadr[jid(n)] for n in FINGER_JOINTS])
@@ -54,8 +65,22 @@ class Hand:
         euler = tf.mat_to_euler_zyx(rot @ tf.euler_zyx_to_mat(hand[3], hand[4], hand[5]))
         euler = hand[3:] + _wrap_angle(euler - hand[3:])  # the nearest equivalent angles
         target = jnp.clip(jnp.concatenate([pos, euler]), self.lo, self.hi)
-        finger = jnp.where(a[6] > 0.0, 0.0, self.finger_open)
+        finger = self.finger_target(a[6])
         return jnp.concatenate([target, jnp.stack([finger, finger])])
+
+    def finger_target(self, g: jax.Array) -> jax.Array:
+        """Each finger's position target (m) from the action's gripper entry g in [-1, 1]; []."""
+        if self.gripper == "position":
+            return self.finger_open * 0.5 * (1.0 - g)
+        return jnp.where(g > 0.0, 0.0, self.finger_open)
+
+    def command(self, opening: jax.Array | float) -> jax.Array:
+        """The gripper entry g that targets `opening` (a fraction of the stroke, 1 open); [].
+        The binary gripper has two: shut below SHUT_FRACTION, else fully open."""
+        opening = jnp.asarray(opening, jnp.float32)
+        if self.gripper == "position":
+            return 1.0 - 2.0 * jnp.clip(opening, 0.0, 1.0)
+        return jnp.where(opening < SHUT_FRACTION, 1.0, -1.0)
 
     def tcp_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
         """TCP position [3] and orientation quaternion [4], from the joint positions."""
@@ -68,8 +93,8 @@ class Hand:
         return jnp.mean(data.qpos[self.finger_qadr]) / self.finger_open
 
     def closing(self, data: mjx.Data) -> jax.Array:
-        """Whether the fingers are commanded shut (the last action's gripper > 0); []."""
-        return data.ctrl[-1] < 0.5 * self.finger_open
+        """Whether the fingers are commanded shut (targeted below SHUT_FRACTION); []."""
+        return data.ctrl[-1] < SHUT_FRACTION * self.finger_open
 
     def near(self, grasp_pos: jax.Array, data: mjx.Data, distance: float) -> jax.Array:
         """Whether the TCP is within `distance` of one of the grasp positions [K, 3]; []."""

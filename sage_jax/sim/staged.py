@@ -173,7 +173,8 @@ class StagedEnv:
                                      table=fixture is None or fixture.on_table)
         mj = self.mj_model = self.scene.mj_model
         self.mjx_model = self.scene.mjx_model
-        self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot)
+        self.hand = Hand(mj, self.config.max_delta_pos, self.config.max_delta_rot,
+                         self.config.gripper)
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
         # qpos addresses of the free joints, by object (None: a static object).
         self._object_qadr = [None if role != "graspable" else

@@ -180,6 +180,20 @@ def test_a_dataset_that_does_not_fit_the_run_is_refused_naming_it(tmp_path, prob
         assert loaded.action.shape == (4, 7) and loaded.concept["grasp_pos"].shape == (4, 2, 3)
 
 
+def test_a_setting_a_dataset_predates_counts_as_its_default(tmp_path):
+    """A dataset whose metadata lacks `env.gripper` (recorded before the setting) was recorded
+    with the binary gripper: it loads there and is refused, by name, under `position`."""
+    path = _dataset(tmp_path / "d")
+    meta = json.loads((path / "meta.json").read_text())
+    del meta["env"]["gripper"]
+    (path / "meta.json").write_text(json.dumps(meta))
+    env = json.loads(json.dumps(dataclasses.asdict(tasks.make("drawer").config)))
+    assert offline.load((str(path),), "drawer", env).action.shape == (2, 7)
+    refused = r"env.gripper='binary' \(this run: 'position'\)"
+    with pytest.raises(dataset.DatasetError, match=refused):
+        offline.load((str(path),), "drawer", {**env, "gripper": "position"})
+
+
 @pytest.mark.heavy
 @pytest.mark.parametrize("algo", ["sft", "cql"])
 def test_an_offline_run_checkpoints_and_resumes_identically(tmp_path, algo):

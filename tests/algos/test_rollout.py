@@ -31,7 +31,8 @@ def test_the_kcs_mask_holds_where_the_guide_s_grasp_is(env_fns):
         g_pos, _ = env.nearest_grasp(s.data, s.info)
         qpos = s.data.qpos.at[env.hand.qadr[:3]].set(g_pos - env.hand.tcp_home)
         qpos = qpos.at[env.hand.finger_qadr].set(0.2 * env.hand.finger_open)
-        return s.replace(data=s.data.replace(qpos=qpos))
+        ctrl = s.data.ctrl.at[-2:].set(0.0)  # the fingers commanded shut
+        return s.replace(data=s.data.replace(qpos=qpos, ctrl=ctrl))
 
     def shifted(s):
         params = s.info.params

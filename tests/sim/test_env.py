@@ -7,10 +7,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from mujoco import mjx
 
 from sage_jax import tasks
 from sage_jax.concepts.blueprints import ParameterError
 from sage_jax.guidance.rewards import RewardConfig
+from sage_jax.sim.env import EnvConfig
+from sage_jax.sim.hand import Hand
 from tests.sim.rollouts import trajectory
 
 TASKS = tasks.names()
@@ -156,6 +159,26 @@ def test_gripper_action_is_binary():
     np.testing.assert_allclose(finger(0.0), env.hand.finger_open)
 
 
+def test_position_gripper_sets_the_opening():
+    """`gripper=position`: each finger's target is (1 − g)/2 of its stroke, `command` inverts
+    it, and a target below SHUT_FRACTION counts as commanded shut; an unknown gripper is
+    refused by name."""
+    mj = tasks.make("drawer").mj_model
+    hand = Hand(mj, 0.03, 0.15, "position")
+    qpos = jnp.zeros(mj.nq)
+    finger = lambda g: float(hand.control(qpos, jnp.zeros(7).at[6].set(g))[-1])
+    for g, opening in ((-1.0, 1.0), (0.0, 0.5), (0.3, 0.35), (1.0, 0.0)):
+        assert finger(g) == pytest.approx(opening * hand.finger_open)
+        assert float(hand.command(opening)) == pytest.approx(g)
+    shut = lambda g: bool(hand.closing(mjx.make_data(mj).replace(
+        ctrl=hand.control(qpos, jnp.zeros(7).at[6].set(g)))))
+    assert shut(1.0) and shut(0.6) and not shut(0.4) and not shut(-1.0)
+    binary = Hand(mj, 0.03, 0.15)
+    assert float(binary.command(0.35)) == -1.0 and float(binary.command(0.1)) == 1.0
+    with pytest.raises(ValueError, match="gripper 'parallel' unknown; allowed: binary, position"):
+        EnvConfig(gripper="parallel")
+
+
 def test_observation_holds_the_nearest_grasp_and_the_episode_clock(env_fns):
     env, reset, step = env_fns("door")
     state = reset(jax.random.split(jax.random.PRNGKey(4), 4))
@@ -174,10 +197,15 @@ def test_holding_needs_the_grasp_and_closed_fingers(env_fns):
     g_pos, _ = env.nearest_grasp(state.data, state.info)
     at_grasp = state.data.qpos.at[env.hand.qadr[:3]].set(g_pos - env.hand.tcp_home)
     closed = at_grasp.at[env.hand.finger_qadr].set(0.2 * env.hand.finger_open)
-    holding = lambda qpos: bool(env.holding(state.data.replace(qpos=qpos), state.info))
+    shut = env.hand.control(state.data.qpos, jnp.zeros(7).at[6].set(1.0))
+
+    def holding(qpos, ctrl=shut):
+        return bool(env.holding(state.data.replace(qpos=qpos, ctrl=ctrl), state.info))
+
     assert not holding(state.data.qpos)  # start pose: open and away
     assert not holding(at_grasp)  # at the grasp, fingers open
     assert holding(closed)
+    assert not holding(closed, ctrl=state.data.ctrl)  # closed, but commanded open: letting go
     assert not holding(state.data.qpos.at[env.hand.finger_qadr].set(0.0))  # closed, away
 
 
