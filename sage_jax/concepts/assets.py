@@ -229,6 +229,10 @@ class Lever(Asset):
         return _grasps(pos, _END_GRASP_QUATS)
 
 
+# Where along a gripped edge its three grasps lie, as fractions of the edge's half length.
+EDGE_GRASPS_ALONG = (-0.4, 0.0, 0.4)
+
+
 @dataclasses.dataclass(frozen=True)
 class EdgeGrip(Asset):
     """The free edge of a panel (a laptop lid), pinched across its thickness: no geoms of its
@@ -248,7 +252,7 @@ class EdgeGrip(Asset):
     @staticmethod
     def grasps(p: Params) -> Grasps:
         """Grasps at three points along the edge, fingers either way up: K = 6."""
-        ys = jnp.array([-0.4, 0.0, 0.4]) * p["span"]
+        ys = jnp.array(EDGE_GRASPS_ALONG) * p["span"]
         return _bar_grasps(-p["inset"], ys)
 
 

@@ -479,11 +479,19 @@ class Microwave(Blueprint):
                           0.0 * c["height"]),)
 
 
+# The laptop base's notch under the lid's front edge, where the lid is pinched: its depth, and
+# how far it reaches either side past the outermost grasp (a finger's half width, 12 mm, and
+# 8 mm to spare), in m. A finger is 40 mm long and closes 12–16 mm in from the lid's edge,
+# which overhangs the base by 4–12 mm: without the notch the lower finger meets the base.
+LAPTOP_NOTCH_DEPTH = 0.045
+LAPTOP_NOTCH_PAST_GRASP = 0.02
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Laptop(Blueprint):
     """A flat base with a lid hinged along the base's back edge (about +y), lying closed on it;
-    opening lifts the lid's front edge, where it is pinched. Origin: the bottom of the base's
-    front face."""
+    opening lifts the lid's front edge, pinched over a notch in the base's front
+    (LAPTOP_NOTCH_*). Origin: the bottom of the base's front face."""
 
     name: str = "laptop"
     template: str = "laptop"
@@ -498,9 +506,18 @@ class Laptop(Blueprint):
     parts: tuple[tuple[str, str], ...] = (("part", REVOLUTE),)
 
     def base_geoms(self, p):
+        """The base behind the notch, and either side of it."""
         c = p["carcass"]
-        return {"carcass_base": _box([0.5 * c["depth"], 0.0 * c["width"], 0.5 * c["height"]],
-                                     [0.5 * c["depth"], 0.5 * c["width"], 0.5 * c["height"]])}
+        reach = max(abs(a) for a in assets.EDGE_GRASPS_ALONG) * self.handle_params(p)["span"]
+        notch_half, notch_depth = reach + LAPTOP_NOTCH_PAST_GRASP, LAPTOP_NOTCH_DEPTH
+        hz = 0.5 * c["height"]
+        back = 0.5 * (c["depth"] - notch_depth)
+        side = 0.5 * (0.5 * c["width"] - notch_half)
+        front = 0.5 * notch_depth + 0.0 * hz
+        return {"carcass_base": _box([notch_depth + back, 0.0 * hz, hz],
+                                     [back, 0.5 * c["width"], hz]),
+                "carcass_left": _box([front, notch_half + side, hz], [front, side, hz]),
+                "carcass_right": _box([front, -notch_half - side, hz], [front, side, hz])}
 
     def handle_params(self, p):
         return {**p["handle"], "span": 0.5 * p["carcass"]["width"]}
