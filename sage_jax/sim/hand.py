@@ -29,12 +29,10 @@ def _wrap_angle(x: jax.Array) -> jax.Array:
 class Hand:
     """The gripper's joints in `mj` (names resolved once), its control limits (`max_delta_pos`
     m and `max_delta_rot` rad per control step at a full action) and how the action sets the
-    fingers (`gripper`, one of GRIPPERS)."""
+    fingers (`gripper`, one of GRIPPERS, checked by EnvConfig)."""
 
     def __init__(self, mj: mujoco.MjModel, max_delta_pos: float, max_delta_rot: float,
                  gripper: str = "binary"):
-        if gripper not in GRIPPERS:
-            raise ValueError(f"gripper '{gripper}' unknown; allowed: {', '.join(GRIPPERS)}")
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
         self.max_delta_pos, self.max_delta_rot = max_delta_pos, max_delta_rot
         self.gripper = gripper
