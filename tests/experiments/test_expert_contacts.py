@@ -16,8 +16,8 @@ def _first_contacts(task: str, contacts: str, gripper: str) -> list[dict | None]
 
 @pytest.mark.heavy
 @pytest.mark.parametrize(("task", "contacts", "gripper", "grasped"), [
-    ("kitchen_pot", "full", "position", "handle_"),
-    ("kitchen_pot", "minimal", "binary", "handle_"),
+    ("kitchen_pot", "full", "position", "handle_bar"),
+    ("kitchen_pot", "minimal", "binary", "handle_bar"),
     ("laptop", "full", "position", "part_lid")])
 def test_the_first_the_hand_meets_is_what_it_grasps_at_the_grasp(task, contacts, gripper,
                                                                  grasped):
@@ -26,5 +26,5 @@ def test_the_first_the_hand_meets_is_what_it_grasps_at_the_grasp(task, contacts,
     met the pot's wall 14 cm short of it), the laptop's lid over the notch in its base
     (without it, the lower finger met the base)."""
     firsts = _first_contacts(task, contacts, gripper)
-    assert all(f is not None and f["object"].startswith(grasped) for f in firsts), firsts
+    assert all(f is not None and f["object"] == grasped for f in firsts), firsts
     assert all(f["tcp_to_grasp_mm"] < 10 for f in firsts), firsts
