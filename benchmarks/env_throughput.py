@@ -1,11 +1,12 @@
 """Env throughput: control-steps/s of a task's env (default `drawer`; reset/step/autoreset,
-random actions) beside bare `mjx.step` physics replaying the same actuator targets on the same
-model with the same substeps, in the same run; with and without the camera (staged tasks:
-without).
+random actions) beside its bare physics (`env.physics`: the substeps of `mjx.step`, or of the C
+engine with `--set impl=cpp`) replaying the same actuator targets on the same model, in the
+same run; with and without the camera (staged tasks: without).
 
     python -m benchmarks.env_throughput --batch 64 256 1024           # CPU
     python -m benchmarks.env_throughput --batch 4096 16384 32768      # GPU
     python -m benchmarks.env_throughput --tasks drawer pick_can move_near --camera off --threads 6
+    python -m benchmarks.env_throughput --batch 64 256 --camera off --set impl=cpp contacts=full
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ import jax
 from benchmarks import report
 from sage_jax import tasks
 from sage_jax.cache import use_compilation_cache
-from sage_jax.sim import mjx  # quiet: sage_jax.sim imports it without the warp lines
 
 
 def seconds_per_call(fn, *args, repeats: int) -> tuple[float, object]:
@@ -54,25 +54,17 @@ def env_program(env, batch: int, steps: int):
 
 
 def physics_program(env, state, ctrls: jax.Array):
-    """Bare mjx.step replaying the env's own actuator targets [T, B, nu] from the same start
-    state [B]: the same model, per-env fields, substeps and trajectory (so the solver works as
-    hard), with no action mapping, reward, observation, bookkeeping or reset; and its
-    arguments."""
-    substeps = env.config.substeps
+    """The env's bare physics (`env.physics`) replaying its own actuator targets [T, B, nu]
+    from the same start state [B]: the same engine, model, per-env fields, substeps and
+    trajectory (so the solver works as hard), with no action mapping, reward, observation,
+    bookkeeping or reset; and its arguments."""
 
     @jax.jit
     def run(fields, data, ctrls):
-        def one(f, d, c):
-            m = f.apply(env.mjx_model)
+        def control_step(d, ctrl):
+            return jax.vmap(env.physics)(fields, d.replace(ctrl=ctrl)), None
 
-            def control_step(d, ctrl):
-                d = jax.lax.fori_loop(0, substeps, lambda _, x: mjx.step(m, x),
-                                      d.replace(ctrl=ctrl))
-                return d, None
-
-            return jax.lax.scan(control_step, d, c)[0]
-
-        return jax.vmap(one, in_axes=(0, 0, 1))(fields, data, ctrls)
+        return jax.lax.scan(control_step, data, ctrls)[0]
 
     return run, (state.info.fields, state.data, ctrls)
 

@@ -5,6 +5,7 @@ object with several parts also per target part. `--urdf` adds imported folders.
     python -m experiments.expert_success --batch 256 --tasks --urdf /tmp/partnet/drawer
     python -m experiments.expert_success --batch 64 --contacts full   # the whole hand collides
     python -m experiments.expert_success --batch 64 --contacts full --gripper position
+    python -m experiments.expert_success --batch 64 --contacts full --impl cpp   # the C engine
 """
 
 from __future__ import annotations
@@ -29,11 +30,12 @@ def main() -> None:
     parser.add_argument("--urdf", nargs="*", default=[], help="PartNet-Mobility style folders")
     parser.add_argument("--contacts", default="minimal", help="env.contacts: minimal or full")
     parser.add_argument("--gripper", default="binary", help="env.gripper: binary or position")
+    parser.add_argument("--impl", default="jax", help="env.impl: jax or cpp (the C engine)")
     parser.add_argument("--json", default=None, help="write the rows to this file")
     args = parser.parse_args()
     use_compilation_cache()
     rows = []
-    settings = {"contacts": args.contacts, "gripper": args.gripper}
+    settings = {"contacts": args.contacts, "gripper": args.gripper, "impl": args.impl}
     envs = ([(n, tasks.make(n, **settings)) for n in args.tasks]
             + [(f, tasks.make_urdf(f, **settings)) for f in args.urdf])
     for name, env in envs:

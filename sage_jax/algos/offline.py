@@ -40,8 +40,10 @@ from sage_jax.sim.env import EnvConfig
 from sage_jax.types import PyTreeNode
 
 CONCEPT_KEYS = ("tcp_pos", "tcp_quat", "q", "q0", "joint_range", "grasp_pos", "grasp_quat")
-# The env settings a recorded action means the same under (the cameras only add images).
-IGNORED_ENV_KEYS = ("camera", "camera_width", "camera_height", "wrist_camera", "object_points")
+# The env settings a recorded action means the same under (the cameras only add images; the
+# engine steps the same model).
+IGNORED_ENV_KEYS = ("camera", "camera_width", "camera_height", "wrist_camera", "object_points",
+                    "impl")
 LOG_STD_RANGE = (-5.0, 2.0)  # the SAC actor's log-std, squashed into this range
 
 

@@ -20,6 +20,7 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   start_jitter: 0.03
   solver_iterations: null  # the task's: 2 for an articulated part, 4 with free objects
   ls_iterations: 6
+  impl: auto         # the engine: cpp (MuJoCo's C engine, threaded) on a CPU, else jax (MJX); docs/environments.md
   contacts: minimal  # or full: the whole hand against every object geom, parts against each other
   gripper: binary    # or position: the action's last entry g sets each finger to (1 − g)/2 of its stroke
   camera: false

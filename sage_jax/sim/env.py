@@ -43,7 +43,7 @@ from sage_jax.concepts.blueprints import (
 )
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
-from sage_jax.sim import mjcf
+from sage_jax.sim import mjcf, physics
 from sage_jax.sim.hand import GRIPPERS, Hand
 from sage_jax.types import EpisodeContext, PyTreeNode
 
@@ -109,6 +109,7 @@ class EnvConfig:
     solver_iterations: int | None = None  # None: the task's (ARTICULATED_SOLVER_ITERATIONS,
     # or free_objects.SOLVER's with free objects: a pinched box needs more)
     ls_iterations: int = 6
+    impl: str = "auto"  # cpp (MuJoCo's C engine, on the host) on a CPU, else jax (physics.IMPLS)
     contacts: str = "minimal"  # or full: the whole hand against every object geom (mjcf.CONTACTS)
     gripper: str = "binary"  # or position: the action's last entry sets the opening (hand.GRIPPERS)
     camera: bool = False
@@ -143,6 +144,7 @@ class EnvConfig:
         if self.solver_iterations is not None and self.solver_iterations < 1:
             raise ValueError(f"solver_iterations must be >= 1 or null (the task's), got "
                              f"{self.solver_iterations}")
+        physics.check_impl(self.impl)
         if self.contacts not in mjcf.CONTACTS:
             raise ValueError(f"contacts '{self.contacts}' unknown; allowed: "
                              f"{', '.join(mjcf.CONTACTS)}")
@@ -270,6 +272,7 @@ class ArticulationEnv:
                                                     self.blueprint.part_names)
         self.camera = camera("front") if self.config.camera else None
         self.wrist_camera = camera("wrist") if self.config.wrist_camera else None
+        self.physics = physics.make(self.config.impl, mj, self.mjx_model, self.config.substeps)
 
     def with_reward(self, reward: RewardFn) -> ArticulationEnv:
         """The same env (model, camera, ids shared) with another reward function."""
@@ -349,13 +352,10 @@ class ArticulationEnv:
         its observation when `observe` (what a guide estimated from the observation reads;
         without, the observation is the previous one); reward and done are `conclude`'s."""
         info = state.info
-        model = info.fields.apply(self.mjx_model)
         with jax.named_scope("control"):
             ctrl = self.hand.control(state.data.qpos, action)
         with jax.named_scope("physics"):
-            data = state.data.replace(ctrl=ctrl)
-            data = jax.lax.fori_loop(0, self.config.substeps,
-                                     lambda _, d: mjx.step(model, d), data)
+            data = self.physics(info.fields, state.data.replace(ctrl=ctrl))
         info = info.replace(step=info.step + 1)
         obs = self._observe(data, info, self._render(data, info)) if observe else state.obs
         return state.replace(data=data, obs=obs, info=info)

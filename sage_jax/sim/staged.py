@@ -47,7 +47,7 @@ from sage_jax.concepts.blueprints import (
 from sage_jax.concepts.free_objects import SOLVER, FreeObject
 from sage_jax.observation import ACTION_SIZE
 from sage_jax.sim import camera as cam
-from sage_jax.sim import mjcf
+from sage_jax.sim import mjcf, physics
 from sage_jax.sim.env import EPISODE_STEPS, EnvConfig, concluded, first_potential, started
 from sage_jax.sim.hand import Hand
 from sage_jax.sim.stages import (
@@ -192,6 +192,7 @@ class StagedEnv:
                                                     self.config.camera_height, parts)
         self.camera = camera("front") if self.config.camera else None
         self.wrist_camera = camera("wrist") if self.config.wrist_camera else None
+        self.physics = physics.make(self.config.impl, mj, self.mjx_model, self.config.substeps)
 
     def with_reward(self, reward) -> StagedEnv:
         """The same env (model and ids shared) with another reward function."""
@@ -346,11 +347,9 @@ class StagedEnv:
         """Control and physics of one action, and the stage it leaves the task in: the
         post-step state (its observation only with `observe`)."""
         info = state.info
-        model = info.fields.apply(self.mjx_model)
         with jax.named_scope("physics"):
-            data = state.data.replace(ctrl=self.hand.control(state.data.qpos, action))
-            data = jax.lax.fori_loop(0, self.config.substeps,
-                                     lambda _, d: mjx.step(model, d), data)
+            data = self.physics(info.fields,
+                                state.data.replace(ctrl=self.hand.control(state.data.qpos, action)))
         stage = self.advance_stage(info.stage, self.view(data, info))
         info = info.replace(step=info.step + 1, stage=stage)
         obs = self._observe(data, info) if observe else state.obs

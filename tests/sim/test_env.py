@@ -59,7 +59,17 @@ def test_reset_and_step_under_vmap(env_fns, name):
 
 @pytest.mark.parametrize("name", EVERY_TASK)
 def test_blowup_resets_only_that_env(env_fns, name):
-    env, reset, step = env_fns(name)
+    _blowup_resets_only_that_env(env_fns, name, "jax")
+
+
+def test_a_blowup_in_the_c_engine_resets_only_that_env(env_fns):
+    _blowup_resets_only_that_env(env_fns, "drawer", "cpp")
+
+
+def _blowup_resets_only_that_env(env_fns, name: str, impl: str) -> None:
+    """A NaN velocity in env 1 of 4: that env alone is counted, truncated, scored 0 and reset
+    with a new object; the others step as they would have."""
+    env, reset, step = env_fns(name, impl=impl)
     state = reset(jax.random.split(jax.random.PRNGKey(2), 4))
     actions = jnp.zeros((4, env.action_size))
     clean = step(state, actions)
@@ -233,12 +243,12 @@ def test_storage_furniture_acts_on_the_part_its_instruction_names():
     assert fixed.task.instructions[2] == "open the cabinet door"
 
 
-def _press_onto_carcass_top(contacts: str) -> float:
+def _press_onto_carcass_top(contacts: str, impl: str = "jax", params=None) -> float:
     """Height [m] of the TCP over the carcass top's upper face after steering the hand 15 cm
     above its centre, then 5 cm below its upper face."""
     import mujoco
 
-    env = tasks.make("drawer", contacts=contacts, start_jitter=0.0)
+    env = tasks.make("drawer", contacts=contacts, start_jitter=0.0, impl=impl, params=params)
     top = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "carcass_top")
 
     @jax.jit
@@ -263,7 +273,15 @@ def test_full_contacts_stop_the_hand_at_the_carcass():
     # minimal contacts: only the fingers against handle and front panel, so the hand sinks
     # through the carcass top; full: it rests on it
     assert _press_onto_carcass_top("minimal") < -0.03
-    assert _press_onto_carcass_top("full") > 0.0
+    assert 0.0 < _press_onto_carcass_top("full") < 0.05
+
+
+@pytest.mark.parametrize("height", [0.16, 0.3])
+def test_the_c_engine_stops_the_hand_at_its_own_instance_s_carcass(height):
+    """`impl=cpp`: each env steps its own instance, so the hand rests on the top of the
+    carcass it was given (the lowest and the highest), not the nominal one's."""
+    params = {"carcass": {"height": height}, "pose": {"z": 0.12}}
+    assert 0.0 < _press_onto_carcass_top("full", "cpp", params) < 0.05
 
 
 def test_unknown_contacts_are_named():
