@@ -20,6 +20,7 @@ from benchmarks import report
 from sage_jax import tasks
 from sage_jax.algos import demos
 from sage_jax.cache import use_compilation_cache
+from sage_jax.sim import physics
 from sage_jax.sim.mjcf import HAND_GEOMS
 
 
@@ -68,6 +69,9 @@ def first_contacts(env, names: list[str], batch: int, seed: int, depth_m: float,
     """Per instance, over `steps` control steps (an episode by default): its success and its
     first penetration deeper than `depth_m` (None if none): step, hand geom, object geom,
     depth (mm), the TCP's distance to the grasp (mm)."""
+    if physics.resolve(env.config.impl) != "jax":
+        raise ValueError("expert_contacts reads MJX's contact arrays, which the C engine does "
+                         "not fill: build the env with impl='jax'")
     hand_ids = np.array([names.index(n) for n in HAND_GEOMS])
     keys = jax.random.split(jax.random.PRNGKey(seed), batch)
     depth, pair, to_grasp, success = episode_contacts(env, keys, hand_ids,
@@ -101,7 +105,7 @@ def main() -> None:
     use_compilation_cache()
     rows = []
     for name in args.tasks:
-        env = tasks.make(name, contacts=args.contacts, gripper=args.gripper)
+        env = tasks.make(name, contacts=args.contacts, gripper=args.gripper, impl="jax")
         instances = first_contacts(env, geom_names(env.mj_model), args.batch, args.seed,
                                    args.depth)
         pairs = collections.Counter(f"{r['first']['hand']}-{r['first']['object']}"

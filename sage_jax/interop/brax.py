@@ -23,6 +23,9 @@ per-episode sum — brax's `eval/episode_final_success` — is the success rate)
 brax 0.14.2's SAC fails on `wrap_env=False` (an unbound `rng`); `wrap_env_fn=keep_batched`
 takes the wrapping path with the batched env left as it is, for PPO and SAC alike.
 
+The envs step MJX's JAX engine (`impl=jax`, whatever the device): brax's trainers shard the
+step over a device mesh, which the C engine's host callback cannot join.
+
 brax is never imported by the rest of the package. brax 0.14 still calls
 `jax.device_put_replicated`, which jax 0.10 removed; `install_jax_compat()` (run on import)
 puts back an equivalent where it is missing.
@@ -92,8 +95,10 @@ class TaskEnv(brax_base.Env):
 
     @classmethod
     def make(cls, task: str, **overrides: Any) -> TaskEnv:
-        """The brax env of a registered task (or `urdf:<folder>`); overrides as `tasks.make`."""
-        return cls(tasks.make(task, **overrides))
+        """The brax env of a registered task (or `urdf:<folder>`); overrides as `tasks.make`,
+        on MJX's JAX engine unless `impl` says otherwise (brax's trainers shard the step over
+        a device mesh, which the C engine's host callback cannot join)."""
+        return cls(tasks.make(task, **{"impl": "jax", **overrides}))
 
     @property
     def episode_length(self) -> int:

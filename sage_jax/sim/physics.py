@@ -1,4 +1,5 @@
-"""One control step's physics, `substeps` steps of it, by either engine (`env.impl`):
+"""One control step's physics, `substeps` steps of it, by either engine (`env.impl`; `auto`,
+the default, takes `cpp` on a CPU backend and `jax` on an accelerator):
 
 - `jax`: MJX's JAX implementation, `mjx.step` inside the caller's jit (any device; what the
   GPU runs);
@@ -11,8 +12,8 @@
 
 Only the fields `mjx.step` reads from the previous step cross the callback (time, qpos, qvel,
 act, ctrl, qacc_warmstart); the poses of bodies, geoms, sites and cameras are then recomputed
-in JAX (kinematics, camlight: ≤ 7 % of a CPU control step), so what the env and a camera read
-is as after `mjx.step`. The contact and constraint arrays are not carried back.
+in JAX (kinematics, camlight), so what the env and a camera read is as after `mjx.step`. The
+contact and constraint arrays are not carried back.
 """
 
 from __future__ import annotations

@@ -31,13 +31,14 @@ def test_scripted_expert_succeeds_closing_its_fingers_once(name):
     """With the SFT warm-up's action noise the expert passes the success threshold on every
     instance, and its finger command changes about once an episode (closing on the handle),
     not each time the pull drifts the TCP a few millimetres or the part reaches its limit:
-    that chatter is what no camera student can imitate."""
-    steps = expert_recording(name).steps
+    that chatter is what no camera student can imitate. 16 instances: the door's expert
+    regrasps on about one in eight (both engines: a mean of 1.25 changes)."""
+    steps = expert_recording(name, num_envs=16).steps
     # The command is ±1 and the noise 0.1·N(0, 1): the recorded action's sign is the command.
     fingers = np.sign(steps["action"][..., 6])
     changes = (np.diff(fingers, axis=0) != 0).sum(axis=0)
     assert changes.mean() <= 1.5, changes
-    assert steps["episode_success"][-1].tolist() == [1.0, 1.0, 1.0, 1.0]  # latched
+    assert steps["episode_success"][-1].tolist() == [1.0] * 16  # latched
     assert np.all(steps["blowup"] == 0)
 
 

@@ -8,7 +8,7 @@ from sage_jax import tasks
 
 def _first_contacts(task: str, contacts: str, gripper: str) -> list[dict | None]:
     """The first contact of each of two instances over the approach's 30 control steps."""
-    env = tasks.make(task, contacts=contacts, gripper=gripper)
+    env = tasks.make(task, contacts=contacts, gripper=gripper, impl="jax")
     rows = expert_contacts.first_contacts(env, expert_contacts.geom_names(env.mj_model),
                                           batch=2, seed=0, depth_m=0.001, steps=30)
     return [r["first"] for r in rows]
