@@ -1,7 +1,8 @@
 """Single-instance articulated-object env: `reset(rng) -> State`, `step(state, action) -> State`.
 
 Timing: the control step lasts `control_dt` (default 0.05 s, 20 Hz) = `control_dt / sim_dt`
-physics substeps (default 5 × 0.01 s, implicit-fast integrator). Episodes last
+physics substeps (default 5 × 0.01 s, implicit-fast integrator), stepped by the engine
+`impl` names (sim/physics.py: MJX-JAX, or MuJoCo's C engine on a CPU). Episodes last
 `episode_steps` control steps; hitting that is *truncation*, kept apart from termination
 (`done = terminated | truncated`). A finished env is reset at once with a fresh random object
 and pose (autoreset), and so is an env whose physics blew up (NaN/inf): that is counted in
