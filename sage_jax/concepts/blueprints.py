@@ -582,6 +582,10 @@ class Faucet(Blueprint):
                            quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
 
 
+# The gap [m] between a window's sash and the frame it slides in front of.
+SASH_CLEARANCE = 0.002
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class SlidingWindow(Blueprint):
     """A window frame (four members around an opening) with a fixed pane in the opening's
@@ -622,8 +626,9 @@ class SlidingWindow(Blueprint):
         t, z = sash["thickness"], 0.0 * open_w
         extents = jnp.stack([0.5 * t, open_w, 0.5 * open_h])
         return (PartSpec(
-            # The sash's back face on the frame's front plane, over the opening's lower half.
-            body=BodyPose(pos=jnp.stack([z, z, c["wall"] + 0.5 * open_h]),
+            # The sash's back face SASH_CLEARANCE in front of the frame's front plane, over the
+            # opening's lower half: flush, its edges would rub the side members (full contacts).
+            body=BodyPose(pos=jnp.stack([z - SASH_CLEARANCE, z, c["wall"] + 0.5 * open_h]),
                           quat=jnp.asarray(_IDENTITY)),
             joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
             extents=extents,
