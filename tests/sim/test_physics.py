@@ -1,6 +1,8 @@
 """The physics engines (`env.impl`): MuJoCo's C engine steps each env's own instance as MJX's
 JAX implementation does, rewrites a model only for a new episode, bounds resized geoms, and
-unknown engines are named."""
+unknown engines are named; the window's sash clears its frame (what the C engine found)."""
+
+import copy
 
 import jax
 import mujoco
@@ -81,3 +83,19 @@ def test_the_c_engine_steps_the_expert_s_episode_as_mjx_does():
     drawer = tasks.make("drawer")._part_qadr[0]
     assert np.all(jax_q[-1, :, drawer] > 0.1)  # the drawers are pulled open
     np.testing.assert_allclose(cpp_q, jax_q, atol=1e-4)
+
+
+def test_the_window_s_sash_clears_its_frame():
+    """Flush with the frame, the sash's edges lay on the side members and the C engine's full
+    contacts held it there; every instance now has a gap to each frame member."""
+    env = tasks.make("window", contacts="full")
+    fields = _fields(env, jax.random.split(jax.random.PRNGKey(5), 8))
+    model = copy.deepcopy(env.mj_model)
+    data = mujoco.MjData(model)
+    gid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
+    for i in range(8):
+        physics.load_fields(model, {name: value[i] for name, value in fields.items()})
+        mujoco.mj_forward(model, data)
+        for member in ("carcass_left", "carcass_right", "carcass_bottom", "carcass_top"):
+            gap = mujoco.mj_geomDistance(model, data, gid("part_sash"), gid(member), 0.1, None)
+            assert gap > 0.001, (i, member, gap)
