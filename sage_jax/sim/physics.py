@@ -19,6 +19,7 @@ contact and constraint arrays are not carried back.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 import threading
 from collections.abc import Callable
@@ -180,7 +181,7 @@ class CEngine:
 def c_substeps(engine: CEngine, model: mjx.Model) -> PhysicsFn:
     """`engine`'s C steps of the episode's model as a JAX function of (fields, data): one host
     callback for the whole batch under vmap, then the new state's poses in JAX."""
-    names = [f.name for f in ModelFields.__dataclass_fields__.values()]
+    names = [f.name for f in dataclasses.fields(ModelFields)]
 
     def host(fields, time, qpos, qvel, act, ctrl, warmstart):
         batch = len(qpos.shape) - 1  # vmapped axes, flattened into one

@@ -3,6 +3,7 @@ JAX implementation does, rewrites a model only for a new episode, bounds resized
 unknown engines are named; the window's sash clears its frame (what the C engine found)."""
 
 import copy
+import dataclasses
 
 import jax
 import mujoco
@@ -35,8 +36,8 @@ def test_resized_primitives_get_their_own_bounds():
 def _fields(env, keys) -> dict[str, np.ndarray]:
     """The episodes' model fields of reset(keys), {name: [B, ...]} as the host receives them."""
     fields = jax.jit(jax.vmap(env.reset))(keys).info.fields
-    return {name: np.asarray(getattr(fields, name), np.float64)
-            for name in fields.__dataclass_fields__}
+    return {f.name: np.asarray(getattr(fields, f.name), np.float64)
+            for f in dataclasses.fields(fields)}
 
 
 def test_a_model_is_rewritten_only_for_a_new_episode():
