@@ -539,6 +539,11 @@ class Laptop(Blueprint):
                            quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
 
 
+# The gap [m] between a moving part and the fixed geom it moves over (a window's sash and its
+# frame, a faucet's hub and its column): flush, full contacts make them rub.
+PART_CLEARANCE = 0.002
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Faucet(Blueprint):
     """A column on a base plate with a spout toward the front, and a lever on top pivoting
@@ -573,7 +578,9 @@ class Faucet(Blueprint):
         col, z = c["column"], 0.0 * c["height"]
         hub = jnp.stack([0.8 * col, 0.8 * col, z + 0.012])
         return (PartSpec(
-            body=BodyPose(pos=jnp.stack([z, z, c["height"]]), quat=jnp.asarray(_IDENTITY)),
+            # The hub PART_CLEARANCE over the column's top face.
+            body=BodyPose(pos=jnp.stack([z, z, c["height"] + PART_CLEARANCE]),
+                          quat=jnp.asarray(_IDENTITY)),
             joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
             extents=jnp.stack([0.5 * p["handle"]["length"], p["handle"]["radius"],
                                p["handle"]["radius"]]),
@@ -582,8 +589,6 @@ class Faucet(Blueprint):
                            quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
 
 
-# The gap [m] between a window's sash and the frame it slides in front of.
-SASH_CLEARANCE = 0.002
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -626,9 +631,9 @@ class SlidingWindow(Blueprint):
         t, z = sash["thickness"], 0.0 * open_w
         extents = jnp.stack([0.5 * t, open_w, 0.5 * open_h])
         return (PartSpec(
-            # The sash's back face SASH_CLEARANCE in front of the frame's front plane, over the
-            # opening's lower half: flush, its edges would rub the side members (full contacts).
-            body=BodyPose(pos=jnp.stack([z - SASH_CLEARANCE, z, c["wall"] + 0.5 * open_h]),
+            # The sash's back face PART_CLEARANCE in front of the frame's front plane, over the
+            # opening's lower half.
+            body=BodyPose(pos=jnp.stack([z - PART_CLEARANCE, z, c["wall"] + 0.5 * open_h]),
                           quat=jnp.asarray(_IDENTITY)),
             joint=_joint(jnp.array([0.0, 0.0, 1.0]), p["joint"]["range"]),
             extents=extents,

@@ -1,6 +1,7 @@
 """The physics engines (`env.impl`): MuJoCo's C engine steps each env's own instance as MJX's
 JAX implementation does, rewrites a model only for a new episode, bounds resized geoms, and
-unknown engines are named; the window's sash clears its frame (what the C engine found)."""
+unknown engines are named; moving parts clear the fixed geoms they move over (what the C
+engine found)."""
 
 import copy
 import dataclasses
@@ -86,10 +87,15 @@ def test_the_c_engine_steps_the_expert_s_episode_as_mjx_does():
     np.testing.assert_allclose(cpp_q, jax_q, atol=1e-4)
 
 
-def test_the_window_s_sash_clears_its_frame():
-    """Flush with the frame, the sash's edges lay on the side members and the C engine's full
-    contacts held it there; every instance now has a gap to each frame member."""
-    env = tasks.make("window", contacts="full")
+@pytest.mark.parametrize("task, part, fixed", [
+    ("window", "part_sash", ("carcass_left", "carcass_right", "carcass_bottom", "carcass_top")),
+    ("faucet", "part_hub", ("carcass_column",)),
+])
+def test_moving_parts_clear_the_geoms_they_move_over(task, part, fixed):
+    """Flush, a window's sash lay on the frame's side members and a faucet's hub on its column,
+    and the C engine's full contacts held them there (the expert failed 22 % of windows and
+    12 % of faucets); every instance now has a gap to each."""
+    env = tasks.make(task, contacts="full")
     fields = _fields(env, jax.random.split(jax.random.PRNGKey(5), 8))
     model = copy.deepcopy(env.mj_model)
     data = mujoco.MjData(model)
@@ -97,6 +103,6 @@ def test_the_window_s_sash_clears_its_frame():
     for i in range(8):
         physics.load_fields(model, {name: value[i] for name, value in fields.items()})
         mujoco.mj_forward(model, data)
-        for member in ("carcass_left", "carcass_right", "carcass_bottom", "carcass_top"):
-            gap = mujoco.mj_geomDistance(model, data, gid("part_sash"), gid(member), 0.1, None)
-            assert gap > 0.001, (i, member, gap)
+        for geom in fixed:
+            gap = mujoco.mj_geomDistance(model, data, gid(part), gid(geom), 0.1, None)
+            assert gap > 0.001, (i, geom, gap)
