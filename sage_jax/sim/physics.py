@@ -11,8 +11,9 @@ the default, takes `cpp` on a CPU backend and `jax` on an accelerator):
   in particular); the state crosses as float32, as MJX keeps it.
 
 Only the fields `mjx.step` reads from the previous step cross the callback (time, qpos, qvel,
-act, ctrl, qacc_warmstart); the poses of bodies, geoms, sites and cameras are then recomputed
-in JAX (kinematics, camlight), so what the env and a camera read is as after `mjx.step`. The
+act, ctrl, qacc_warmstart); the poses of bodies, geoms and sites are then recomputed in JAX
+(`mjx.kinematics`), so what the env and its cameras read is as after `mjx.step`. The model's
+camera and light frames (`cam_xpos`, `light_xpos`, which the env's cameras do not read) and the
 contact and constraint arrays are not carried back.
 """
 
@@ -203,8 +204,9 @@ def c_substeps(engine: CEngine, model: mjx.Model) -> PhysicsFn:
             host, shapes, [getattr(fields, n) for n in names], data.time, data.qpos,
             data.qvel, data.act, data.ctrl, data.qacc_warmstart, vmap_method="broadcast_all")
         data = data.replace(time=time, qpos=qpos, qvel=qvel, act=act, qacc_warmstart=warmstart)
-        m = fields.apply(model)
-        return mjx.camlight(m, mjx.kinematics(m, data))
+        # The new state's poses, as mjx.step leaves them. The cameras' and lights' frames are
+        # not recomputed: the env's cameras pose themselves from their bodies (camera.Camera).
+        return mjx.kinematics(fields.apply(model), data)
 
     return run
 
