@@ -589,8 +589,6 @@ class Faucet(Blueprint):
                            quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
 
 
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class SlidingWindow(Blueprint):
     """A window frame (four members around an opening) with a fixed pane in the opening's
