@@ -4,13 +4,14 @@ of each, their ratio, and wall-clock from launch (compile included) to 90 % succ
     python -m benchmarks.peer_brax --task drawer --batch 4096 16384 --steps 20000000
     python -m benchmarks.peer_brax --task drawer --batch 64 --steps 200000   # the CPU
 
-Both train the env `train.py` builds for `task` and `--set` (the same reward, the project's
-autoreset: brax gets it as `interop.brax.BatchedTaskEnv` with `wrap_env=False`) with the same
-hyper-parameters: B envs, unroll 20 (`algo.rollout_steps`), 4 epochs of 4 minibatches, γ 0.99,
-λ 0.95, clip 0.2, learning rate 3e-4, no entropy bonus, gradient norm 0.5, normalised
-observations and advantages, hidden widths 128 × 128. What still differs is each library's
-own: brax has separate policy and value networks and a tanh-squashed Gaussian, ours a shared
-torso, a Gaussian clipped to the action box and an annealed learning rate.
+Both train the env `train.py` builds for `task` and `--set`, on MJX's JAX engine (the same
+reward, the project's autoreset: brax gets it as `interop.brax.BatchedTaskEnv` with
+`wrap_env=False`) with the same hyper-parameters: B envs, unroll 20 (`algo.rollout_steps`),
+4 epochs of 4 minibatches, γ 0.99, λ 0.95, clip 0.2, learning rate 3e-4, no entropy bonus,
+gradient norm 0.5, normalised observations and advantages, hidden widths 128 × 128. What
+still differs is each library's own: brax has separate policy and value networks and a
+tanh-squashed Gaussian, ours a shared torso, a Gaussian clipped to the action box and an
+annealed learning rate.
 
 Success is the latched success of finished episodes under the stochastic policy: ours from the
 training rollouts (every iteration), brax's from its evaluator (`--evals` times, fresh
@@ -95,8 +96,11 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     for batch in args.batch:
+        # MJX's JAX engine for both: brax's evaluator shards the step over a device mesh that
+        # the C engine's host callback cannot join (interop.brax).
         resolved = config.resolved([f"task={args.task}", "algo=ppo", "warmup=none",
-                                    f"num_envs={batch}", *args.set])
+                                    "env.impl=jax", f"num_envs={batch}",
+                                    f"total_steps={args.steps}", *args.set])
         use_compilation_cache(resolved["cache_dir"])
         results = {}
         for name in ("sage_jax", "brax"):
