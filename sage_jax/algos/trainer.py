@@ -24,6 +24,7 @@ from sage_jax.guidance.losses import align_loss, align_weight
 from sage_jax.observation import PK_FRACTION
 from sage_jax.policy import state_policy
 from sage_jax.policy.vla import VLA
+from sage_jax.sim.env import State
 from sage_jax.types import PyTreeNode
 
 # The observation key under which an RL batch carries L_align's teacher features [N, P, D_t].
@@ -207,46 +208,62 @@ class Trainer:
     def iteration(self, runner: RunnerState) -> tuple[RunnerState, dict[str, jax.Array]]:
         """One iteration: rollout, advantages, `epochs` × `minibatches` gradient steps."""
         key, k_roll, k_reset, k_update = jax.random.split(runner.key, 4)
+        env_state, traj, last = self.collect(runner, k_roll, k_reset)
+        batch = self.batch_of(traj, last["value"])
+        params, opt_state, loss_metrics = self.update(runner, batch, traj.obs, k_update)
+        metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
+        if self.is_ppo:
+            metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
+        else:
+            trajectory_advantage = batch.advantage.reshape(traj.reward.shape)[0]  # A_i [B]
+            metrics |= grpo.all_fail_diagnostics(traj.metrics["episode_success"][-1],
+                                                 trajectory_advantage, self.algo_cfg.group_size)
+        runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
+                                key=key, iteration=runner.iteration + 1)
+        return runner, metrics
+
+    def collect(self, runner: RunnerState, k_roll: jax.Array, k_reset: jax.Array
+                ) -> tuple[State, rollout.Step, dict[str, jax.Array]]:
+        """The iteration's rollout (GRPO's groups restarted first): the envs after it [B], the
+        steps [T, B, ...] and the policy's decision on the last state."""
         env, env_state = self.env_for(runner.hyper), runner.env_state
         if not self.is_ppo:
             # Every group restarts together on one fresh object: returns are comparable.
             env_state = self._reset(env, self._reset_keys(k_reset), runner.params,
                                     runner.hyper)
         with jax.named_scope("rollout"):
-            env_state, traj, last = rollout.run(env, rollout.sampling(self.rl_apply),
-                                                runner.params, env_state, k_roll,
-                                                self.rollout_steps,
-                                                self.guide_for(runner.hyper),
-                                                kcs_until_goal=self.cfg.sage.kcs_until_goal)
+            return rollout.run(env, rollout.sampling(self.rl_apply), runner.params, env_state,
+                               k_roll, self.rollout_steps, self.guide_for(runner.hyper),
+                               kcs_until_goal=self.cfg.sage.kcs_until_goal)
+
+    def batch_of(self, traj: rollout.Step, last_value: jax.Array) -> ppo.Batch:
+        """The update's samples [T·B, ...] of a rollout: advantages, targets and, with L_align,
+        the frozen teacher's features (once per sample rather than once per epoch)."""
         with jax.named_scope("advantages"):
-            advantage, target = self._advantages(traj, last["value"])
+            advantage, target = self._advantages(traj, last_value)
         obs = traj.obs
-        if self.align:  # frozen, so once per sample rather than once per epoch
+        if self.align:
             with jax.named_scope("teacher"):
                 obs = {**obs, TEACHER: jax.lax.map(self._teacher_features, obs["depth"])}
         batch = ppo.Batch(obs=obs, action=traj.decision["action"],
                           log_prob=traj.decision["log_prob"], advantage=advantage,
                           target=target, value=traj.decision["value"], v_star=traj.v_star,
                           kcs_mask=traj.kcs_mask)
-        batch = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
+        return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
+
+    def update(self, runner: RunnerState, batch: ppo.Batch, obs: dict[str, jax.Array],
+               key: jax.Array) -> tuple[dict, tuple, dict[str, jax.Array]]:
+        """The iteration's `epochs` × `minibatches` gradient steps on `batch`, after the state
+        statistics take in the rollout's observations `obs` [T, B, ...] (as brax does):
+        parameters, optimiser state, loss metrics."""
         with jax.named_scope("update"):
-            # The state statistics take in this batch before the update (as brax does).
-            params = (state_policy.update_obs_norm(runner.params, traj.obs)
+            params = (state_policy.update_obs_norm(runner.params, obs)
                       if self.algo_cfg.obs_norm_in_rl else runner.params)
             lambda_align = self.align_weight(runner.iteration, runner.hyper)
             loss = lambda p, b: self._loss(p, b, runner.hyper, lambda_align, runner.reference)
-            params, opt_state, loss_metrics = minibatch_epochs(
-                loss, self.optimizer, params, runner.opt_state, batch, k_update,
-                self.algo_cfg.epochs, self.algo_cfg.minibatches, self._target_kl(runner.hyper))
-        metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
-        if self.is_ppo:
-            metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
-        else:
-            metrics |= grpo.all_fail_diagnostics(traj.metrics["episode_success"][-1],
-                                                 advantage[0], self.algo_cfg.group_size)
-        runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
-                                key=key, iteration=runner.iteration + 1)
-        return runner, metrics
+            return minibatch_epochs(loss, self.optimizer, params, runner.opt_state, batch, key,
+                                    self.algo_cfg.epochs, self.algo_cfg.minibatches,
+                                    self._target_kl(runner.hyper))
 
     def _advantages(self, traj: rollout.Step, last_value: jax.Array):
         """Advantages and value targets [T, B]: GAE for PPO, group-standardised returns for
