@@ -16,6 +16,8 @@ from sage_jax.expert import alignment
 from sage_jax.expert.concept_expert import ConceptExpert
 from sage_jax.guidance.guide import Guide
 
+# The guided observation's keys: the first frame's instance the dynamic head's loss reads.
+ESTIMATE, TOKENS = "object_estimate", "object_tokens"
 # (policy params, batched observations [B, ...]) -> F_VLA [B, T, D]
 Features = Callable[[dict, dict[str, jax.Array]], jax.Array]
 
@@ -40,19 +42,39 @@ class ExpertGuide:
         [N, ...] from their F_VLA [N, T, D]; [N]."""
         def one(f: jax.Array, o: dict[str, jax.Array]) -> jax.Array:
             adapted = alignment.adapter(params["adapter"], f)
-            return self.expert.track_logit(params["tracker"], adapted, o["object_estimate"],
-                                           o["object_tokens"])
+            return self.expert.track_logit(params["tracker"], adapted, o[ESTIMATE], o[TOKENS])
         return jax.vmap(one)(f_vla, obs)
 
     def __call__(self, params: dict, state: Any, mode: jax.Array | None = None) -> Any:
         """The guided state; `mode`: an index into GUIDANCE [] (a sweep member's), else the
-        expert's own."""
-        own, tokens = jax.vmap(self.expert.instance)(state.obs["object_points"])
-        obs = {**state.obs, "object_estimate": own, "object_tokens": tokens}
+        expert's own. The structural head and the guide's rebuild run only in a step where
+        some episode starts; later steps carry the episode's instance and move its P_k^t."""
+        info, starting = state.info, state.info.step == 0
+        own, tokens = self._first_frame_instance(state.obs, starting)
+        obs = {**state.obs, ESTIMATE: own, TOKENS: tokens}
         fraction = jax.nn.sigmoid(self.track_logits(params, self.features(params, obs), obs))
-        guide = (self._fitted(own, fraction, state, mode) if self.fits_per_step
-                 else self._guides(own, fraction, state.info, mode))
-        return state.replace(obs=obs, info=state.info.replace(guide=guide))
+        lo, hi = info.guide.p_s.joint_range[:, 0], info.guide.p_s.joint_range[:, 1]
+        kept = info.guide.replace(q=lo + fraction * (hi - lo))
+
+        def started() -> Guide:
+            fitted = (self._fitted(own, state.obs["object_points"], starting)
+                      if self.fits_per_step else own)
+            return where_envs(starting, self._guides(fitted, fraction, info, mode), kept)
+
+        guide = jax.lax.cond(jnp.any(starting), started, lambda: kept)
+        return state.replace(obs=obs, info=info.replace(guide=guide))
+
+    def _first_frame_instance(self, obs: dict[str, jax.Array], starting: jax.Array
+                              ) -> tuple[jax.Array, jax.Array]:
+        """The structural head's estimate [B, E] and object tokens [B, G, D] of each episode's
+        first-frame part cloud: computed where an episode starts (`starting` [B]), carried
+        from the guided observation elsewhere."""
+        heads = lambda: jax.vmap(self.expert.instance)(obs["object_points"])  # noqa: E731
+        if ESTIMATE not in obs:  # fresh envs, before their first guide
+            return heads()
+        carried = (obs[ESTIMATE], obs[TOKENS])
+        return jax.lax.cond(jnp.any(starting), lambda: where_envs(starting, heads(), carried),
+                            lambda: carried)
 
     def _guides(self, own: jax.Array, fraction: jax.Array, info: Any,
                 mode: jax.Array | None = None) -> Guide:
@@ -60,27 +82,21 @@ class ExpertGuide:
         one = functools.partial(self.expert.guide, self.blueprint, mode=mode)
         return jax.vmap(one)(own, fraction, info.params, info.p_s, info.q0)
 
-    def _fitted(self, own: jax.Array, fraction: jax.Array, state: Any,
-                mode: jax.Array | None = None) -> Guide:
-        """The guides [B] with each episode's instance fitted once, at its first step: the
-        starting envs' estimates `own` are fitted to their first frame's points (all when all
-        start, else at most `fits_per_step`; the rest keep the head's); an env further into its
-        episode keeps the instance it started with, its tracked P_k^t `fraction` [B] placed in
-        its range."""
-        expert, info, points = self.expert, state.info, state.obs["object_points"]
-        starting = info.step == 0
-        b = own.shape[0]
+    def _fitted(self, own: jax.Array, points: jax.Array, starting: jax.Array) -> jax.Array:
+        """The estimates [B, E] with the starting episodes' (`starting` [B]) fitted to their
+        first frame's points [B, N, 3]: all when all start, else at most `fits_per_step`; the
+        rest keep the head's."""
+        fit, b = jax.vmap(self.expert.fit), own.shape[0]
 
         def fit_some() -> jax.Array:
             envs = jnp.nonzero(starting, size=self.fits_per_step, fill_value=b)[0]
             pick = lambda x: x[jnp.minimum(envs, b - 1)]  # noqa: E731
-            return own.at[envs].set(jax.vmap(expert.fit)(pick(own), pick(points)), mode="drop")
+            return own.at[envs].set(fit(pick(own), pick(points)), mode="drop")
 
-        branch = jnp.where(jnp.all(starting), 2, jnp.where(jnp.any(starting), 1, 0))
-        fitted = jax.lax.switch(branch, [lambda: own, fit_some,
-                                         lambda: jax.vmap(expert.fit)(own, points)])
-        new = self._guides(fitted, fraction, info, mode)
-        lo, hi = info.guide.p_s.joint_range[:, 0], info.guide.p_s.joint_range[:, 1]
-        kept = info.guide.replace(q=lo + fraction * (hi - lo))
-        return jax.tree.map(lambda n, k: jnp.where(
-            starting.reshape((b,) + (1,) * (n.ndim - 1)), n, k), new, kept)
+        return jax.lax.cond(jnp.all(starting), lambda: fit(own, points), fit_some)
+
+
+def where_envs(mask: jax.Array, new: Any, old: Any) -> Any:
+    """`new` where `mask` [B], else `old`, leaf by leaf (pytrees of [B, ...] arrays)."""
+    return jax.tree.map(lambda n, o: jnp.where(mask.reshape((-1,) + (1,) * (n.ndim - 1)), n, o),
+                        new, old)

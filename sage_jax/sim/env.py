@@ -351,14 +351,16 @@ class ArticulationEnv:
     def advance(self, state: State, action: jax.Array, observe: bool = True) -> State:
         """Control and physics of one action: the post-step state (step count advanced), with
         its observation when `observe` (what a guide estimated from the observation reads;
-        without, the observation is the previous one); reward and done are `conclude`'s."""
+        without, the observation is the previous one; keys a guide added to it are carried
+        either way); reward and done are `conclude`'s."""
         info = state.info
         with jax.named_scope("control"):
             ctrl = self.hand.control(state.data.qpos, action)
         with jax.named_scope("physics"):
             data = self.physics(info.fields, state.data.replace(ctrl=ctrl))
         info = info.replace(step=info.step + 1)
-        obs = self._observe(data, info, self._render(data, info)) if observe else state.obs
+        obs = ({**state.obs, **self._observe(data, info, self._render(data, info))} if observe
+               else state.obs)
         return state.replace(data=data, obs=obs, info=info)
 
     def conclude(self, state: State) -> State:
@@ -368,7 +370,7 @@ class ArticulationEnv:
 
     def autoreset(self, state: State) -> State:
         """Where done, a new episode with a fresh object (its first observation); else the
-        state with its observation taken now."""
+        state with its observation taken now (keys a guide added carried, for it to renew)."""
         done = state.done
         new_info, qpos, ctrl = self._new_episode(state.info.rng)
         info = jax.tree.map(lambda a, b: jnp.where(done, a, b), new_info, state.info)
@@ -376,7 +378,8 @@ class ArticulationEnv:
         info = first_potential(self, data, info, done)
         image = self._render(data, info)
         info = self._first_frame(info, image, done)
-        return state.replace(data=data, obs=self._observe(data, info, image), info=info)
+        return state.replace(data=data, obs={**state.obs, **self._observe(data, info, image)},
+                             info=info)
 
     def observe(self, state: State) -> dict[str, jax.Array]:
         """The observation of a state as it is now (a post-step state of `advance(...,

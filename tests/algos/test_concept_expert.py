@@ -85,6 +85,33 @@ def test_a_sage_iteration_trains_the_dynamic_head_and_logs_its_error(expert_dir)
     assert not np.allclose(info.guide.p_s.part_pos, info.p_s.part_pos, atol=1e-3)
 
 
+def test_the_guide_estimates_each_episode_once_from_its_first_frame(expert_dir):
+    """The structural head reads an episode's first frame once: a later step carries its
+    instance (estimate, tokens, P_s, G_set) and moves only P_k^t, whatever its points say;
+    a step where an episode starts estimates that episode alone anew."""
+    trainer = _trainer(expert_dir, "estimated")
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    first = runner.env_state  # guided at the reset
+    moved = first.obs["object_points"] * jnp.array([1.5, 0.7, 1.2])  # another shape
+    guide = jax.jit(trainer.guide)
+    later = first.replace(obs={**first.obs, "object_points": moved},
+                          info=first.info.replace(step=jnp.array([3, 3, 0, 3], jnp.int32)))
+    guided = jax.tree.map(np.asarray, guide(runner.params, later))
+    own, tokens = jax.vmap(trainer.concept_expert.instance)(moved)
+    first = jax.tree.map(np.asarray, first)
+    for key, fresh in (("object_estimate", own), ("object_tokens", tokens)):
+        np.testing.assert_array_equal(guided.obs[key][[0, 1, 3]], first.obs[key][[0, 1, 3]])
+        np.testing.assert_allclose(guided.obs[key][2], fresh[2], rtol=1e-5, atol=1e-6)
+        assert not np.allclose(fresh[0], first.obs[key][0], atol=1e-4)
+    kept, new = guided.info.guide.p_s.part_pos, trainer.guide._guides(
+        own, jnp.zeros(4), later.info).p_s.part_pos
+    np.testing.assert_array_equal(kept[[0, 1, 3]], first.info.guide.p_s.part_pos[[0, 1, 3]])
+    np.testing.assert_allclose(kept[2], new[2], atol=1e-6)
+    lo, hi = first.info.guide.p_s.joint_range[:, 0], first.info.guide.p_s.joint_range[:, 1]
+    fraction = (guided.info.guide.q - lo) / (hi - lo)
+    assert np.all((fraction >= 0) & (fraction <= 1))
+
+
 def test_params_mode_picks_the_guides_source(expert_dir, env_fns):
     from sage_jax.expert.concept_expert import ConceptExpert
     from sage_jax.expert.fit import FitConfig
