@@ -119,6 +119,9 @@ def main() -> None:
                         help="time the RL iteration's stages one by one (one run, no mesh)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    if args.stages and (args.devices is not None or args.members != [1] or args.warmup):
+        parser.error("--stages times one run's RL iteration: leave out --devices, --members "
+                     "and --warmup")
     rows = []
     for batch in args.batch:
         for members in args.members:
