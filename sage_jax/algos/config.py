@@ -132,7 +132,9 @@ class CQLConfig(OfflineConfig):
     targets (`tau`), a SAC tanh-Gaussian actor with its entropy temperature tuned toward
     `target_entropy` (null: −action size), and the conservative penalty `cql_weight` ·
     (log Σ exp Q over `cql_samples` uniform and policy actions − Q(s, a_data)); with `lagrange`
-    the weight is scaled by a multiplier tuned to hold that gap at `target_gap`. The reward is
+    the weight is scaled by a multiplier tuned to hold that gap at `target_gap`; with
+    `calibrated` (Cal-QL, Nakamoto et al. 2023) the penalty pushes the policy actions' Q down no
+    further than the data's discounted return-to-go from the same state. The reward is
     r_t of `sage.reward` recomputed from the recorded concept parameters (`mode=sparse`: success
     alone); `sage.kcs` adds λ_k·L_kcs on the actor's mean translation."""
 
@@ -144,6 +146,7 @@ class CQLConfig(OfflineConfig):
     cql_samples: int = 10
     lagrange: bool = False
     target_gap: float = 1.0
+    calibrated: bool = False
     target_entropy: float | None = None
 
     def __post_init__(self):

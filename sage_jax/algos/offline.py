@@ -120,10 +120,23 @@ def reached_before(episode_success: np.ndarray, done: np.ndarray) -> np.ndarray:
     return reached
 
 
-def sample(data: Transitions, key: jax.Array, size: int) -> Transitions:
-    """`size` transitions drawn uniformly with replacement; [size, ...]."""
-    indices = jax.random.randint(key, (size,), 0, data.action.shape[0])
+def sample(data, key: jax.Array, size: int):
+    """`size` rows drawn uniformly with replacement from a pytree of [N, ...] arrays (the
+    transitions, and what goes with them); [size, ...]."""
+    indices = jax.random.randint(key, (size,), 0, jax.tree.leaves(data)[0].shape[0])
     return jax.tree.map(lambda x: x[indices], data)
+
+
+def returns_to_go(reward: jax.Array, final: jax.Array, gamma: float) -> jax.Array:
+    """The discounted return from each step to its episode's last recorded step, G_t = r_t +
+    γ·(1 − final_t)·G_{t+1}, over transitions stored episode by episode in time order;
+    [N] x2 -> [N]."""
+    # The affine maps G ↦ r_t + c_t·G compose associatively: (c, r) ∘ (c', r') = (c·c', r + c·r').
+    def compose(later, earlier):
+        return earlier[0] * later[0], earlier[1] + earlier[0] * later[1]
+
+    decay = gamma * (1.0 - final.astype(reward.dtype))
+    return jax.lax.associative_scan(compose, (decay, reward), reverse=True)[1]
 
 
 def rewards(env, data: Transitions) -> jax.Array:
@@ -173,11 +186,12 @@ def cql_penalty(q_data: jax.Array, q_uniform: jax.Array, log_density_uniform: fl
 
 
 def cql_losses(params: dict, batch: Transitions, reward: jax.Array, key: jax.Array,
-               cfg: CQLConfig, lambda_kcs: jax.Array | float, target_entropy: float
-               ) -> tuple[jax.Array, dict[str, jax.Array]]:
+               cfg: CQLConfig, lambda_kcs: jax.Array | float, target_entropy: float,
+               reference: jax.Array | None = None) -> tuple[jax.Array, dict[str, jax.Array]]:
     """The critic's TD + CQL loss, the actor's SAC loss (+ λ_k·L_kcs on its mean translation),
     the temperature's and (with `lagrange`) the multiplier's losses, summed: each part's
-    gradient reaches only its own parameters; [] and metrics."""
+    gradient reaches only its own parameters; [] and metrics. `reference` [N] (Cal-QL's
+    V^μ(s), the data's return-to-go) floors the policy actions' Q inside the penalty."""
     x = state_policy.normalized_state(params, batch.obs)
     x_next = state_policy.normalized_state(params, batch.next_obs)
     stop = jax.lax.stop_gradient
@@ -208,7 +222,10 @@ def cql_losses(params: dict, batch: Transitions, reward: jax.Array, key: jax.Arr
     # Q at s of the uniform, π(s) and π(s') actions in one pass: [E, 3K, N].
     q_sampled = q_values(params["critic"], repeat(x, 3 * k),
                          jnp.concatenate([uniform, stop(a_cur), stop(a_later)]))
-    gap = cql_penalty(q_data, q_sampled[:, :k], action_dim * jnp.log(0.5), q_sampled[:, k:],
+    q_policy = q_sampled[:, k:]
+    if reference is not None:  # Cal-QL: no push below the behaviour policy's value
+        q_policy = jnp.maximum(q_policy, reference)
+    gap = cql_penalty(q_data, q_sampled[:, :k], action_dim * jnp.log(0.5), q_policy,
                       stop(jnp.concatenate([lp_cur, lp_later])))
     if cfg.lagrange:  # the multiplier rises while the gap exceeds target_gap
         multiplier = jnp.clip(jnp.exp(params["log_cql_multiplier"]), 0.0, 1e6)
@@ -306,25 +323,27 @@ class OfflineTrainer:
         return RunnerState(params=params, opt_state=opt_state, env_state=None, key=key,
                            iteration=jnp.zeros((), jnp.int32), hyper=hyper)
 
-    def _loss(self, params: dict, batch: Transitions, hyper: dict, key: jax.Array):
-        """The algorithm's loss on a minibatch [N]; [] and metrics."""
+    def _loss(self, params: dict, batch: Transitions, hyper: dict, key: jax.Array,
+              reference: jax.Array | None = None):
+        """The algorithm's loss on a minibatch [N] (`reference` [N]: Cal-QL's V^μ); [] and
+        metrics."""
         lambda_kcs = hyper["sage.lambda_kcs"] if self.cfg.sage.kcs else 0.0
         batch = batch.replace(kcs_mask=rollout.kcs_gate(batch.kcs_mask, batch.reached,
                                                         self.cfg.sage.kcs_until_goal))
         if self.is_cql:
             reward = rewards(with_reward_weights(self.env, hyper), batch)
             return cql_losses(params, batch, reward, key, self.algo_cfg, lambda_kcs,
-                              self.target_entropy)
+                              self.target_entropy, reference)
         dist, _ = state_policy.apply(params, batch.obs)
         terms = imitation_terms(dist, batch.action, batch.v_star, batch.kcs_mask)
         loss = terms["loss_bc"] + lambda_kcs * terms["loss_kcs"]
         return loss, {"loss": loss, **terms}
 
     def _update(self, params: dict, opt_state, batch: Transitions, hyper: dict,
-                key: jax.Array):
+                key: jax.Array, reference: jax.Array | None = None):
         """One gradient step (and CQL's Polyak step of the target critic)."""
         grad_fn = jax.value_and_grad(self._loss, has_aux=True)
-        (_, metrics), grads = grad_fn(params, batch, hyper, key)
+        (_, metrics), grads = grad_fn(params, batch, hyper, key, reference)
         if self.is_cql:  # the optimiser's clipping is per part: the critic's scale is its own
             clip = optax.clip_by_global_norm(self.algo_cfg.max_grad_norm)
             grads = {k: clip.update(g, optax.EmptyState())[0] for k, g in grads.items()}
@@ -336,16 +355,27 @@ class OfflineTrainer:
                                             params["target"], params["critic"])
         return params, opt_state, metrics
 
+    def reference_values(self, data: Transitions, hyper: dict) -> jax.Array | None:
+        """Cal-QL's V^μ of every transition, the discounted return-to-go of r_t under `hyper`'s
+        reward weights [N]; None unless `algo.calibrated`."""
+        if not (self.is_cql and self.algo_cfg.calibrated):
+            return None
+        reward = rewards(with_reward_weights(self.env, hyper), data)
+        return returns_to_go(reward, data.final, self.algo_cfg.gamma)
+
     def updates(self, params: dict, opt_state, data: Transitions, hyper: dict,
                 key: jax.Array, count: int):
         """`count` gradient steps on minibatches drawn from `data`; params, opt_state and the
         metrics of each step [count]."""
+        reference = self.reference_values(data, hyper)
+
         def step(carry, k):
             params, opt_state = carry
             k_batch, k_loss = jax.random.split(k)
-            params, opt_state, metrics = self._update(
-                params, opt_state, sample(data, k_batch, self.algo_cfg.batch_size), hyper,
-                k_loss)
+            batch, batch_reference = sample((data, reference), k_batch,
+                                            self.algo_cfg.batch_size)
+            params, opt_state, metrics = self._update(params, opt_state, batch, hyper, k_loss,
+                                                      batch_reference)
             return (params, opt_state), metrics
 
         (params, opt_state), metrics = jax.lax.scan(step, (params, opt_state),

@@ -34,6 +34,34 @@ def test_cql_penalty_matches_a_numpy_reference():
     np.testing.assert_allclose(got, expected, rtol=1e-5)
 
 
+def test_returns_to_go_restart_at_each_episode_s_last_step():
+    reward = np.array([1.0, 0.0, 2.0, 0.5, 1.0, 3.0, 0.0])
+    final = np.array([0, 0, 1, 0, 1, 0, 1], bool)
+    expected, later = np.zeros(7), 0.0
+    for t in reversed(range(7)):
+        later = reward[t] + 0.9 * (0.0 if final[t] else later)
+        expected[t] = later
+    got = offline.returns_to_go(jnp.asarray(reward), jnp.asarray(final), 0.9)
+    np.testing.assert_allclose(got, expected, rtol=1e-6)
+
+
+def test_calibrated_cql_pushes_the_policy_actions_q_no_lower_than_the_reference():
+    """Cal-QL: with V^μ above every sampled Q the penalty sees V^μ for the policy actions, so
+    its gradient no longer reaches them; the uniform actions' terms are unchanged."""
+    cfg = CQLConfig(hidden=(16,), cql_samples=3)
+    batch, key = _batch(), jax.random.PRNGKey(1)
+    k_actor, k_critic = jax.random.split(key)
+    critic = offline.critic_init(k_critic, 25, 7, cfg.hidden)
+    params = {"actor": offline.actor_init(k_actor, 25, 7, (16,)), "critic": critic,
+              "target": critic, "log_alpha": jnp.zeros(()), "log_cql_multiplier": jnp.zeros(()),
+              "obs_norm": {"mean": jnp.zeros(25), "var": jnp.ones(25), "count": jnp.ones(())}}
+    gap = jax.jit(lambda ref: offline.cql_losses(params, batch, jnp.ones(6), key, cfg, 0.0,
+                                                 -7.0, ref)[1]["cql_gap"])
+    plain, floored, far_below = gap(None), gap(jnp.full(6, 50.0)), gap(jnp.full(6, -1e3))
+    assert float(floored) > float(plain) + 10  # the floor replaced the policy actions' Q
+    np.testing.assert_allclose(far_below, plain, rtol=1e-6)  # a floor below every Q: CQL(H)
+
+
 def _batch(n=6, obs_dim=(14, 11), action_dim=7, seed=0) -> offline.Transitions:
     rng = np.random.default_rng(seed)
     f = lambda *s: jnp.asarray(rng.normal(size=s), jnp.float32)  # noqa: E731
