@@ -14,10 +14,11 @@ tanh-squashed Gaussian, ours a shared torso, a Gaussian clipped to the action bo
 annealed learning rate.
 
 Success is the latched success of finished episodes under the stochastic policy: ours from the
-training rollouts (every iteration), brax's from its evaluator (`--evals` times, fresh
-episodes on `--eval-envs` envs); brax's time to 90 % leaves out its evaluations' time
-(`eval/walltime`). Steady rate: ours over the iterations after the first (the compile), brax's
-`training/sps` (its epochs without evaluation), median over the evaluations after the first.
+training rollouts (every iteration that ended an episode; the final one is the last such),
+brax's from its evaluator (`--evals` times, fresh episodes on `--eval-envs` envs); brax's time
+to 90 % leaves out its evaluations' time (`eval/walltime`). Steady rate: ours over the
+iterations after the first (the compile), brax's `training/sps` (its epochs without
+evaluation), median over the evaluations after the first.
 Needs the brax extra (`pip install -e ".[brax]"`).
 """
 
@@ -50,7 +51,8 @@ def ours(trainer: Trainer, steps: int, launch: float) -> dict:
     reached = next((t - launch for t, s in zip(times, successes, strict=True)
                     if s >= SUCCESS), None)
     rate = per_iteration * (len(times) - 1) / (times[-1] - times[0])
-    return {"steps_per_s": rate, "to_90_s": reached, "final_success": successes[-1],
+    ended = [s for s in successes if np.isfinite(s)]  # NaN: no episode ended that iteration
+    return {"steps_per_s": rate, "to_90_s": reached, "final_success": ended[-1] if ended else None,
             "env_steps": per_iteration * len(times)}
 
 
