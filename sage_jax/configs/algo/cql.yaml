@@ -13,5 +13,5 @@ cql_weight: 5.0            # α_cql, the conservative penalty's weight
 cql_samples: 10            # uniform and policy actions per state in its log-sum-exp
 lagrange: false            # tune a multiplier holding the penalty's gap at target_gap
 target_gap: 1.0
-calibrated: false           # Cal-QL: policy actions' Q pushed down no lower than the data's return-to-go
+calibrated: false          # Cal-QL: the policy actions' Q floored at the data's return-to-go
 target_entropy: null       # the actor's entropy target (null: −action size)
