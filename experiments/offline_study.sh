@@ -6,7 +6,8 @@
 # (BC, SAGE-SFT) and algo=cql on success alone and on r_t with R_AC (α = 1, the paper's 0.8:
 # CQL-sparse, SAGE-CQL). REC_JOBS recordings, then JOBS sweeps, run side by side (each
 # process with 0.8 / jobs of the GPU's memory unless XLA_PYTHON_CLIENT_MEM_FRACTION is set);
-# the table is printed at the end.
+# the table is printed at the end. EXTRA adds train.py overrides to every training run (e.g.
+# EXTRA=algo.calibrated=true: Cal-QL's floor).
 #
 #   OUT=runs/offline bash experiments/offline_study.sh
 #   TASKS=drawer ALGOS=sft EPISODES=100 UPDATES=200 PER_IT=100 ENVS=12 bash experiments/offline_study.sh  # a CPU smoke run
@@ -56,7 +57,7 @@ for algo in $ALGOS; do
         $PY train.py task="$t" algo="$algo" data="$data" num_envs="${ENVS:-192}" \
         algo.updates="${UPDATES:-20000}" algo.updates_per_iteration="${PER_IT:-1000}" \
         sweep.seeds="$SEEDS" ${ARMS[$algo]} run_dir="$OUT/$name" rollout_log_every=0 \
-        checkpoint_every=5 > "$OUT/$name.log" 2>&1 &
+        checkpoint_every=5 ${EXTRA:-} > "$OUT/$name.log" 2>&1 &
       wait_below "$JOBS"
     done
   done
