@@ -6,8 +6,8 @@
 # (BC, SAGE-SFT) and algo=cql on success alone and on r_t with R_AC (α = 1, the paper's 0.8:
 # CQL-sparse, SAGE-CQL). REC_JOBS recordings, then JOBS sweeps, run side by side (each
 # process with 0.8 / jobs of the GPU's memory unless XLA_PYTHON_CLIENT_MEM_FRACTION is set);
-# the table is printed at the end. EXTRA adds train.py overrides to every training run (e.g.
-# EXTRA=algo.calibrated=true: Cal-QL's floor).
+# the table is printed at the end. EXTRA adds train.py overrides to every training run (with
+# ALGOS=cql, EXTRA=algo.calibrated=true: Cal-QL's floor; an algo that lacks a key refuses it).
 #
 #   OUT=runs/offline bash experiments/offline_study.sh
 #   TASKS=drawer ALGOS=sft EPISODES=100 UPDATES=200 PER_IT=100 ENVS=12 bash experiments/offline_study.sh  # a CPU smoke run
