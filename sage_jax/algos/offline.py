@@ -324,26 +324,25 @@ class OfflineTrainer:
                            iteration=jnp.zeros((), jnp.int32), hyper=hyper)
 
     def _loss(self, params: dict, batch: Transitions, hyper: dict, key: jax.Array,
-              reference: jax.Array | None = None):
-        """The algorithm's loss on a minibatch [N] (`reference` [N]: Cal-QL's V^μ); [] and
-        metrics."""
+              derived: dict[str, jax.Array] | None = None):
+        """The algorithm's loss on a minibatch [N] (`derived`: the minibatch's rows of
+        `per_transition`, which CQL reads); [] and metrics."""
         lambda_kcs = hyper["sage.lambda_kcs"] if self.cfg.sage.kcs else 0.0
         batch = batch.replace(kcs_mask=rollout.kcs_gate(batch.kcs_mask, batch.reached,
                                                         self.cfg.sage.kcs_until_goal))
         if self.is_cql:
-            reward = rewards(with_reward_weights(self.env, hyper), batch)
-            return cql_losses(params, batch, reward, key, self.algo_cfg, lambda_kcs,
-                              self.target_entropy, reference)
+            return cql_losses(params, batch, derived["reward"], key, self.algo_cfg, lambda_kcs,
+                              self.target_entropy, derived.get("reference"))
         dist, _ = state_policy.apply(params, batch.obs)
         terms = imitation_terms(dist, batch.action, batch.v_star, batch.kcs_mask)
         loss = terms["loss_bc"] + lambda_kcs * terms["loss_kcs"]
         return loss, {"loss": loss, **terms}
 
     def _update(self, params: dict, opt_state, batch: Transitions, hyper: dict,
-                key: jax.Array, reference: jax.Array | None = None):
+                key: jax.Array, derived: dict[str, jax.Array] | None = None):
         """One gradient step (and CQL's Polyak step of the target critic)."""
         grad_fn = jax.value_and_grad(self._loss, has_aux=True)
-        (_, metrics), grads = grad_fn(params, batch, hyper, key, reference)
+        (_, metrics), grads = grad_fn(params, batch, hyper, key, derived)
         if self.is_cql:  # the optimiser's clipping is per part: the critic's scale is its own
             clip = optax.clip_by_global_norm(self.algo_cfg.max_grad_norm)
             grads = {k: clip.update(g, optax.EmptyState())[0] for k, g in grads.items()}
@@ -355,27 +354,30 @@ class OfflineTrainer:
                                             params["target"], params["critic"])
         return params, opt_state, metrics
 
-    def reference_values(self, data: Transitions, hyper: dict) -> jax.Array | None:
-        """Cal-QL's V^μ of every transition, the discounted return-to-go of r_t under `hyper`'s
-        reward weights [N]; None unless `algo.calibrated`."""
-        if not (self.is_cql and self.algo_cfg.calibrated):
-            return None
+    def per_transition(self, data: Transitions, hyper: dict) -> dict[str, jax.Array]:
+        """What CQL reads per transition beside the recording, once over the whole dataset under
+        `hyper`'s reward weights: r_t, and with `algo.calibrated` Cal-QL's V^μ (the discounted
+        return-to-go); [N] each, {} for SFT."""
+        if not self.is_cql:
+            return {}
         reward = rewards(with_reward_weights(self.env, hyper), data)
-        return returns_to_go(reward, data.final, self.algo_cfg.gamma)
+        if not self.algo_cfg.calibrated:
+            return {"reward": reward}
+        return {"reward": reward,
+                "reference": returns_to_go(reward, data.final, self.algo_cfg.gamma)}
 
     def updates(self, params: dict, opt_state, data: Transitions, hyper: dict,
                 key: jax.Array, count: int):
         """`count` gradient steps on minibatches drawn from `data`; params, opt_state and the
         metrics of each step [count]."""
-        reference = self.reference_values(data, hyper)
+        derived = self.per_transition(data, hyper)
 
         def step(carry, k):
             params, opt_state = carry
             k_batch, k_loss = jax.random.split(k)
-            batch, batch_reference = sample((data, reference), k_batch,
-                                            self.algo_cfg.batch_size)
+            batch, batch_derived = sample((data, derived), k_batch, self.algo_cfg.batch_size)
             params, opt_state, metrics = self._update(params, opt_state, batch, hyper, k_loss,
-                                                      batch_reference)
+                                                      batch_derived)
             return (params, opt_state), metrics
 
         (params, opt_state), metrics = jax.lax.scan(step, (params, opt_state),

@@ -50,16 +50,23 @@ def test_calibrated_cql_pushes_the_policy_actions_q_no_lower_than_the_reference(
     its gradient no longer reaches them; the uniform actions' terms are unchanged."""
     cfg = CQLConfig(hidden=(16,), cql_samples=3)
     batch, key = _batch(), jax.random.PRNGKey(1)
-    k_actor, k_critic = jax.random.split(key)
-    critic = offline.critic_init(k_critic, 25, 7, cfg.hidden)
-    params = {"actor": offline.actor_init(k_actor, 25, 7, (16,)), "critic": critic,
-              "target": critic, "log_alpha": jnp.zeros(()), "log_cql_multiplier": jnp.zeros(()),
-              "obs_norm": {"mean": jnp.zeros(25), "var": jnp.ones(25), "count": jnp.ones(())}}
+    params = _cql_params(key, cfg)
     gap = jax.jit(lambda ref: offline.cql_losses(params, batch, jnp.ones(6), key, cfg, 0.0,
                                                  -7.0, ref)[1]["cql_gap"])
     plain, floored, far_below = gap(None), gap(jnp.full(6, 50.0)), gap(jnp.full(6, -1e3))
     assert float(floored) > float(plain) + 10  # the floor replaced the policy actions' Q
     np.testing.assert_allclose(far_below, plain, rtol=1e-6)  # a floor below every Q: CQL(H)
+
+
+def _cql_params(key, cfg: CQLConfig, target_shift: float = 0.0) -> dict:
+    """CQL's parameters for `_batch`'s 25 state features and 7 actions, the target critic
+    offset from the critic by `target_shift`, and unit state statistics."""
+    k_actor, k_critic = jax.random.split(key)
+    critic = offline.critic_init(k_critic, 25, 7, cfg.hidden)
+    return {"actor": offline.actor_init(k_actor, 25, 7, (16,)), "critic": critic,
+            "target": jax.tree.map(lambda x: x + target_shift, critic),
+            "log_alpha": jnp.zeros(()), "log_cql_multiplier": jnp.zeros(()),
+            "obs_norm": {"mean": jnp.zeros(25), "var": jnp.ones(25), "count": jnp.ones(())}}
 
 
 def _batch(n=6, obs_dim=(14, 11), action_dim=7, seed=0) -> offline.Transitions:
@@ -85,12 +92,7 @@ def test_cql_losses_reach_only_their_own_parameters():
     cfg = CQLConfig(hidden=(16,), cql_samples=2, lagrange=True)
     batch = _batch()
     key = jax.random.PRNGKey(0)
-    k_actor, k_critic = jax.random.split(key)
-    critic = offline.critic_init(k_critic, 25, 7, cfg.hidden)
-    params = {"actor": offline.actor_init(k_actor, 25, 7, (16,)), "critic": critic,
-              "target": jax.tree.map(lambda x: x + 0.1, critic), "log_alpha": jnp.zeros(()),
-              "log_cql_multiplier": jnp.zeros(()),
-              "obs_norm": {"mean": jnp.zeros(25), "var": jnp.ones(25), "count": jnp.ones(())}}
+    params = _cql_params(key, cfg, target_shift=0.1)
     reward = jnp.ones(6)
 
     def terms(p):
