@@ -2,7 +2,7 @@
 test it on others against the sparse baseline, paired by seed.
 
     python -m experiments.guidance_speedup choose RUN_DIR...
-    python -m experiments.guidance_speedup table RUN_DIR...
+    python -m experiments.guidance_speedup table RUN_DIR... [--threshold 0.4]
     python -m experiments.guidance_speedup figure RUN_DIR... --out DIR
     python -m experiments.guidance_speedup budgets RUN_DIR...
 
@@ -25,6 +25,8 @@ RL iteration that logged success (after any warm-up), at four fractions of the b
 its lowest, with 95 % intervals. A seed that did not reach
 80 % counts its budget and is marked with ≥ in the table: a sparse seed cut at its budget makes
 the ratio an upper bound (the speed-up is at least that), a guided one a lower bound.
+`--threshold` moves `choose`'s and `table`'s 80 % to another success level, for a task whose
+arms all level off near 80 %, where noise rather than speed decides who crosses it.
 """
 
 from __future__ import annotations
@@ -55,16 +57,17 @@ def own_rows(cfg: config.TrainConfig, rows: list[dict], member: int) -> list[dic
     return rows if cfg.sweep.size == 1 else population.member_rows(rows, member)
 
 
-def member_steps(cfg: config.TrainConfig, rows: list[dict]) -> list[dict]:
-    """Per member: seed, swept values, env steps to 80 % (its budget where it never got
-    there) and whether it got there."""
+def member_steps(cfg: config.TrainConfig, rows: list[dict],
+                 threshold: float = THRESHOLD) -> list[dict]:
+    """Per member: seed, swept values, env steps to `threshold` success (its budget where it
+    never got there) and whether it got there."""
     out = []
     for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
         own = own_rows(cfg, rows, m)
         mine = [r for r in own if r.get("success") is not None]
         if not mine:
             continue
-        reached = steps_to(mine, THRESHOLD)
+        reached = steps_to(mine, threshold)
         out.append({"seed": seed, "values": values, "reached": reached is not None,
                     "steps": reached if reached is not None else mine[-1]["env_steps"]})
     return out
@@ -75,13 +78,14 @@ def is_guided(values: dict) -> bool:
     return values.get("reward.lambda_shape", 0) > 0 or values.get("sage.lambda_kcs", 0) > 0
 
 
-def choose(run_dirs: list[pathlib.Path]) -> tuple[dict, list[tuple[dict, float, int]]]:
-    """The guided setting with the lowest mean (censored) steps to 80 % over every run and
-    seed, and every setting's (values, mean steps, count), best first."""
+def choose(run_dirs: list[pathlib.Path], threshold: float = THRESHOLD
+           ) -> tuple[dict, list[tuple[dict, float, int]]]:
+    """The guided setting with the lowest mean (censored) steps to `threshold` over every
+    run and seed, and every setting's (values, mean steps, count), best first."""
     scores: dict[tuple, list[float]] = {}
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
-        for m in member_steps(cfg, rows):
+        for m in member_steps(cfg, rows, threshold):
             scores.setdefault(tuple(sorted(m["values"].items())), []).append(m["steps"])
     ranked = sorted(((dict(k), float(np.mean(s)), len(s)) for k, s in scores.items()),
                     key=lambda item: item[1])
@@ -141,7 +145,7 @@ def _longest(candidates: list[list[dict]]) -> list[dict]:
     return max(candidates, key=lambda members: max(m["steps"] for m in members))
 
 
-def baselines_and_arms(run_dirs: list[pathlib.Path]
+def baselines_and_arms(run_dirs: list[pathlib.Path], threshold: float = THRESHOLD
                        ) -> tuple[dict[str, list[dict]], dict[str, list[dict]], dict]:
     """Per task, the per-step sparse baseline, the terminal one and (seeds, guided members):
     a baseline run on its own (a sweep with no guided setting) replaces the zip's first
@@ -150,7 +154,7 @@ def baselines_and_arms(run_dirs: list[pathlib.Path]
     sparse, terminal, guided = {}, {}, {}
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
-        members = member_steps(cfg, rows)
+        members = member_steps(cfg, rows, threshold)
         seeds = cfg.sweep.seeds
         if cfg.sage.reward.success == "terminal":
             terminal.setdefault(cfg.task, []).append(members)
@@ -163,12 +167,14 @@ def baselines_and_arms(run_dirs: list[pathlib.Path]
             {t: _longest(c) for t, c in terminal.items()}, guided)
 
 
-def table(run_dirs: list[pathlib.Path]) -> str:
-    """Per task: steps to 80 % by arm and seed, the paired ratio guided / sparse (per-step
-    success) and guided / the stronger sparse baseline; then the target's line: the mean of
-    that last ratio over the tasks where the stronger baseline reached 80 % on any seed."""
-    sparse_by_task, terminal, guided = baselines_and_arms(run_dirs)
-    head = ["task", "guided setting", "sparse (per step) M steps to 80 %, by seed",
+def table(run_dirs: list[pathlib.Path], threshold: float = THRESHOLD) -> str:
+    """Per task: steps to `threshold` success by arm and seed, the paired ratio guided /
+    sparse (per-step success) and guided / the stronger sparse baseline; then the target's
+    line: the mean of that last ratio over the tasks where the stronger baseline reached
+    `threshold` on any seed."""
+    sparse_by_task, terminal, guided = baselines_and_arms(run_dirs, threshold)
+    level = f"{threshold * 100:g} %"
+    head = ["task", "guided setting", f"sparse (per step) M steps to {level}, by seed",
             "terminal sparse", "guided", "guided / sparse (geo. mean, 95 % CI)",
             "guided / stronger sparse"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
@@ -187,11 +193,11 @@ def table(run_dirs: list[pathlib.Path]) -> str:
                 measurable.append((task, against_base[0]))
     if measurable:
         out.append(f"\nguided / stronger sparse over the {len(measurable)} task(s) where it "
-                   f"reached 80 % ({', '.join(t for t, _ in measurable)}): mean "
+                   f"reached {level} ({', '.join(t for t, _ in measurable)}): mean "
                    f"{np.mean([r for _, r in measurable]):.2f} (target ≤ 0.33)")
     else:
-        out.append("\nno task where a sparse baseline reached 80 %: the ≤ 1/3 target has "
-                   "nothing to be measured on")
+        out.append(f"\nno task where a sparse baseline reached {level}: the ≤ 1/3 target "
+                   "has nothing to be measured on")
     return "\n".join(out)
 
 
@@ -299,13 +305,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("runs", nargs="+", type=pathlib.Path)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."),
                         help="figure: the folder for the PNGs")
+    parser.add_argument("--threshold", type=float, default=THRESHOLD,
+                        help="choose, table: the success the steps are counted to (0–1)")
     args = parser.parse_args(argv)
+    if not 0.0 < args.threshold <= 1.0:
+        parser.error(f"--threshold {args.threshold}: give a success level in (0, 1]")
     runs = [r for r in args.runs if (r / "config.json").is_file()]
     missing = sorted(set(args.runs) - set(runs))
     if missing:
         print(f"skipped (no config.json): {', '.join(map(str, missing))}", file=sys.stderr)
     if args.command == "choose":
-        best, ranked = choose(runs)
+        best, ranked = choose(runs, args.threshold)
         for values, mean, count in ranked:
             print(f"# {setting_label(values)}: mean {mean / 1e6:.2f} M over {count}",
                   file=sys.stderr)
@@ -316,7 +326,7 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "budgets":
         print(budgets(runs))
     else:
-        print(table(runs))
+        print(table(runs, args.threshold))
 
 
 if __name__ == "__main__":

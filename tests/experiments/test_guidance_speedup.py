@@ -13,14 +13,14 @@ ZIP = ["sweep.grid=zip", "sweep.seeds=2", "num_envs=96", "sweep.reward.lambda_sh
        "sweep.sage.lambda_kcs=[0,0.5,0.5]"]
 
 
-def _run(folder, task, overrides, reach_at):
-    """A sweep run dir whose member m first reaches 80 % at `reach_at[m]` env steps (None:
-    never, in 10 iterations of 1 M)."""
+def _run(folder, task, overrides, reach_at, level=0.9):
+    """A sweep run dir whose member m first reaches success `level` (from 0.1) at
+    `reach_at[m]` env steps (None: never, in 10 iterations of 1 M)."""
     cfg = config.from_overrides([f"task={task}", *overrides])
     folder.mkdir(parents=True)
     (folder / "config.json").write_text(json.dumps(config.to_mapping(cfg)))
     rows = [{"member": m, "iteration": i, "env_steps": 1e6 * (i + 1), "warmup": 0.0,
-             "success": 0.9 if at is not None and 1e6 * (i + 1) >= at else 0.1}
+             "success": level if at is not None and 1e6 * (i + 1) >= at else 0.1}
             for m, at in enumerate(reach_at) for i in range(10)]
     (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     return folder
@@ -125,3 +125,18 @@ def test_budgets_pair_each_setting_with_the_first_at_every_logged_budget(tmp_pat
     assert "| microwave | lambda_shape=1, lambda_kcs=0.5 | +0.000 ± 0.000 |" in text
     assert text.splitlines()[2].endswith("| 0 of 10 |")
     assert text.splitlines()[3].endswith("| -0.800 ± 0.000 (2.00) | 9 of 10 |")
+
+
+def test_the_threshold_moves_the_level_steps_are_counted_to(tmp_path):
+    # every arm levels off at 0.5: nothing reaches 80 %, so only a lower level measures speed
+    zip2 = ZIP[:3] + ["sweep.reward.lambda_shape=[0,5]", "sweep.sage.lambda_kcs=[0,0.5]"]
+    run = _run(tmp_path / "s", "storage_furniture", zip2, [8e6, 6e6, 2e6, 3e6], level=0.5)
+    assert "nothing to be measured on" in guidance_speedup.table([run])
+    table = guidance_speedup.table([run], threshold=0.4)
+    mean = math.sqrt(2 / 8 * 3 / 6)
+    assert "| 8.00 / 6.00 | — | 2.00 / 3.00 |" in table
+    assert f"where it reached 40 % (storage_furniture): mean {mean:.2f}" in table
+    best, _ = guidance_speedup.choose([run], threshold=0.4)
+    assert best == {"reward.lambda_shape": 5.0, "sage.lambda_kcs": 0.5}
+    with pytest.raises(SystemExit):
+        guidance_speedup.main(["table", str(run), "--threshold", "80"])
