@@ -3,10 +3,11 @@ checkpoint, or `checkpoint=<path>`; its own task and config), or
 `python eval.py task=drawer policy=expert|random`; a sweep's member: `run=<sweep dir> member=N`.
 
 A trained policy acts with its mean action, on fresh random instances. Prints success with a
-95 % Wilson interval, mean return, the mean of every reward term and (a run with a concept
-expert) the P_k^t tracking error, and writes them as JSON
-(`out=...`); `mcap=<path>` also logs `mcap_envs` of the rollouts to an MCAP file for
-Foxglove, and `video=<path>.gif` renders them (needs MUJOCO_GL=egl or osmesa)."""
+95 % Wilson interval (for a task with several target parts also per part, by its instruction),
+mean return, the mean of every reward term and (a run with a concept expert) the P_k^t
+tracking error, and writes them as JSON (`out=...`); `mcap=<path>` also logs `mcap_envs` of
+the rollouts to an MCAP file for Foxglove, and `video=<path>.gif` renders them (needs
+MUJOCO_GL=egl or osmesa)."""
 
 import json
 import math
@@ -79,6 +80,16 @@ def main(argv: list[str]) -> dict:
                "terms": {k: float(np.mean(v)) for k, v in metrics.items()}}
     print(f"{env.task.name} / {name}: success {wins}/{n} = {wins / n:.1%} "
           f"(95 % CI {lo:.1%}–{hi:.1%}), return {summary['return']:.2f}")
+    parts = demos.success_by_instruction(env, keys, np.asarray(metrics["episode_success"][-1]))
+    if parts:  # one instruction per target part: success on each
+        summary["by_instruction"] = {
+            text: {"success": part_wins / max(part_n, 1), "episodes": part_n,
+                   "success_ci95": list(wilson_interval(part_wins, part_n))}
+            for text, (part_wins, part_n) in parts.items()}
+        for text, part in summary["by_instruction"].items():
+            lo_i, hi_i = part["success_ci95"]
+            print(f"  '{text}': {part['success']:.1%} of {part['episodes']} "
+                  f"(95 % CI {lo_i:.1%}–{hi_i:.1%})")
     if "tracking_error" in summary["terms"]:  # a run with a concept expert
         summary["tracking_error"] = summary["terms"]["tracking_error"]
         print(f"  P_k^t tracking error: {summary['tracking_error']:.1%} of the joint range")

@@ -47,10 +47,9 @@ def main() -> None:
                "success": float(solved.mean()),
                "seconds": round(time.perf_counter() - start, 1),
                "device": jax.devices()[0].device_kind}
-        if len(env.task.instructions) > 1:
-            target = np.asarray(jax.jit(jax.vmap(env.reset))(keys).info.target)
-            row["by_instruction"] = {text: float(solved[target == i].mean())
-                                     for i, text in enumerate(env.task.instructions)}
+        parts = demos.success_by_instruction(env, keys, solved)
+        if parts:
+            row["by_instruction"] = {text: wins / n for text, (wins, n) in parts.items()}
         report.emit(rows, row)
     report.save(rows, args.json)
 

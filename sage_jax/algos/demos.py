@@ -11,6 +11,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sage_jax.algos import rollout
 from sage_jax.algos.rollout import GuideFn, Policy
@@ -234,6 +235,19 @@ def episode_rollout(env: ArticulationEnv, policy: Policy, num_steps: int | None 
         return state, steps.metrics
 
     return run
+
+
+def success_by_instruction(env: ArticulationEnv, keys: jax.Array, solved: np.ndarray
+                           ) -> dict[str, tuple[int, int]]:
+    """{instruction: (episodes solved, episodes)} of one episode per key from a fresh reset
+    (`solved` [B] bools, as `episode_rollout(env, ...)(keys)` ends them), for a task with one
+    instruction per target part; {} for a task with one instruction."""
+    if len(env.task.instructions) == 1:
+        return {}
+    target = np.asarray(jax.jit(jax.vmap(env.reset))(keys).info.target)
+    solved = np.asarray(solved, bool)
+    return {text: (int(solved[target == i].sum()), int((target == i).sum()))
+            for i, text in enumerate(env.task.instructions)}
 
 
 def expert_policy(expert: ScriptedExpert) -> Policy:

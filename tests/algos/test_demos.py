@@ -52,3 +52,19 @@ def test_scripted_expert_succeeds_closing_its_fingers_once(name):
 def test_a_segment_meets_a_box_where_it_crosses_it(a, b, meets):
     lo, hi = jnp.zeros(2), jnp.ones(2)
     assert bool(demos._segment_meets_box(jnp.asarray(a), jnp.asarray(b), lo, hi)) == meets
+
+
+def test_success_is_split_by_the_target_part_s_instruction():
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    solved = np.array([True, False, True, True])
+    door_only = tasks.make("storage_furniture", params={"target": {"part": 2.5}})
+    assert demos.success_by_instruction(door_only, keys, solved) == {
+        "open the upper drawer": (0, 0), "open the lower drawer": (0, 0),
+        "open the cabinet door": (3, 4)}
+    both = tasks.make("storage_furniture", params={"target": {"part": (0.0, 1.99)}})
+    split = demos.success_by_instruction(both, jax.random.split(jax.random.PRNGKey(1), 64),
+                                         np.ones(64, bool))
+    assert split["open the cabinet door"] == (0, 0)
+    assert 0 < split["open the upper drawer"][1] < 64
+    assert split["open the upper drawer"][1] + split["open the lower drawer"][1] == 64
+    assert demos.success_by_instruction(tasks.make("drawer"), keys, solved) == {}
