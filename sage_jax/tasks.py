@@ -27,9 +27,12 @@ from sage_jax.sim.stages import (
 
 
 def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sign: float = 1.0,
-          init_fraction: tuple[float, float] = (0.0, 0.05)) -> Task:
+          init_fraction: tuple[float, float] = (0.0, 0.05), params: dict | None = None) -> Task:
     instructions = (instructions,) if isinstance(instructions, str) else instructions
-    return Task(name, library.get(concept), instructions, goal_sign, init_fraction)
+    return Task(name, library.get(concept), instructions, goal_sign, init_fraction, params or {})
+
+
+_CABINET_PARTS = ("open the upper drawer", "open the lower drawer", "open the cabinet door")
 
 
 TASKS: dict[str, Task] = {t.name: t for t in (
@@ -44,8 +47,11 @@ TASKS: dict[str, Task] = {t.name: t for t in (
     _task("bucket", "bucket", "swing up the bucket handle"),
     _task("window", "sliding_window", "raise the window sash"),
     _task("kettle", "kettle", "lift the kettle lid"),
-    _task("storage_furniture", "storage_furniture",
-          ("open the upper drawer", "open the lower drawer", "open the cabinet door")),
+    _task("storage_furniture", "storage_furniture", _CABINET_PARTS),
+    # The cabinet with its target fixed to one part (`target.part`: 0, 1, 2), one task each.
+    *(_task(f"storage_furniture_{part}", "storage_furniture", _CABINET_PARTS,
+            params={"target": {"part": float(i)}})
+      for i, part in enumerate(("upper_drawer", "lower_drawer", "door"))),
 )}
 
 
@@ -232,8 +238,19 @@ def _env(task: Task, params: dict | None, reward: dict | RewardConfig | None, tr
     """The env of `task` with its settings checked."""
     config = _env_config(task.name, overrides)
     reward_fn = ConceptReward(task.blueprint, task.goal_sign, _reward_config(reward), tracking)
-    ranges = task.blueprint.narrow(params or {})
+    ranges = task.blueprint.narrow(_with_task_params(task, params or {}))
     return ArticulationEnv(task, reward_fn, config, ranges)
+
+
+def _with_task_params(task: Task, params: dict) -> dict:
+    """The task's own narrowing with `params` added (TaskError on a key the task fixes)."""
+    fixed = sorted(f"{g}.{n}" for g, group in params.items() for n in group
+                   if n in task.params.get(g, {}))
+    if fixed:
+        raise TaskError(f"task '{task.name}' fixes {', '.join(fixed)} itself; leave "
+                        f"{'it' if len(fixed) == 1 else 'them'} out of params")
+    groups = set(task.params) | set(params)
+    return {g: {**task.params.get(g, {}), **params.get(g, {})} for g in groups}
 
 
 def _staged_env(task: StagedTask, params: dict | None, reward: dict | RewardConfig | None,

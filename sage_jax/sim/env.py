@@ -88,6 +88,8 @@ class Task:
     `instructions[i]` is the instruction when the blueprint's target is part i (one entry for a
     single-part object). `goal_sign` +1 opens (P_k increases), -1 closes; the target's initial
     P_k is drawn as a fraction of the joint range from `init_fraction` (other parts start at 0).
+    `params` narrows the blueprint's ranges for this task (`Blueprint.narrow`'s form), e.g. the
+    one part of a several-part object it acts on.
     """
 
     name: str
@@ -95,6 +97,7 @@ class Task:
     instructions: tuple[str, ...]
     goal_sign: float
     init_fraction: tuple[float, float]
+    params: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict, hash=False)
 
 
 @dataclasses.dataclass(frozen=True)

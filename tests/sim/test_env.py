@@ -16,7 +16,8 @@ from sage_jax.sim.env import EnvConfig
 from sage_jax.sim.hand import Hand
 from tests.sim.rollouts import trajectory
 
-TASKS = tasks.names()
+# Every task but those that only narrow another's ranges (the per-part cabinets; tested below).
+TASKS = [n for n in tasks.names() if not (n in tasks.TASKS and tasks.TASKS[n].params)]
 # The fast tier compiles the env of a slide and a hinge (and, below, the many-part object's);
 # the other categories' envs (a compile each) run in the heavy tier.
 FAST_TASKS = ("drawer", "door")
@@ -241,6 +242,18 @@ def test_storage_furniture_acts_on_the_part_its_instruction_names():
     state = jax.jit(jax.vmap(fixed.reset))(jax.random.split(jax.random.PRNGKey(9), 4))
     assert np.all(np.asarray(state.info.target) == 2)
     assert fixed.task.instructions[2] == "open the cabinet door"
+
+
+@pytest.mark.parametrize("part", [0, 1, 2])
+def test_a_per_part_cabinet_task_acts_on_its_part_only(part):
+    name = f"storage_furniture_{('upper_drawer', 'lower_drawer', 'door')[part]}"
+    env = tasks.make(name, params={"carcass": {"width": 0.5}})
+    keys = jax.random.split(jax.random.PRNGKey(3), 16)
+    state = jax.vmap(env.reset)(keys)
+    assert np.all(np.asarray(state.info.target) == part)
+    np.testing.assert_allclose(state.info.params["carcass"]["width"], 0.5)  # params still apply
+    with pytest.raises(tasks.TaskError, match=f"'{name}' fixes target.part"):
+        tasks.make(name, params={"target": {"part": 0}})
 
 
 def _press_onto_carcass_top(contacts: str, impl: str = "jax", params=None) -> float:
