@@ -211,7 +211,9 @@ class Trainer:
         env_state, traj, last = self.collect(runner, k_roll, k_reset)
         batch = self.batch_of(traj, last["value"])
         params, opt_state, loss_metrics = self.update(runner, batch, traj.obs, k_update)
-        metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
+        metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0,
+                   **success_by_part(traj.metrics["episode_success"], traj.done,
+                                     traj.obs["instruction"], self.env.task.instructions)}
         if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
         else:
@@ -480,4 +482,21 @@ def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array) -> dict[str,
     out["episodes"] = finished
     out["success"] = jnp.where(
         finished > 0, jnp.sum(metrics["episode_success"] * done) / finished, jnp.nan)
+    return out
+
+
+def success_by_part(episode_success: jax.Array, done: jax.Array, instruction: jax.Array,
+                    instructions: tuple[str, ...]) -> dict[str, jax.Array]:
+    """Success over the finished episodes [T, B] of each instruction (each target part) of a
+    task with several, as "success/<instruction, words joined by _>" (NaN where none finished);
+    {} for a task with one instruction."""
+    if len(instructions) < 2:
+        return {}
+    done = done.astype(jnp.float32)
+    out = {}
+    for i, text in enumerate(instructions):
+        finished = done * (instruction == i)
+        count = jnp.sum(finished)
+        out["success/" + "_".join(text.split())] = jnp.where(
+            count > 0, jnp.sum(episode_success * finished) / count, jnp.nan)
     return out

@@ -21,7 +21,7 @@ from sage_jax.algos.config import (
     SFTConfig,
     TrainConfig,
 )
-from sage_jax.algos.trainer import Trainer, minibatch_epochs
+from sage_jax.algos.trainer import Trainer, minibatch_epochs, success_by_part
 from sage_jax.io import checkpoint
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import EnvConfig
@@ -209,6 +209,20 @@ def test_tiny_run_writes_metrics_checkpoints_and_resumes_identically(tmp_path, m
         assert checkpoint.list_checkpoints(tmp_path / "stopped" / "checkpoints")[-1].name == (
             checkpoint.path_of(".", 3).name)
         assert (tmp_path / "stopped" / "learning_curve.png").is_file()
+
+
+def test_success_by_part_counts_each_instructions_finished_episodes_only():
+    # [T=2, B=4]: env 0 (part 0) succeeds, env 1 (part 0) fails, env 2 (part 1) finishes at
+    # t=0 failed, then a part-2 episode starts there and does not finish; env 3 (part 1)
+    # succeeds at t=1.
+    success = jnp.array([[1, 0, 0, 0], [1, 0, 0, 1.0]])
+    done = jnp.array([[False, False, True, False], [True, True, False, True]])
+    instruction = jnp.array([[0, 0, 1, 1], [0, 0, 2, 1]])
+    parts = success_by_part(success, done, instruction, ("open a", "open b", "open the c"))
+    assert float(parts["success/open_a"]) == 0.5
+    assert float(parts["success/open_b"]) == 0.5
+    assert np.isnan(float(parts["success/open_the_c"]))
+    assert success_by_part(success, done, instruction, ("open a",)) == {}
 
 
 def test_all_reached_counts_only_the_policys_own_success_of_every_member():
