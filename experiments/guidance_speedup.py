@@ -5,6 +5,7 @@ test it on others against the sparse baseline, paired by seed.
     python -m experiments.guidance_speedup table RUN_DIR... [--threshold 0.4]
     python -m experiments.guidance_speedup figure RUN_DIR... --out DIR
     python -m experiments.guidance_speedup budgets RUN_DIR...
+    python -m experiments.guidance_speedup parts RUN_DIR...
 
 Each RUN_DIR is a `train.py` sweep (`sweep.grid=zip`) whose first setting is the sparse
 baseline (λ_shape = 0, λ_kcs = 0) and whose later settings are guided; a run of
@@ -25,6 +26,8 @@ RL iteration that logged success (after any warm-up), at four fractions of the b
 its lowest, with 95 % intervals. A seed that did not reach
 80 % counts its budget and is marked with ≥ in the table: a sparse seed cut at its budget makes
 the ratio an upper bound (the speed-up is at least that), a guided one a lower bound.
+`parts` splits the final success of a task with several target parts (storage_furniture) by
+part, per member: the mean of each part's last three logged values (`success/<instruction>`).
 `--threshold` moves `choose`'s and `table`'s 80 % to another success level, for a task whose
 arms all level off near 80 %, where noise rather than speed decides who crosses it.
 """
@@ -298,10 +301,53 @@ def budgets(run_dirs: list[pathlib.Path], fractions=(0.25, 0.5, 0.75, 1.0)) -> s
     return "\n".join(out)
 
 
+def part_keys(rows: list[dict]) -> list[str]:
+    """The per-part success keys a run logged (`success/<instruction>`), in first-seen order."""
+    return list(dict.fromkeys(k for r in rows for k in r if k.startswith("success/")))
+
+
+def _final(rows: list[dict], key: str, tail: int = 3) -> float | None:
+    """The mean of `key`'s last `tail` logged RL values (None where it never was)."""
+    values = [r[key] for r in rows if not r.get("warmup") and r.get(key) is not None]
+    return float(np.mean(values[-tail:])) if values else None
+
+
+def parts(run_dirs: list[pathlib.Path]) -> str:
+    """Per run and member of a task with several target parts: the final success of each part
+    and in all, and each part's mean over the arm's seeds with its 95 % half-width."""
+    out = []
+    for run_dir in run_dirs:
+        cfg, rows = load(run_dir)
+        keys = part_keys(rows)
+        if not keys:
+            continue
+        head = ["task", "setting", "seed", *(k.removeprefix("success/").replace("_", " ")
+                                              for k in keys), "all parts"]
+        out += ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+        by_setting: dict[str, list[list[float | None]]] = {}
+        for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
+            own = own_rows(cfg, rows, m)
+            finals = [_final(own, k) for k in [*keys, "success"]]
+            label = setting_label(values) if is_guided(values) else "sparse"
+            by_setting.setdefault(label, []).append(finals)
+            out.append(f"| {cfg.task} | {label} | {seed} | " + " | ".join(
+                "—" if f is None else f"{f:.3f}" for f in finals) + " |")
+        for label, finals in by_setting.items():
+            cells = []
+            for column in zip(*finals, strict=True):
+                logged = [f for f in column if f is not None]
+                mean, half = mean_ci95(logged) if logged else (None, None)
+                cells.append("—" if mean is None else
+                             f"{mean:.3f}" + (f" ± {half:.3f}" if half is not None else ""))
+            out.append(f"| {cfg.task} | {label} | mean | " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out) if out else "no run logged success per part"
+
+
 def main(argv: list[str] | None = None) -> None:
-    """The command line: `choose`, `table`, `figure` or `budgets` over run dirs."""
+    """The command line: `choose`, `table`, `figure`, `budgets` or `parts` over run dirs."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("command", choices=("choose", "table", "figure", "budgets"))
+    parser.add_argument("command", choices=("choose", "table", "figure", "budgets", "parts"))
     parser.add_argument("runs", nargs="+", type=pathlib.Path)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."),
                         help="figure: the folder for the PNGs")
@@ -325,6 +371,8 @@ def main(argv: list[str] | None = None) -> None:
             print(path)
     elif args.command == "budgets":
         print(budgets(runs))
+    elif args.command == "parts":
+        print(parts(runs))
     else:
         print(table(runs, args.threshold))
 

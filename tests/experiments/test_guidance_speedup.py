@@ -140,3 +140,24 @@ def test_the_threshold_moves_the_level_steps_are_counted_to(tmp_path):
     assert best == {"reward.lambda_shape": 5.0, "sage.lambda_kcs": 0.5}
     with pytest.raises(SystemExit):
         guidance_speedup.main(["table", str(run), "--threshold", "80"])
+
+
+def test_parts_splits_each_members_final_success_by_target_part(tmp_path):
+    zip2 = ZIP[:3] + ["sweep.reward.lambda_shape=[0,5]", "sweep.sage.lambda_kcs=[0,0.5]"]
+    run = _run(tmp_path / "s", "storage_furniture", zip2, [None, None, 1e6, 1e6], level=0.6)
+    lines = (run / "metrics.jsonl").read_text().splitlines()
+    rows = [json.loads(line) for line in lines]
+    for r in rows:  # the drawers succeed as often as the whole; the door only on member 3
+        r["success/open_the_upper_drawer"] = r["success/open_the_lower_drawer"] = r["success"]
+        r["success/open_the_cabinet_door"] = 0.3 if r["member"] == 3 else None
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    text = guidance_speedup.parts([run])
+    assert "| task | setting | seed | open the upper drawer | open the lower drawer | " \
+           "open the cabinet door | all parts |" in text
+    assert "| storage_furniture | sparse | 0 | 0.100 | 0.100 | — | 0.100 |" in text
+    assert ("| storage_furniture | lambda_shape=5, lambda_kcs=0.5 | 1 | 0.600 | 0.600 | 0.300 "
+            "| 0.600 |") in text
+    assert ("| storage_furniture | lambda_shape=5, lambda_kcs=0.5 | mean | 0.600 ± 0.000 | "
+            "0.600 ± 0.000 | 0.300 | 0.600 ± 0.000 |") in text
+    drawer = _run(tmp_path / "d", "drawer", zip2, [None, None, 1e6, 1e6])
+    assert guidance_speedup.parts([drawer]) == "no run logged success per part"
