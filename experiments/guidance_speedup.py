@@ -301,9 +301,13 @@ def budgets(run_dirs: list[pathlib.Path], fractions=(0.25, 0.5, 0.75, 1.0)) -> s
     return "\n".join(out)
 
 
-def part_keys(rows: list[dict]) -> list[str]:
-    """The per-part success keys a run logged (`success/<instruction>`), in first-seen order."""
-    return list(dict.fromkeys(k for r in rows for k in r if k.startswith("success/")))
+def part_keys(task: str, rows: list[dict]) -> list[str]:
+    """The per-part success keys a run logged (`success/<instruction>`), in the order of the
+    task's instructions (a registered task's; else as the rows hold them)."""
+    logged = list(dict.fromkeys(k for r in rows for k in r if k.startswith("success/")))
+    instructions = tasks.TASKS[task].instructions if task in tasks.TASKS else ()
+    order = {"success/" + "_".join(text.split()): i for i, text in enumerate(instructions)}
+    return sorted(logged, key=lambda k: order.get(k, len(order)))
 
 
 def _final(rows: list[dict], key: str, tail: int = 3) -> float | None:
@@ -318,7 +322,7 @@ def parts(run_dirs: list[pathlib.Path]) -> str:
     out = []
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
-        keys = part_keys(rows)
+        keys = part_keys(cfg.task, rows)
         if not keys:
             continue
         head = ["task", "setting", "seed", *(k.removeprefix("success/").replace("_", " ")

@@ -148,8 +148,8 @@ def test_parts_splits_each_members_final_success_by_target_part(tmp_path):
     lines = (run / "metrics.jsonl").read_text().splitlines()
     rows = [json.loads(line) for line in lines]
     for r in rows:  # the drawers succeed as often as the whole; the door only on member 3
-        r["success/open_the_upper_drawer"] = r["success/open_the_lower_drawer"] = r["success"]
         r["success/open_the_cabinet_door"] = 0.3 if r["member"] == 3 else None
+        r["success/open_the_upper_drawer"] = r["success/open_the_lower_drawer"] = r["success"]
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     text = guidance_speedup.parts([run])
     assert "| task | setting | seed | open the upper drawer | open the lower drawer | " \
