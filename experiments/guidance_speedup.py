@@ -44,6 +44,7 @@ import numpy as np
 
 from sage_jax import tasks
 from sage_jax.algos import config, population
+from sage_jax.algos.trainer import part_success_key
 from sage_jax.io.metrics import MetricsLog, mean_ci95, setting_label, steps_to
 
 THRESHOLD = 0.8
@@ -306,7 +307,7 @@ def part_keys(task: str, rows: list[dict]) -> list[str]:
     task's instructions (a registered task's; else as the rows hold them)."""
     logged = list(dict.fromkeys(k for r in rows for k in r if k.startswith("success/")))
     instructions = tasks.TASKS[task].instructions if task in tasks.TASKS else ()
-    order = {"success/" + "_".join(text.split()): i for i, text in enumerate(instructions)}
+    order = {part_success_key(text): i for i, text in enumerate(instructions)}
     return sorted(logged, key=lambda k: order.get(k, len(order)))
 
 

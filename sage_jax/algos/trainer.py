@@ -485,11 +485,16 @@ def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array) -> dict[str,
     return out
 
 
+def part_success_key(instruction: str) -> str:
+    """The metric name of one target part's success: "success/<its words joined by _>"."""
+    return "success/" + "_".join(instruction.split())
+
+
 def success_by_part(episode_success: jax.Array, done: jax.Array, instruction: jax.Array,
                     instructions: tuple[str, ...]) -> dict[str, jax.Array]:
     """Success over the finished episodes [T, B] of each instruction (each target part) of a
-    task with several, as "success/<instruction, words joined by _>" (NaN where none finished);
-    {} for a task with one instruction."""
+    task with several, under `part_success_key` (NaN where none finished); {} for a task with
+    one instruction."""
     if len(instructions) < 2:
         return {}
     done = done.astype(jnp.float32)
@@ -497,6 +502,6 @@ def success_by_part(episode_success: jax.Array, done: jax.Array, instruction: ja
     for i, text in enumerate(instructions):
         finished = done * (instruction == i)
         count = jnp.sum(finished)
-        out["success/" + "_".join(text.split())] = jnp.where(
+        out[part_success_key(text)] = jnp.where(
             count > 0, jnp.sum(episode_success * finished) / count, jnp.nan)
     return out
