@@ -478,11 +478,16 @@ def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array) -> dict[str,
     finished."""
     out = {f"reward/{k}": jnp.mean(v) for k, v in metrics.items()}
     done = done.astype(jnp.float32)
-    finished = jnp.sum(done)
-    out["episodes"] = finished
-    out["success"] = jnp.where(
-        finished > 0, jnp.sum(metrics["episode_success"] * done) / finished, jnp.nan)
+    out["episodes"] = jnp.sum(done)
+    out["success"] = success_over(metrics["episode_success"], done)
     return out
+
+
+def success_over(episode_success: jax.Array, finished: jax.Array) -> jax.Array:
+    """Mean episode success over the steps [T, B] where `finished` (1.0) ends an episode; NaN
+    where none does."""
+    count = jnp.sum(finished)
+    return jnp.where(count > 0, jnp.sum(episode_success * finished) / count, jnp.nan)
 
 
 def part_success_key(instruction: str) -> str:
@@ -498,10 +503,5 @@ def success_by_part(episode_success: jax.Array, done: jax.Array, instruction: ja
     if len(instructions) < 2:
         return {}
     done = done.astype(jnp.float32)
-    out = {}
-    for i, text in enumerate(instructions):
-        finished = done * (instruction == i)
-        count = jnp.sum(finished)
-        out[part_success_key(text)] = jnp.where(
-            count > 0, jnp.sum(episode_success * finished) / count, jnp.nan)
-    return out
+    return {part_success_key(text): success_over(episode_success, done * (instruction == i))
+            for i, text in enumerate(instructions)}
