@@ -16,6 +16,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
+import mujoco
 
 from benchmarks import report
 from sage_jax import tasks
@@ -138,7 +139,8 @@ def main() -> None:
     def time_one(item_and_programs) -> None:
         (name, camera, env, batch), (env_program, replay) = item_and_programs
         full, bare = rate(env_program, batch), rate(replay, batch)
-        report.emit(rows, {"device": device, "task": name, "camera": camera, "batch": batch,
+        report.emit(rows, {"device": device, "mujoco": mujoco.__version__, "task": name,
+                           "camera": camera, "batch": batch,
                            **overrides, "substeps": env.config.substeps,
                            "env_steps_per_s": round(full), "physics_steps_per_s": round(bare),
                            "ratio": round(full / bare, 3)})
