@@ -79,7 +79,8 @@ class GRPOConfig(RLConfig):
     """GRPO: one fixed-horizon episode per env per iteration, in groups of `group_size` envs
     on one object; `kl_beta` weighs the KL to the policy RL started from; `eps` guards the
     group's standard deviation; `advantage`: the whole return standardised within its group
-    ("group") or its success part so plus its dense part centred over the batch ("split")."""
+    ("group") or its success part so plus its dense part centred over the batch ("split") or
+    within its group ("split_group")."""
 
     name: ClassVar[str] = "grpo"
     group_size: int = 8
@@ -163,7 +164,7 @@ ALGOS: dict[str, type] = {"ppo": PPOConfig, "grpo": GRPOConfig, "sft": OfflineSF
                           "cql": CQLConfig}
 OFFLINE_ALGOS = tuple(name for name, cls in ALGOS.items() if issubclass(cls, OfflineConfig))
 ONLINE_ALGOS = tuple(name for name in ALGOS if name not in OFFLINE_ALGOS)
-GRPO_ADVANTAGES = ("group", "split")
+GRPO_ADVANTAGES = ("group", "split", "split_group")
 
 
 def check_groups(num_envs: int, group_size: int, what: str = "num_envs") -> None:

@@ -1,6 +1,7 @@
 """GRPO: groups of G envs start from the identical object and state; each trajectory's
 advantage is its return standardised within its group, broadcast over its steps (or, with
-`algo.advantage=split`, the success part so and the dense part over the whole batch); a clipped
+`algo.advantage=split` / `split_group`, the success part so and the dense part centred over
+the whole batch / within its group); a clipped
 ratio objective, an optional KL to a frozen reference policy (β, default 0), no critic."""
 
 from __future__ import annotations
@@ -29,13 +30,18 @@ def group_advantages(returns: jax.Array, group_size: int, eps: float = 1e-6) -> 
 
 
 def split_advantages(success_returns: jax.Array, dense_returns: jax.Array, group_size: int,
-                     eps: float = 1e-6) -> jax.Array:
+                     eps: float = 1e-6, centre_dense_in_group: bool = False) -> jax.Array:
     """The success part of the returns standardised within its group plus the dense part
-    centred over the whole batch in its own units, so that a group where no one succeeds is
-    ranked by the guidance at the scale its weights give it (λ_shape, α), not blown up to unit
-    advantages; [B], [B] -> [B]."""
-    return group_advantages(success_returns, group_size, eps) + dense_returns - \
-        dense_returns.mean()
+    centred in its own units, so that a group where no one succeeds is ranked by the guidance
+    at the scale its weights give it (λ_shape, α), not blown up to unit advantages; [B], [B]
+    -> [B]. The dense part is centred over the whole batch, or with `centre_dense_in_group`
+    on its group's mean, which keeps a between-group offset (one part's dense returns above
+    another's, on a task with several) out of every advantage of the lower group."""
+    if centre_dense_in_group:
+        baseline = jnp.repeat(dense_returns.reshape(-1, group_size).mean(axis=1), group_size)
+    else:
+        baseline = dense_returns.mean()
+    return group_advantages(success_returns, group_size, eps) + dense_returns - baseline
 
 
 def all_fail_diagnostics(episode_success: jax.Array, advantage: jax.Array, group_size: int

@@ -274,10 +274,10 @@ class Trainer:
         if self.is_ppo:
             return gae(traj.reward, traj.decision["value"], traj.done, traj.truncated,
                        last_value, c.gamma, c.gae_lambda)
-        if c.advantage == "split":
+        if c.advantage in ("split", "split_group"):
             adv = grpo.split_advantages(jnp.sum(traj.metrics["reward_success"], axis=0),
                                         jnp.sum(traj.metrics["reward_dense"], axis=0),
-                                        c.group_size, c.eps)
+                                        c.group_size, c.eps, c.advantage == "split_group")
         else:
             returns = jnp.sum(traj.reward, axis=0)  # R_i of each trajectory [B]
             adv = grpo.group_advantages(returns, c.group_size, c.eps)

@@ -5,6 +5,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+import types
 
 import jax
 import jax.numpy as jnp
@@ -151,6 +152,20 @@ def test_grpo_groups_share_their_initial_state():
         action_dim * (np.log(0.7) + 0.5 * (1 + np.log(2 * np.pi))), rel=1e-5)
 
 
+@pytest.mark.parametrize("advantage,group_means_zero", [("split", False), ("split_group", True)])
+def test_grpo_split_advantage_centres_the_dense_part_where_the_config_says(advantage,
+                                                                           group_means_zero):
+    trainer = Trainer(TrainConfig(total_steps=160, algo=GRPOConfig(group_size=4,
+                                                                   advantage=advantage), **TINY))
+    dense = jnp.array([[0.1, 0.2, 0.3, 0.4, 3.1, 3.2, 3.3, 3.4]]) / 2  # [T=2, B=8] per step
+    traj = types.SimpleNamespace(reward=jnp.concatenate([dense, dense]), metrics={
+        "reward_success": jnp.zeros((2, 8)), "reward_dense": jnp.concatenate([dense, dense])})
+    adv, target = trainer._advantages(traj, None)
+    assert adv.shape == (2, 8) and not np.any(np.asarray(target))
+    group_means = np.asarray(adv[0]).reshape(2, 4).mean(axis=1)
+    assert np.allclose(group_means, 0.0, atol=1e-6) == group_means_zero
+
+
 # The fast tier keeps the warm-up's run (the default command's path); PPO's run, checkpoints
 # and resume are also in the population test's single run.
 @pytest.mark.parametrize("algo,warmup", [pytest.param("ppo", "none", marks=pytest.mark.heavy),
@@ -294,6 +309,9 @@ def test_config_errors_name_the_key():
         build({"num_envs": float("inf")})
     with pytest.raises(config.ConfigError, match=r"'total_steps' must be int, got 0.5"):
         build({"total_steps": 0.5})
+    with pytest.raises(config.ConfigError, match=r"algo.advantage 'batch' unknown; allowed: "
+                                                 r"group, split, split_group"):
+        build({"algo": {"name": "grpo", "advantage": "batch"}})
     with pytest.raises(config.ConfigError, match=r"group_size must be >= 1, got 0"):
         build({"algo": {"name": "grpo", "group_size": 0}})
     with pytest.raises(config.ConfigError, match=r"Could not override 'run.devices'"):

@@ -92,3 +92,20 @@ def test_split_advantages_rank_an_all_fail_group_at_the_dense_rewards_own_scale(
     assert float(diag["all_fail_groups"]) == 0.5
     assert float(diag["all_fail_advantage"]) == pytest.approx(
         float(jnp.abs(centred[:4]).mean()), rel=1e-5)
+
+
+def test_split_group_centres_the_dense_part_on_its_groups_mean():
+    # Two all-fail groups whose dense returns differ by an offset (one part's guidance pays
+    # more than another's): centred over the batch, every trajectory of the lower group gets
+    # a negative advantage; centred in its group, only the ranking inside it remains.
+    success = jnp.zeros(8)
+    dense = jnp.array([0.1, 0.2, 0.3, 0.4, 3.1, 3.2, 3.3, 3.4])
+    batch = grpo.split_advantages(success, dense, 4)
+    group = grpo.split_advantages(success, dense, 4, centre_dense_in_group=True)
+    assert bool(jnp.all(batch[:4] < -1.0))
+    np.testing.assert_allclose(group, jnp.tile(jnp.array([-0.15, -0.05, 0.05, 0.15]), 2),
+                               atol=1e-6)
+    # The success part is standardised within its group either way.
+    success = jnp.array([0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(grpo.split_advantages(success, jnp.zeros(8), 4, 1e-6, True),
+                               grpo.group_advantages(success, 4), rtol=1e-6)
