@@ -220,6 +220,8 @@ class Trainer:
             trajectory_advantage = batch.advantage.reshape(traj.reward.shape)[0]  # A_i [B]
             metrics |= grpo.all_fail_diagnostics(traj.metrics["episode_success"][-1],
                                                  trajectory_advantage, self.algo_cfg.group_size)
+            metrics |= advantage_by_part(trajectory_advantage, traj.obs["instruction"][0],
+                                         self.env.task.instructions)
         runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
                                 key=key, iteration=runner.iteration + 1)
         return runner, metrics
@@ -479,20 +481,38 @@ def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array) -> dict[str,
     out = {f"reward/{k}": jnp.mean(v) for k, v in metrics.items()}
     done = done.astype(jnp.float32)
     out["episodes"] = jnp.sum(done)
-    out["success"] = success_over(metrics["episode_success"], done)
+    out["success"] = masked_mean(metrics["episode_success"], done)
     return out
 
 
-def success_over(episode_success: jax.Array, finished: jax.Array) -> jax.Array:
-    """Mean episode success over the steps [T, B] where `finished` (1.0) ends an episode; NaN
-    where none does."""
-    count = jnp.sum(finished)
-    return jnp.where(count > 0, jnp.sum(episode_success * finished) / count, jnp.nan)
+def masked_mean(values: jax.Array, mask: jax.Array) -> jax.Array:
+    """Mean of `values` where `mask` is 1.0 (both of one shape, e.g. [T, B]); NaN where it is
+    0 everywhere."""
+    count = jnp.sum(mask)
+    return jnp.where(count > 0, jnp.sum(values * mask) / jnp.maximum(count, 1), jnp.nan)
+
+
+def part_key(metric: str, instruction: str) -> str:
+    """The name of one target part's metric: "<metric>/<its instruction's words joined by _>"."""
+    return metric + "/" + "_".join(instruction.split())
 
 
 def part_success_key(instruction: str) -> str:
-    """The metric name of one target part's success: "success/<its words joined by _>"."""
-    return "success/" + "_".join(instruction.split())
+    """The metric name of one target part's success."""
+    return part_key("success", instruction)
+
+
+def advantage_by_part(trajectory_advantage: jax.Array, instruction: jax.Array,
+                      instructions: tuple[str, ...]) -> dict[str, jax.Array]:
+    """GRPO's mean trajectory advantage A_i [B] over the envs of each instruction [B] of a task
+    with several, under `part_key("advantage", ...)` (NaN where none has it); {} for one.
+    Near 0 for every part unless the advantage's centring leaves one part's returns above
+    another's."""
+    if len(instructions) < 2:
+        return {}
+    return {part_key("advantage", text): masked_mean(trajectory_advantage,
+                                                     (instruction == i).astype(jnp.float32))
+            for i, text in enumerate(instructions)}
 
 
 def success_by_part(episode_success: jax.Array, done: jax.Array, instruction: jax.Array,
@@ -503,5 +523,5 @@ def success_by_part(episode_success: jax.Array, done: jax.Array, instruction: ja
     if len(instructions) < 2:
         return {}
     done = done.astype(jnp.float32)
-    return {part_success_key(text): success_over(episode_success, done * (instruction == i))
+    return {part_success_key(text): masked_mean(episode_success, done * (instruction == i))
             for i, text in enumerate(instructions)}
