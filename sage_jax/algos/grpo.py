@@ -1,8 +1,8 @@
 """GRPO: groups of G envs start from the identical object and state; each trajectory's
 advantage is its return standardised within its group, broadcast over its steps (or, with
 `algo.advantage=split` / `split_group`, the success part so and the dense part centred over
-the whole batch / within its group); a clipped
-ratio objective, an optional KL to a frozen reference policy (β, default 0), no critic."""
+the whole batch / within its group); a clipped ratio objective, an optional KL to a frozen
+reference policy (β, default 0), no critic."""
 
 from __future__ import annotations
 

@@ -157,9 +157,10 @@ def test_grpo_split_advantage_centres_the_dense_part_where_the_config_says(advan
                                                                            group_means_zero):
     trainer = Trainer(TrainConfig(total_steps=160, algo=GRPOConfig(group_size=4,
                                                                    advantage=advantage), **TINY))
-    dense = jnp.array([[0.1, 0.2, 0.3, 0.4, 3.1, 3.2, 3.3, 3.4]]) / 2  # [T=2, B=8] per step
-    traj = types.SimpleNamespace(reward=jnp.concatenate([dense, dense]), metrics={
-        "reward_success": jnp.zeros((2, 8)), "reward_dense": jnp.concatenate([dense, dense])})
+    # [T=2, B=8]: two groups of 4 whose dense returns differ by 3, no success
+    dense = jnp.tile(jnp.array([0.1, 0.2, 0.3, 0.4, 3.1, 3.2, 3.3, 3.4]) / 2, (2, 1))
+    traj = types.SimpleNamespace(reward=dense, metrics={"reward_success": jnp.zeros((2, 8)),
+                                                        "reward_dense": dense})
     adv, target = trainer._advantages(traj, None)
     assert adv.shape == (2, 8) and not np.any(np.asarray(target))
     group_means = np.asarray(adv[0]).reshape(2, 4).mean(axis=1)
