@@ -212,16 +212,17 @@ class Trainer:
         batch = self.batch_of(traj, last["value"])
         params, opt_state, loss_metrics = self.update(runner, batch, traj.obs, k_update)
         metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0,
-                   **success_by_part(traj.metrics["episode_success"], traj.done,
-                                     traj.obs["instruction"], self.env.task.instructions)}
+                   **mean_by_part("success", traj.metrics["episode_success"], traj.done,
+                                  traj.obs["instruction"], self.env.task.instructions)}
         if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
         else:
             trajectory_advantage = batch.advantage.reshape(traj.reward.shape)[0]  # A_i [B]
             metrics |= grpo.all_fail_diagnostics(traj.metrics["episode_success"][-1],
                                                  trajectory_advantage, self.algo_cfg.group_size)
-            metrics |= advantage_by_part(trajectory_advantage, traj.obs["instruction"][0],
-                                         self.env.task.instructions)
+            metrics |= mean_by_part("advantage", trajectory_advantage,
+                                    jnp.ones_like(trajectory_advantage),
+                                    traj.obs["instruction"][0], self.env.task.instructions)
         runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
                                 key=key, iteration=runner.iteration + 1)
         return runner, metrics
@@ -481,15 +482,14 @@ def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array) -> dict[str,
     out = {f"reward/{k}": jnp.mean(v) for k, v in metrics.items()}
     done = done.astype(jnp.float32)
     out["episodes"] = jnp.sum(done)
-    out["success"] = masked_mean(metrics["episode_success"], done)
+    out["success"] = mean_or_nan(metrics["episode_success"], done)
     return out
 
 
-def masked_mean(values: jax.Array, mask: jax.Array) -> jax.Array:
-    """Mean of `values` where `mask` is 1.0 (both of one shape, e.g. [T, B]); NaN where it is
-    0 everywhere."""
-    count = jnp.sum(mask)
-    return jnp.where(count > 0, jnp.sum(values * mask) / jnp.maximum(count, 1), jnp.nan)
+def mean_or_nan(values: jax.Array, mask: jax.Array) -> jax.Array:
+    """`ppo.masked_mean` of `values` where `mask` is 1.0 (one shape, e.g. [T, B]), but NaN
+    where the mask is empty: a metric with nothing to average is missing, not 0."""
+    return jnp.where(jnp.sum(mask) > 0, ppo.masked_mean(values, mask), jnp.nan)
 
 
 def part_key(metric: str, instruction: str) -> str:
@@ -502,26 +502,15 @@ def part_success_key(instruction: str) -> str:
     return part_key("success", instruction)
 
 
-def advantage_by_part(trajectory_advantage: jax.Array, instruction: jax.Array,
-                      instructions: tuple[str, ...]) -> dict[str, jax.Array]:
-    """GRPO's mean trajectory advantage A_i [B] over the envs of each instruction [B] of a task
-    with several, under `part_key("advantage", ...)` (NaN where none has it); {} for one.
-    Near 0 for every part unless the advantage's centring leaves one part's returns above
+def mean_by_part(metric: str, values: jax.Array, mask: jax.Array, instruction: jax.Array,
+                 instructions: tuple[str, ...]) -> dict[str, jax.Array]:
+    """`values` averaged where `mask` is 1.0 (e.g. the steps that finish an episode) over each
+    instruction's (each target part's) entries, all of one shape, under `part_key(metric,
+    ...)` (NaN where it has none); {} for a task with one instruction. With GRPO's trajectory
+    advantage, a part's mean is near 0 unless the centring leaves its returns below
     another's."""
     if len(instructions) < 2:
         return {}
-    return {part_key("advantage", text): masked_mean(trajectory_advantage,
-                                                     (instruction == i).astype(jnp.float32))
-            for i, text in enumerate(instructions)}
-
-
-def success_by_part(episode_success: jax.Array, done: jax.Array, instruction: jax.Array,
-                    instructions: tuple[str, ...]) -> dict[str, jax.Array]:
-    """Success over the finished episodes [T, B] of each instruction (each target part) of a
-    task with several, under `part_success_key` (NaN where none finished); {} for a task with
-    one instruction."""
-    if len(instructions) < 2:
-        return {}
-    done = done.astype(jnp.float32)
-    return {part_success_key(text): masked_mean(episode_success, done * (instruction == i))
+    mask = mask.astype(jnp.float32)
+    return {part_key(metric, text): mean_or_nan(values, mask * (instruction == i))
             for i, text in enumerate(instructions)}

@@ -22,7 +22,7 @@ from sage_jax.algos.config import (
     SFTConfig,
     TrainConfig,
 )
-from sage_jax.algos.trainer import Trainer, advantage_by_part, minibatch_epochs, success_by_part
+from sage_jax.algos.trainer import Trainer, mean_by_part, minibatch_epochs
 from sage_jax.io import checkpoint
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import EnvConfig
@@ -234,21 +234,22 @@ def test_success_by_part_counts_each_instructions_finished_episodes_only():
     success = jnp.array([[1, 0, 0, 0], [1, 0, 0, 1.0]])
     done = jnp.array([[False, False, True, False], [True, True, False, True]])
     instruction = jnp.array([[0, 0, 1, 1], [0, 0, 2, 1]])
-    parts = success_by_part(success, done, instruction, ("open a", "open b", "open the c"))
+    parts = mean_by_part("success", success, done, instruction, ("open a", "open b", "open the c"))
     assert float(parts["success/open_a"]) == 0.5
     assert float(parts["success/open_b"]) == 0.5
     assert np.isnan(float(parts["success/open_the_c"]))
-    assert success_by_part(success, done, instruction, ("open a",)) == {}
+    assert mean_by_part("success", success, done, instruction, ("open a",)) == {}
 
 
 def test_advantage_by_part_averages_each_instructions_trajectories():
     advantage = jnp.array([1.0, 3.0, -2.0, 0.5])
     instruction = jnp.array([0, 0, 1, 1])
-    parts = advantage_by_part(advantage, instruction, ("open a", "open b", "open the c"))
+    parts = mean_by_part("advantage", advantage, jnp.ones(4), instruction,
+                         ("open a", "open b", "open the c"))
     assert float(parts["advantage/open_a"]) == 2.0
     assert float(parts["advantage/open_b"]) == -0.75
     assert np.isnan(float(parts["advantage/open_the_c"]))
-    assert advantage_by_part(advantage, instruction, ("open a",)) == {}
+    assert mean_by_part("advantage", advantage, jnp.ones(4), instruction, ("open a",)) == {}
 
 
 def test_all_reached_counts_only_the_policys_own_success_of_every_member():
