@@ -110,6 +110,7 @@ def main() -> None:
             trainer = Trainer(config.from_mapping(resolved))
             results[name] = (ours(trainer, args.steps, launch) if name == "sage_jax" else
                              brax_ppo(trainer, args.steps, args.evals, args.eval_envs, launch))
+            print(f"B={batch} {name}: {results[name]}", flush=True)  # before the other's run
         row = {"task": args.task, "batch": batch, "overrides": args.set,
                **{f"{n}_{k}": (round(v, 3) if isinstance(v, float) else v)
                   for n, r in results.items() for k, v in r.items()},

@@ -51,9 +51,18 @@ THRESHOLD = 0.8
 
 
 def load(run_dir: pathlib.Path) -> tuple[config.TrainConfig, list[dict]]:
-    """A run's config and metric rows."""
+    """A run's config and metric rows, each row's success that of `success_over_parts`."""
     cfg = config.from_mapping(json.loads((run_dir / "config.json").read_text()))
-    return cfg, MetricsLog(run_dir / "metrics.jsonl").read()
+    return cfg, [success_over_parts(r) for r in MetricsLog(run_dir / "metrics.jsonl").read()]
+
+
+def success_over_parts(row: dict) -> dict:
+    """`row` with the success of a several-part task as the mean of its parts' logged
+    successes (`success/<instruction>`, as the trainer computes it), so that rows logged
+    with the success over all episodes read alike; a row without parts unchanged."""
+    parts = [v for k, v in row.items()
+             if k.startswith("success/") and v is not None and math.isfinite(v)]
+    return {**row, "success": float(np.mean(parts))} if parts else row
 
 
 def own_rows(cfg: config.TrainConfig, rows: list[dict], member: int) -> list[dict]:

@@ -405,7 +405,8 @@ class OfflineTrainer:
             _, traj, _ = rollout.run(env, rollout.mean_action(self.apply), params, state,
                                      k_eval, env.config.episode_steps)
         metrics = {**jax.tree.map(jnp.mean, metrics),
-                   **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0}
+                   **rollout_metrics(traj.metrics, traj.done, traj.obs["instruction"],
+                                     env.task.instructions), "warmup": 0.0}
         runner = runner.replace(params=params, opt_state=opt_state, key=key,
                                 iteration=runner.iteration + 1)
         return runner, metrics

@@ -211,9 +211,9 @@ class Trainer:
         env_state, traj, last = self.collect(runner, k_roll, k_reset)
         batch = self.batch_of(traj, last["value"])
         params, opt_state, loss_metrics = self.update(runner, batch, traj.obs, k_update)
-        metrics = {**loss_metrics, **rollout_metrics(traj.metrics, traj.done), "warmup": 0.0,
-                   **mean_by_part("success", traj.metrics["episode_success"], traj.done,
-                                  traj.obs["instruction"], self.env.task.instructions)}
+        metrics = {**loss_metrics, "warmup": 0.0,
+                   **rollout_metrics(traj.metrics, traj.done, traj.obs["instruction"],
+                                     self.env.task.instructions)}
         if self.is_ppo:
             metrics["explained_variance"] = ppo.explained_variance(batch.value, batch.target)
         else:
@@ -392,7 +392,8 @@ class Trainer:
         mixed = slice(self.sft_expert_envs, None)
         metrics = {**loss_metrics,
                    **rollout_metrics(jax.tree.map(lambda x: x[:, mixed], demo.metrics),
-                                     demo.done[:, mixed]),
+                                     demo.done[:, mixed], demo.obs["instruction"][:, mixed],
+                                     self.env.task.instructions),
                    "sft_beta": beta, "warmup": 1.0}
         runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
                                 key=key, iteration=runner.iteration + 1)
@@ -476,14 +477,21 @@ def minibatch_epochs(loss_fn, optimizer: optax.GradientTransformation, params: d
     return params, opt_state, jax.tree.map(jnp.mean, metrics)
 
 
-def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array) -> dict[str, jax.Array]:
+def rollout_metrics(metrics: dict[str, jax.Array], done: jax.Array, instruction: jax.Array,
+                    instructions: tuple[str, ...]) -> dict[str, jax.Array]:
     """Mean of every reward term per step [T, B], and success over the episodes that
-    finished."""
+    finished (`instruction` [T, B]: each step's target part, an index into `instructions`).
+    On a task with several target parts each part's success is logged too, and `success` is
+    their mean: a stratified estimate of the same rate that the share of episodes each part
+    drew in this rollout does not move (GRPO's groups share one part, so that share varies
+    by several points from one iteration to the next)."""
     out = {f"reward/{k}": jnp.mean(v) for k, v in metrics.items()}
     done = done.astype(jnp.float32)
     out["episodes"] = jnp.sum(done)
-    out["success"] = mean_or_nan(metrics["episode_success"], done)
-    return out
+    parts = mean_by_part("success", metrics["episode_success"], done, instruction, instructions)
+    out["success"] = (jnp.nanmean(jnp.stack(list(parts.values()))) if parts
+                      else mean_or_nan(metrics["episode_success"], done))
+    return out | parts
 
 
 def mean_or_nan(values: jax.Array, mask: jax.Array) -> jax.Array:

@@ -22,7 +22,7 @@ from sage_jax.algos.config import (
     SFTConfig,
     TrainConfig,
 )
-from sage_jax.algos.trainer import Trainer, mean_by_part, minibatch_epochs
+from sage_jax.algos.trainer import Trainer, mean_by_part, minibatch_epochs, rollout_metrics
 from sage_jax.io import checkpoint
 from sage_jax.nn.distributions import DiagNormal
 from sage_jax.sim.env import EnvConfig
@@ -239,6 +239,22 @@ def test_success_by_part_counts_each_instructions_finished_episodes_only():
     assert float(parts["success/open_b"]) == 0.5
     assert np.isnan(float(parts["success/open_the_c"]))
     assert mean_by_part("success", success, done, instruction, ("open a",)) == {}
+
+
+def test_success_of_a_several_part_task_is_the_mean_over_its_parts():
+    # [T=1, B=4]: part 0 drew three finished episodes, all successes; part 1 one, a failure.
+    # Over episodes that is 0.75; stratified by part it is 0.5, whatever share each part drew.
+    metrics = {"episode_success": jnp.array([[1.0, 1.0, 1.0, 0.0]])}
+    done = jnp.ones((1, 4), bool)
+    instruction = jnp.array([[0, 0, 0, 1]])
+    out = rollout_metrics(metrics, done, instruction, ("open a", "open b"))
+    assert float(out["success"]) == 0.5
+    assert float(out["success/open_a"]) == 1.0 and float(out["success/open_b"]) == 0.0
+    # A part with no finished episode is left out of the mean, not counted as 0.
+    three = rollout_metrics(metrics, done, instruction, ("a", "b", "c"))
+    assert float(three["success"]) == 0.5
+    single = rollout_metrics(metrics, done, jnp.zeros((1, 4), jnp.int32), ("a",))
+    assert float(single["success"]) == 0.75 and "success/a" not in single
 
 
 def test_advantage_by_part_averages_each_instructions_trajectories():

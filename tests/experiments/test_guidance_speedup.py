@@ -155,9 +155,22 @@ def test_parts_splits_each_members_final_success_by_target_part(tmp_path):
     assert "| task | setting | seed | open the upper drawer | open the lower drawer | " \
            "open the cabinet door | all parts |" in text
     assert "| storage_furniture | sparse | 0 | 0.100 | 0.100 | — | 0.100 |" in text
+    # "all parts" is the mean over the parts, not over the episodes: (0.6 + 0.6 + 0.3) / 3.
     assert ("| storage_furniture | lambda_shape=5, lambda_kcs=0.5 | 1 | 0.600 | 0.600 | 0.300 "
-            "| 0.600 |") in text
+            "| 0.500 |") in text
     assert ("| storage_furniture | lambda_shape=5, lambda_kcs=0.5 | mean | 0.600 ± 0.000 | "
-            "0.600 ± 0.000 | 0.300 | 0.600 ± 0.000 |") in text
+            "0.600 ± 0.000 | 0.300 | 0.550 ± 0.635 |") in text
     drawer = _run(tmp_path / "d", "drawer", zip2, [None, None, 1e6, 1e6])
     assert guidance_speedup.parts([drawer]) == "no run logged success per part"
+
+
+def test_a_several_part_runs_success_is_read_as_the_mean_over_its_parts():
+    # An iteration whose episodes fell mostly on the two solved drawers: 0.82 over episodes,
+    # but the door is shut, so the task's success is 2/3 and 80 % is not reached.
+    row = {"env_steps": 1e6, "success": 0.82, "success/open_the_upper_drawer": 1.0,
+           "success/open_the_lower_drawer": 1.0, "success/open_the_cabinet_door": 0.0}
+    assert guidance_speedup.success_over_parts(row)["success"] == pytest.approx(2 / 3)
+    nan_door = {**row, "success/open_the_cabinet_door": float("nan")}
+    assert guidance_speedup.success_over_parts(nan_door)["success"] == 1.0
+    single = {"env_steps": 1e6, "success": 0.82}
+    assert guidance_speedup.success_over_parts(single) == single
