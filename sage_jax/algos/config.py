@@ -264,7 +264,8 @@ class SageConfig:
 class RunConfig:
     """How a run is kept, not what it trains: its directory (default runs/<task>-<algo>-<time>),
     `resume` (a run directory to continue from its last checkpoint), `warmup_from` (a run
-    directory whose warm-up RL starts from), checkpoints every `checkpoint_every` iterations
+    directory whose warm-up RL starts from), `policy_from` (a run directory whose newest
+    policy this run starts from, on its own task), checkpoints every `checkpoint_every` iterations
     (0: none) keeping the last `keep_checkpoints`, an MCAP rollout log of `rollout_log_envs` envs
     every `rollout_log_every` iterations (0: none), an early stop after `max_iterations` or once
     every member's policy has reached `stop_at_success` (a success rate in (0, 1]), the
@@ -273,6 +274,7 @@ class RunConfig:
     run_dir: str | None = None
     resume: str | None = None
     warmup_from: str | None = None
+    policy_from: str | None = None
     checkpoint_every: int = 10
     keep_checkpoints: int = 3
     rollout_log_every: int = 50
@@ -403,6 +405,10 @@ class TrainConfig:
         elif self.data:
             raise ValueError(f"data= is what the offline algorithms ({', '.join(OFFLINE_ALGOS)}) "
                              f"learn from; algo={self.algo.name} collects its own")
+        if self.run.policy_from and (self.run.warmup_from or self.offline):
+            raise ValueError("policy_from starts online training from another run's policy; "
+                             "it cannot be combined with warmup_from, nor used by algo="
+                             f"{self.algo.name}")
         if self.sweep.active and self.run.warmup_from:
             raise ValueError("warmup_from starts one run from another's warm-up; a sweep "
                              "trains its own (leave warmup_from unset)")

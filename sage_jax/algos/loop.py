@@ -120,8 +120,9 @@ class Session:
 
 def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
     """The run's session at its first iteration to go: fresh, resumed from its last checkpoint
-    (`run.resume`), or from another run's warm-up (`run.warmup_from`: its rows copied and a
-    checkpoint of it saved here). A fresh run writes config.json first, so that one killed
+    (`run.resume`), from another run's warm-up (`run.warmup_from`: its rows copied and a
+    checkpoint of it saved here), or fresh but for another run's policy (`run.policy_from`).
+    A fresh run writes config.json first, so that one killed
     while it builds and compiles can be resumed; a config refused while building removes it."""
     try:
         determinism.use_deterministic_ops(cfg.run.deterministic)
@@ -154,6 +155,11 @@ def start(cfg: TrainConfig, run_dir: pathlib.Path) -> Session:
                                             trainer.sft_iterations, session.runner)
         session.runner = jax.device_put(runner, steps.shardings)
         session.iteration = trainer.sft_iterations
+    if cfg.run.policy_from:
+        params = warm_start.policy_of(cfg.run.policy_from, session.runner.params)
+        reference = params if session.runner.reference is not None else None
+        session.runner = jax.device_put(
+            session.runner.replace(params=params, reference=reference), steps.shardings)
     if main:
         for row in rows:
             _write(session, row)

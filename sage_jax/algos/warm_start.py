@@ -1,5 +1,7 @@
-"""RL from another run's warm-up (`warmup_from=`): that run's checkpoint at the warm-up's end
-and its warm-up rows, refused where the warm-up read another config than this run's."""
+"""Training from another run: from its warm-up (`warmup_from=`: that run's checkpoint at the
+warm-up's end and its warm-up rows, refused where the warm-up read another config than this
+run's), or from its policy (`policy_from=`: the parameters of its newest checkpoint, on this
+run's task, with this run's optimiser, envs and iteration count)."""
 
 from __future__ import annotations
 
@@ -8,6 +10,9 @@ import os
 import pathlib
 from collections.abc import Mapping
 
+import jax
+
+from sage_jax.algos import config, distributed, population, trainers
 from sage_jax.algos.config import RUN_KEYS, ConfigError, TrainConfig, to_mapping
 from sage_jax.io import checkpoint
 from sage_jax.io.metrics import MetricsLog
@@ -73,3 +78,40 @@ def warmup_of(source: str | os.PathLike, resolved: Mapping, sft_iterations: int,
         raise ConfigError(f"{name}: its metrics.jsonl holds {len(rows)} of the "
                           f"{sft_iterations} warm-up rows")
     return runner, rows
+
+
+def policy_of(source: str | os.PathLike, params: dict) -> dict:
+    """The policy parameters (the observation normaliser's statistics with them) of another
+    run's newest checkpoint, checked against this run's `params` (a sweep's stacked per member:
+    the source must have as many members, member m starting from its member m)."""
+    source = pathlib.Path(source)
+    name = f"policy_from={source}"
+    saved = source / "config.json"
+    if not saved.is_file():
+        raise ConfigError(f"{name}: no config.json there (not a run directory)")
+    source_cfg = config.from_mapping(json.loads(saved.read_text()))
+    try:
+        path = checkpoint.latest(source / "checkpoints")
+        _, runner = checkpoint.load(path, _runner_shape(source_cfg))
+    except (checkpoint.CheckpointError, FileNotFoundError) as e:
+        raise ConfigError(f"{name}: {e}") from None
+    theirs = jax.tree_util.tree_flatten_with_path(runner.params)[0]
+    ours = jax.tree_util.tree_flatten_with_path(params)[0]
+    if [k for k, _ in theirs] != [k for k, _ in ours]:
+        raise ConfigError(f"{name}: its policy has other parameters than this run's "
+                          f"(policy.kind {source_cfg.policy.kind!r} there)")
+    for (key, a), (_, b) in zip(theirs, ours, strict=True):
+        if a.shape != b.shape:
+            raise ConfigError(f"{name}: its policy's {jax.tree_util.keystr(key)} is "
+                              f"{list(a.shape)}, this run's {list(b.shape)} (another network "
+                              "width, observation, or number of sweep members)")
+    return runner.params
+
+
+def _runner_shape(cfg: TrainConfig):
+    """The shapes of a config's runner state (nothing computed or compiled)."""
+    mesh = distributed.make_mesh(1)
+    if cfg.sweep.active:
+        members = population.Population(cfg, mesh)
+        return jax.eval_shape(members.init, members.keys)
+    return jax.eval_shape(trainers.make(cfg, mesh).init, jax.random.PRNGKey(cfg.seed))

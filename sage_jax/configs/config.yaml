@@ -114,6 +114,7 @@ sweep:             # a population trained side by side in one program (docs/swee
 run_dir: null      # default runs/<task>-<algo>-<time>
 resume: null       # a run directory to continue from its last checkpoint
 warmup_from: null  # a run directory whose warm-up RL starts from (not run again; RL keys may differ)
+policy_from: null  # a run directory whose newest policy this run starts from, on this run's task
 checkpoint_every: 10
 keep_checkpoints: 3
 rollout_log_every: 50  # iterations between MCAP rollout logs (runs/<id>/rollouts/; 0: never)
