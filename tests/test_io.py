@@ -1,5 +1,6 @@
 """TensorBoard writer framing, checkpoint errors, metrics log, learning-curve PNG."""
 
+import gzip
 import struct
 
 import jax.numpy as jnp
@@ -69,6 +70,11 @@ def test_metrics_log_truncates_for_resume(tmp_path):
     log.truncate(2)
     assert [r["iteration"] for r in log.read()] == [0, 1]
     assert log.read()[1]["x"] is None
+    # A run kept with its rows gzipped reads the same.
+    archived = tmp_path / "kept" / "m.jsonl"
+    archived.parent.mkdir()
+    archived.with_name("m.jsonl.gz").write_bytes(gzip.compress(log.path.read_bytes()))
+    assert MetricsLog(archived).read() == log.read()
 
 
 def test_learning_curve_png(tmp_path):

@@ -3,6 +3,7 @@ to a success level, a mean with its 95 % interval)."""
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import os
@@ -19,7 +20,8 @@ def _clean(value):
 class MetricsLog:
     """Appends one JSON object per iteration to `path`; `truncate(n)` keeps iterations < n. A
     failed append (a full disk) leaves the file as it was; a last line cut short by a kill is
-    not read."""
+    not read. A finished run kept with its rows gzipped (`<path>.gz` beside no `path`, as the
+    results files keep theirs) reads the same."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = pathlib.Path(path)
@@ -37,9 +39,14 @@ class MetricsLog:
                 raise
 
     def read(self) -> list[dict]:
-        if not self.path.exists():
+        archived = self.path.with_name(self.path.name + ".gz")
+        if self.path.exists():
+            text = self.path.read_text()
+        elif archived.exists():
+            text = gzip.decompress(archived.read_bytes()).decode()
+        else:
             return []
-        lines = [line for line in self.path.read_text().splitlines() if line]
+        lines = [line for line in text.splitlines() if line]
         rows = [json.loads(line) for line in lines[:-1]]
         try:
             rows += [json.loads(line) for line in lines[-1:]]
