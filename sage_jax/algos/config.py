@@ -561,7 +561,8 @@ def _value(hint: Any, value: Any, key: str) -> Any:
         options = typing.get_args(hint)
         if value is None and type(None) in options:
             return None
-        if isinstance(value, tuple(t for t in options if t is not type(None))):
+        plain = tuple(typing.get_origin(t) or t for t in options if t is not type(None))
+        if isinstance(value, plain) and not isinstance(value, tuple):
             return value
         hint = next(t for t in options if t is not type(None))
     if typing.get_origin(hint) is tuple and typing.get_args(hint)[0] is str:
@@ -569,6 +570,11 @@ def _value(hint: Any, value: Any, key: str) -> Any:
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
             raise ConfigError(f"'{key}' must be a list of paths, got {value!r}")
         return tuple(value)
+    if typing.get_origin(hint) is tuple and typing.get_args(hint)[0] is float:
+        try:
+            return tuple(float(v) for v in value)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"'{key}' must be a list of numbers, got {value!r}") from e
     if typing.get_origin(hint) is tuple:
         try:
             return tuple(_integer(v) for v in value)

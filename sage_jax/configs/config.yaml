@@ -32,6 +32,7 @@ env:               # sage_jax.sim.env.EnvConfig (20 Hz control, 5 substeps of 10
   engage_distance: 0.03
   grasp_opening: 0.6
   object_points: 256 # the target part's first-frame points the concept expert reads (camera)
+  part_weights: null # a several-part task's share of episodes per part, e.g. [1, 1, 2] (null: even)
 sage:
   reward:          # guidance.rewards.RewardConfig: r_t = α·I_success + (1−α)·R_AC
     mode: concept  # or sparse: r_t = I_success (the baseline)

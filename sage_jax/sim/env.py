@@ -125,6 +125,8 @@ class EnvConfig:
     engage_distance: float = 0.03
     grasp_opening: float = 0.6
     object_points: int = 256
+    part_weights: tuple[float, ...] | None = None  # None: a several-part task's target part
+    # drawn uniformly; else each part's relative share of episodes (in the blueprint's order)
 
     def with_task_defaults(self, episode_steps: int) -> EnvConfig:
         """This config with the task's episode length where it leaves that to the task."""
@@ -160,6 +162,10 @@ class EnvConfig:
         if self.success_mode not in SUCCESS_MODES:
             raise ValueError(f"success_mode '{self.success_mode}' unknown; allowed: "
                              f"{', '.join(SUCCESS_MODES)}")
+        weights = np.asarray(self.part_weights if self.part_weights is not None else [1.0])
+        if not (np.all(np.isfinite(weights)) and np.all(weights >= 0) and weights.sum() > 0):
+            raise ValueError(f"part_weights must be non-negative with a positive sum, got "
+                             f"{list(self.part_weights)}")
 
 
 class EpisodeInfo(PyTreeNode):
@@ -246,6 +252,25 @@ def first_potential(env, data: mjx.Data, info, new: jax.Array):
     return info.replace(potential=jnp.where(new, first, info.potential))
 
 
+def part_cdf(weights: tuple[float, ...] | None, part_names: tuple[str, ...],
+             ranges: Mapping, task_name: str) -> np.ndarray | None:
+    """The cumulative shares [n_parts] of env.part_weights, None without them; ValueError
+    naming env.part_weights where the task's target part is not drawn from all its parts."""
+    if weights is None:
+        return None
+    full = (0.0, float(len(part_names)))
+    drawn = tuple(map(float, ranges.get("target", {}).get("part", (0.0, 0.0))))
+    if len(part_names) < 2 or drawn != full:
+        acts_on = "one part" if len(part_names) < 2 else f"target.part in {list(drawn)}"
+        raise ValueError(f"env.part_weights: task '{task_name}' does not draw its target from "
+                         f"several parts (it acts on {acts_on}); leave part_weights null")
+    if len(weights) != len(part_names):
+        raise ValueError(f"env.part_weights gives {len(weights)} weights for task "
+                         f"'{task_name}'s {len(part_names)} parts {list(part_names)}")
+    share = np.asarray(weights, np.float64) / np.sum(weights)
+    return np.cumsum(share).astype(np.float32)
+
+
 class ArticulationEnv:
     """One task on one concept topology; names are resolved to ids once, here."""
 
@@ -259,6 +284,8 @@ class ArticulationEnv:
         if len(task.instructions) != len(self.blueprint.parts):
             raise ValueError(f"task '{task.name}' gives {len(task.instructions)} instructions "
                              f"for {len(self.blueprint.parts)} parts")
+        self._part_cdf = part_cdf(self.config.part_weights, self.blueprint.part_names,
+                                  self.param_ranges, task.name)
         self.scene = mjcf.build(self.blueprint,
                                 self.config.solver_iterations or ARTICULATED_SOLVER_ITERATIONS,
                                 self.config.ls_iterations, self.config.sim_dt,
@@ -301,7 +328,7 @@ class ArticulationEnv:
         """Sample an object and start state: its info, qpos [nq] and ctrl [nu]."""
         with jax.named_scope("reset"):
             rng, k_obj, k_q, k_hand = jax.random.split(rng, 4)
-            params = self.blueprint.sample(k_obj, self.param_ranges)
+            params = self._weighted_target(self.blueprint.sample(k_obj, self.param_ranges))
             target = self.blueprint.target(params)
             fields = self.scene.fields(self.blueprint.layout(params))
             p_s = self.blueprint.structural_params(params)
@@ -321,6 +348,17 @@ class ArticulationEnv:
                                object_points=jnp.zeros((n, 3), jnp.float32),
                                object_visible=jnp.zeros((), jnp.int32))
             return info, qpos, ctrl
+
+    def _weighted_target(self, params: Params) -> Params:
+        """`params` with target.part mapped from its uniform draw through the CDF of
+        `part_weights` (unchanged without them), so part i starts a share w_i / Σw."""
+        if self._part_cdf is None:
+            return params
+        lo, hi = self.param_ranges["target"]["part"]
+        u = (params["target"]["part"] - lo) / (hi - lo)
+        part = jnp.minimum(jnp.searchsorted(jnp.asarray(self._part_cdf), u, side="right"),
+                           len(self._part_cdf) - 1)
+        return {**params, "target": {**params["target"], "part": part.astype(jnp.float32)}}
 
     def _render(self, data: mjx.Data, info: EpisodeInfo) -> dict[str, jax.Array] | None:
         """The camera's depth, segmentation and point map (camera.render), and the wrist

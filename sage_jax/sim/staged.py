@@ -164,6 +164,9 @@ class StagedEnv:
         self.task = task
         self.reward = reward
         self.config = (config or EnvConfig()).with_task_defaults(task.episode_steps)
+        if self.config.part_weights is not None:
+            raise ValueError(f"env.part_weights: staged task '{task.name}' has no part to "
+                             f"draw (its stages fix each target); leave part_weights null")
         iterations = self.config.solver_iterations or SOLVER["solver_iterations"]
         fixture = task.fixture
         self.scene = mjcf.build_free(task.objects, iterations, self.config.ls_iterations,

@@ -244,6 +244,36 @@ def test_storage_furniture_acts_on_the_part_its_instruction_names():
     assert fixed.task.instructions[2] == "open the cabinet door"
 
 
+def _targets(env, n: int) -> np.ndarray:
+    """The target part [n] of n new episodes (keys 0..n-1 split from one seed)."""
+    info, _, _ = jax.jit(jax.vmap(env._new_episode))(jax.random.split(jax.random.PRNGKey(5), n))
+    return np.asarray(info.target)
+
+
+def test_part_weights_set_each_parts_share_of_episodes():
+    even = _targets(tasks.make("storage_furniture"), 3000)
+    # Equal weights map each uniform draw to the part it drew before.
+    np.testing.assert_array_equal(_targets(tasks.make("storage_furniture",
+                                                      part_weights=(2.0, 2.0, 2.0)), 3000), even)
+    weighted = _targets(tasks.make("storage_furniture", part_weights=(1.0, 1.0, 4.0)), 3000)
+    np.testing.assert_allclose(np.bincount(weighted, minlength=3) / 3000, [1 / 6, 1 / 6, 2 / 3],
+                               atol=0.03)  # 4 binomial sd at n = 3000
+    assert np.all(_targets(tasks.make("storage_furniture", part_weights=(0, 0, 1)), 64) == 2)
+
+
+@pytest.mark.parametrize("name, weights, match", [
+    ("storage_furniture", (1.0, 1.0), "gives 2 weights for task 'storage_furniture's 3 parts"),
+    ("storage_furniture_door", (1.0, 1.0, 1.0), "does not draw its target from several parts"),
+    ("drawer", (1.0,), "acts on one part"),
+    ("stapler_to_drawer", (1.0,), "staged task 'stapler_to_drawer' has no part to draw"),
+])
+def test_part_weights_the_task_cannot_use_are_refused_by_name(name, weights, match):
+    with pytest.raises(ValueError, match=f"env.part_weights.*{match}"):
+        tasks.make(name, part_weights=weights)
+    with pytest.raises(ValueError, match="part_weights must be non-negative"):
+        EnvConfig(part_weights=(1.0, -1.0, 1.0))
+
+
 @pytest.mark.parametrize("part", [0, 1, 2])
 def test_a_per_part_cabinet_task_acts_on_its_part_only(part):
     name = f"storage_furniture_{('upper_drawer', 'lower_drawer', 'door')[part]}"
@@ -300,3 +330,12 @@ def test_the_c_engine_stops_the_hand_at_its_own_instance_s_carcass(height):
 def test_unknown_contacts_are_named():
     with pytest.raises(ValueError, match="contacts 'all' unknown; allowed: minimal, full"):
         tasks.make("drawer", contacts="all")
+
+
+def test_part_weights_from_the_command_line_are_a_tuple_of_floats_or_a_named_error():
+    from sage_jax.algos import config
+
+    cfg = config.from_mapping({"env": {"part_weights": [1, 1, 4]}})
+    assert cfg.env.part_weights == (1.0, 1.0, 4.0)
+    with pytest.raises(config.ConfigError, match="'env.part_weights' must be a list of numbers"):
+        config.from_mapping({"env": {"part_weights": ["door"]}})
