@@ -80,13 +80,15 @@ class GRPOConfig(RLConfig):
     on one object; `kl_beta` weighs the KL to the policy RL started from; `eps` guards the
     group's standard deviation; `advantage`: the whole return standardised within its group
     ("group") or its success part so plus its dense part centred over the batch ("split") or
-    within its group ("split_group")."""
+    within its group ("split_group"); `balance_parts`: on a task with several target parts,
+    each part's advantages rescaled to the batch's RMS."""
 
     name: ClassVar[str] = "grpo"
     group_size: int = 8
     kl_beta: float = 0.0
     eps: float = 1e-6
     advantage: str = "group"
+    balance_parts: bool = False
 
     def __post_init__(self):
         super().__post_init__()

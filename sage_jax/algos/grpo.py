@@ -1,7 +1,8 @@
 """GRPO: groups of G envs start from the identical object and state; each trajectory's
 advantage is its return standardised within its group, broadcast over its steps (or, with
 `algo.advantage=split` / `split_group`, the success part so and the dense part centred over
-the whole batch / within its group); a clipped ratio objective, an optional KL to a frozen
+the whole batch / within its group; with `algo.balance_parts`, each target part's advantages
+at the batch's RMS); a clipped ratio objective, an optional KL to a frozen
 reference policy (β, default 0), no critic."""
 
 from __future__ import annotations
@@ -42,6 +43,19 @@ def split_advantages(success_returns: jax.Array, dense_returns: jax.Array, group
     else:
         baseline = dense_returns.mean()
     return group_advantages(success_returns, group_size, eps) + dense_returns - baseline
+
+
+def balance_parts(advantage: jax.Array, part: jax.Array, num_parts: int,
+                  eps: float = 1e-6) -> jax.Array:
+    """`advantage` [B] with each target part's trajectories (`part` [B], an index below
+    `num_parts`) rescaled so that their RMS is the whole batch's: every part then carries the
+    same share of the gradient per trajectory, however small its returns' spread; [B]."""
+    squared = advantage ** 2
+    rms = jnp.sqrt(jnp.mean(squared))
+    one_hot = part[:, None] == jnp.arange(num_parts)  # [B, P]
+    count = jnp.maximum(jnp.sum(one_hot, axis=0), 1)
+    part_rms = jnp.sqrt(jnp.sum(jnp.where(one_hot, squared[:, None], 0.0), axis=0) / count)
+    return advantage * (rms / (part_rms + eps))[part]
 
 
 def all_fail_diagnostics(episode_success: jax.Array, advantage: jax.Array, group_size: int

@@ -220,9 +220,10 @@ class Trainer:
             trajectory_advantage = batch.advantage.reshape(traj.reward.shape)[0]  # A_i [B]
             metrics |= grpo.all_fail_diagnostics(traj.metrics["episode_success"][-1],
                                                  trajectory_advantage, self.algo_cfg.group_size)
-            metrics |= mean_by_part("advantage", trajectory_advantage,
-                                    jnp.ones_like(trajectory_advantage),
-                                    traj.obs["instruction"][0], self.env.task.instructions)
+            for name, values in (("advantage", trajectory_advantage),
+                                 ("advantage_scale", jnp.abs(trajectory_advantage))):
+                metrics |= mean_by_part(name, values, jnp.ones_like(values),
+                                        traj.obs["instruction"][0], self.env.task.instructions)
         runner = runner.replace(params=params, opt_state=opt_state, env_state=env_state,
                                 key=key, iteration=runner.iteration + 1)
         return runner, metrics
@@ -284,6 +285,9 @@ class Trainer:
         else:
             returns = jnp.sum(traj.reward, axis=0)  # R_i of each trajectory [B]
             adv = grpo.group_advantages(returns, c.group_size, c.eps)
+        parts = len(self.env.task.instructions)
+        if c.balance_parts and parts > 1:
+            adv = grpo.balance_parts(adv, traj.obs["instruction"][0], parts, c.eps)
         adv = jnp.broadcast_to(adv, traj.reward.shape)
         return adv, jnp.zeros_like(adv)
 

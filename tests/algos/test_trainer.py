@@ -167,6 +167,23 @@ def test_grpo_split_advantage_centres_the_dense_part_where_the_config_says(advan
     assert np.allclose(group_means, 0.0, atol=1e-6) == group_means_zero
 
 
+@pytest.mark.parametrize("balance", [False, True])
+def test_grpo_balances_the_parts_advantages_only_where_the_config_says(balance):
+    algo = GRPOConfig(group_size=4, advantage="split_group", balance_parts=balance)
+    trainer = Trainer(TrainConfig(total_steps=160, algo=algo,
+                                  **{**TINY, "task": "storage_furniture"}))
+    # [T=2, B=8]: a group of the upper drawer with one success, one of the door without
+    success = jnp.zeros((2, 8)).at[1, 0].set(1.0)
+    dense = jnp.tile(jnp.array([0.0, 0.0, 0.0, 0.0, 0.2, -0.2, 0.1, -0.1]), (2, 1))
+    instruction = jnp.tile(jnp.array([0, 0, 0, 0, 2, 2, 2, 2]), (2, 1))
+    traj = types.SimpleNamespace(reward=success + dense, obs={"instruction": instruction},
+                                 metrics={"reward_success": success, "reward_dense": dense})
+    adv = np.asarray(trainer._advantages(traj, None)[0][0])
+    door_rms, drawer_rms = np.sqrt(np.mean(adv[4:] ** 2)), np.sqrt(np.mean(adv[:4] ** 2))
+    assert (door_rms == pytest.approx(drawer_rms, rel=1e-4)) == balance
+    assert np.all(np.argsort(adv[4:]) == [1, 3, 2, 0])
+
+
 # The fast tier keeps the warm-up's run (the default command's path); PPO's run, checkpoints
 # and resume are also in the population test's single run.
 @pytest.mark.parametrize("algo,warmup", [pytest.param("ppo", "none", marks=pytest.mark.heavy),

@@ -109,3 +109,21 @@ def test_split_group_centres_the_dense_part_on_its_groups_mean():
     success = jnp.array([0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0])
     np.testing.assert_allclose(grpo.split_advantages(success, jnp.zeros(8), 4, 1e-6, True),
                                grpo.group_advantages(success, 4), rtol=1e-6)
+
+
+def test_balance_parts_gives_every_part_the_batchs_advantage_scale():
+    # A drawer's groups ranked by success (unit advantages), a door's by a small dense spread:
+    # balanced, the door's trajectories carry the same RMS as the drawer's, rankings kept.
+    advantage = jnp.array([1.5, -0.5, -0.5, -0.5, 0.2, -0.2, 0.1, -0.1])
+    part = jnp.array([0, 0, 0, 0, 2, 2, 2, 2])
+    balanced = grpo.balance_parts(advantage, part, 3)
+    rms = float(jnp.sqrt(jnp.mean(advantage ** 2)))
+    for p in (0, 2):
+        np.testing.assert_allclose(jnp.sqrt(jnp.mean(balanced[part == p] ** 2)), rms, rtol=1e-5)
+    np.testing.assert_array_equal(jnp.argsort(balanced[4:]), jnp.argsort(advantage[4:]))
+    assert float(balanced[4] / balanced[6]) == pytest.approx(2.0, rel=1e-5)
+    # One part: as it was; a part with nothing to rank stays at 0.
+    np.testing.assert_allclose(grpo.balance_parts(advantage, jnp.zeros(8, int), 1), advantage,
+                               rtol=1e-5)
+    silent = jnp.array([1.5, -0.5, -0.5, -0.5, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(grpo.balance_parts(silent, part, 3)[4:], 0.0)
