@@ -326,30 +326,43 @@ def _final(rows: list[dict], key: str, tail: int = 3) -> float | None:
     return float(np.mean(values[-tail:])) if values else None
 
 
-def parts(run_dirs: list[pathlib.Path]) -> str:
+def part_reach(rows: list[dict], key: str, level: float) -> float | None:
+    """The env steps of the first RL row whose `key` is >= `level` (None where none is)."""
+    return next((r["env_steps"] for r in rows if not r.get("warmup")
+                 and r.get(key) is not None and r[key] >= level), None)
+
+
+def parts(run_dirs: list[pathlib.Path], threshold: float = THRESHOLD) -> str:
     """Per run and member of a task with several target parts: the final success of each part
-    and in all, and each part's mean over the arm's seeds with its 95 % half-width."""
+    and in all, and the M env steps at which each part first reached `threshold`; per arm,
+    each part's mean over its seeds with its 95 % half-width, and how many seeds reached it."""
     out = []
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
         keys = part_keys(cfg.task, rows)
         if not keys:
             continue
-        head = ["task", "setting", "seed", *(k.removeprefix("success/").replace("_", " ")
-                                              for k in keys), "all parts"]
+        names = [k.removeprefix("success/").replace("_", " ") for k in keys]
+        head = ["task", "setting", "seed", *names, "all parts",
+                *(f"{n}: M steps to {threshold:g}" for n in names)]
         out += ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
         by_setting: dict[str, list[list[float | None]]] = {}
         for m, (seed, values) in enumerate(cfg.sweep.members(cfg.seed)):
             own = own_rows(cfg, rows, m)
             finals = [_final(own, k) for k in [*keys, "success"]]
+            reach = [part_reach(own, k, threshold) for k in keys]
             label = setting_label(values) if is_guided(values) else "sparse"
-            by_setting.setdefault(label, []).append(finals)
+            by_setting.setdefault(label, []).append(finals + reach)
             out.append(f"| {cfg.task} | {label} | {seed} | " + " | ".join(
-                "—" if f is None else f"{f:.3f}" for f in finals) + " |")
-        for label, finals in by_setting.items():
+                ["—" if f is None else f"{f:.3f}" for f in finals]
+                + ["—" if t is None else f"{t / 1e6:.2f}" for t in reach]) + " |")
+        for label, members in by_setting.items():
             cells = []
-            for column in zip(*finals, strict=True):
+            for i, column in enumerate(zip(*members, strict=True)):
                 logged = [f for f in column if f is not None]
+                if i > len(keys):  # a reach column: how many seeds got there
+                    cells.append(f"{len(logged)}/{len(column)} seeds")
+                    continue
                 mean, half = mean_ci95(logged) if logged else (None, None)
                 cells.append("—" if mean is None else
                              f"{mean:.3f}" + (f" ± {half:.3f}" if half is not None else ""))
@@ -366,7 +379,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."),
                         help="figure: the folder for the PNGs")
     parser.add_argument("--threshold", type=float, default=THRESHOLD,
-                        help="choose, table: the success the steps are counted to (0–1)")
+                        help="choose, table, parts: the success the steps are counted to (0–1)")
     args = parser.parse_args(argv)
     if not 0.0 < args.threshold <= 1.0:
         parser.error(f"--threshold {args.threshold}: give a success level in (0, 1]")
@@ -386,7 +399,7 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "budgets":
         print(budgets(runs))
     elif args.command == "parts":
-        print(parts(runs))
+        print(parts(runs, args.threshold))
     else:
         print(table(runs, args.threshold))
 

@@ -160,6 +160,13 @@ def test_parts_splits_each_members_final_success_by_target_part(tmp_path):
             "| 0.500 |") in text
     assert ("| storage_furniture | lambda_shape=5, lambda_kcs=0.5 | mean | 0.600 ± 0.000 | "
             "0.600 ± 0.000 | 0.300 | 0.550 ± 0.635 |") in text
+    # Each part's first iteration at the threshold, and how many seeds got there.
+    text = guidance_speedup.parts([run], threshold=0.25)
+    assert "| open the cabinet door: M steps to 0.25 |" in text
+    assert ("| storage_furniture | lambda_shape=5, lambda_kcs=0.5 | 0 | 0.600 | 0.600 | — | "
+            "0.600 | 1.00 | 1.00 | — |") in text
+    assert text.count("| 2/2 seeds | 2/2 seeds | 1/2 seeds |") == 1
+    assert text.count("| 0/2 seeds | 0/2 seeds | 0/2 seeds |") == 1  # sparse: 0.1 throughout
     drawer = _run(tmp_path / "d", "drawer", zip2, [None, None, 1e6, 1e6])
     assert guidance_speedup.parts([drawer]) == "no run logged success per part"
 
