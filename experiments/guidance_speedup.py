@@ -27,9 +27,10 @@ its lowest, with 95 % intervals. A seed that did not reach
 80 % counts its budget and is marked with ≥ in the table: a sparse seed cut at its budget makes
 the ratio an upper bound (the speed-up is at least that), a guided one a lower bound.
 `parts` splits the final success of a task with several target parts (storage_furniture) by
-part, per member: the mean of each part's last three logged values (`success/<instruction>`).
-`--threshold` moves `choose`'s and `table`'s 80 % to another success level, for a task whose
-arms all level off near 80 %, where noise rather than speed decides who crosses it.
+part, per member: the mean of each part's last three logged values (`success/<instruction>`),
+and each part's env steps to 80 % with how many seeds got there.
+`--threshold` moves the 80 % of `choose`, `table` and `parts` to another success level, for a
+task whose arms all level off near 80 %, where noise rather than speed decides who crosses it.
 """
 
 from __future__ import annotations
