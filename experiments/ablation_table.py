@@ -47,12 +47,11 @@ def runs_of(folders: list[pathlib.Path]) -> list[dict]:
             runs += population_runs(folder)
             continue
         for row in json.loads((folder / "summary.json").read_text()):
-            metrics = folder / row["run"] / "metrics.jsonl"
-            if not metrics.is_file():
+            metrics = MetricsLog(folder / row["run"] / "metrics.jsonl")
+            if not metrics.exists():
                 raise SystemExit(f"{folder}/summary.json names run {row['run']}, which has no "
                                  "metrics.jsonl")
-            runs.append({**row, "folder": str(folder),
-                         **curve_of(MetricsLog(metrics).read())})
+            runs.append({**row, "folder": str(folder), **curve_of(metrics.read())})
     return runs
 
 

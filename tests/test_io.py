@@ -1,6 +1,7 @@
 """TensorBoard writer framing, checkpoint errors, metrics log, learning-curve PNG."""
 
 import gzip
+import json
 import struct
 
 import jax.numpy as jnp
@@ -75,6 +76,18 @@ def test_metrics_log_truncates_for_resume(tmp_path):
     archived.parent.mkdir()
     archived.with_name("m.jsonl.gz").write_bytes(gzip.compress(log.path.read_bytes()))
     assert MetricsLog(archived).read() == log.read()
+    assert MetricsLog(archived).exists() and not MetricsLog(tmp_path / "absent.jsonl").exists()
+
+
+def test_a_run_kept_with_its_rows_gzipped_loads_as_a_run(tmp_path):
+    """`plots.load_run` takes a run folder whose rows are only `metrics.jsonl.gz`."""
+    (tmp_path / "config.json").write_text('{"task": "drawer", "algo": {"name": "grpo"}}')
+    rows = [{"env_steps": 100, "success": 0.5}]
+    (tmp_path / "metrics.jsonl.gz").write_bytes(gzip.compress(json.dumps(rows[0]).encode()))
+    assert plots.load_run(tmp_path)[1] == rows
+    (tmp_path / "metrics.jsonl.gz").unlink()
+    with pytest.raises(FileNotFoundError, match="metrics.jsonl"):
+        plots.load_run(tmp_path)
 
 
 def test_learning_curve_png(tmp_path):
@@ -87,7 +100,6 @@ def test_learning_curve_png(tmp_path):
 def _three_key_sweep(run_dir):
     """A sweep.json and metrics.jsonl of a 2 × 2 × 2 product grid, one seed per setting."""
     import itertools
-    import json
 
     run_dir.mkdir()
     settings, log = [], MetricsLog(run_dir / "metrics.jsonl")

@@ -38,12 +38,20 @@ class MetricsLog:
                 f.truncate(size)
                 raise
 
+    @property
+    def archived(self) -> pathlib.Path:
+        """The gzipped form of the rows, read where `path` itself is absent."""
+        return self.path.with_name(self.path.name + ".gz")
+
+    def exists(self) -> bool:
+        """Whether there are rows to read (`path` or its gzipped form)."""
+        return self.path.exists() or self.archived.exists()
+
     def read(self) -> list[dict]:
-        archived = self.path.with_name(self.path.name + ".gz")
         if self.path.exists():
             text = self.path.read_text()
-        elif archived.exists():
-            text = gzip.decompress(archived.read_bytes()).decode()
+        elif self.archived.exists():
+            text = gzip.decompress(self.archived.read_bytes()).decode()
         else:
             return []
         lines = [line for line in text.splitlines() if line]

@@ -62,11 +62,11 @@ def run_label(config: dict) -> str:
 
 def load_run(run_dir: pathlib.Path) -> tuple[str, list[dict]]:
     """(label, metric rows) of a run directory; a clear error if it is not one."""
-    config, metrics = run_dir / "config.json", run_dir / "metrics.jsonl"
-    if not config.is_file() or not metrics.is_file():
+    config, metrics = run_dir / "config.json", MetricsLog(run_dir / "metrics.jsonl")
+    if not config.is_file() or not metrics.exists():
         raise FileNotFoundError(f"{run_dir}: not a run directory (needs config.json and "
-                                "metrics.jsonl)")
-    return run_label(json.loads(config.read_text())), MetricsLog(metrics).read()
+                                "metrics.jsonl or metrics.jsonl.gz)")
+    return run_label(json.loads(config.read_text())), metrics.read()
 
 
 def _student_curve(rows: list[dict], x_key: str) -> tuple[np.ndarray, np.ndarray]:
