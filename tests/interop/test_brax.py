@@ -40,7 +40,7 @@ def test_sizes_are_the_state_and_the_hand_action():
 
 def test_batched_episodes_restart_with_a_fresh_object_and_brax_bookkeeping(batched):
     env, reset, step = batched
-    n = 4
+    n = 2  # the batch the other checks compile for
     state = reset(jax.random.split(jax.random.PRNGKey(0), n))
     first_width = state.pipeline_state.info.p_s.joint_range
     action = jnp.zeros((n, 7))

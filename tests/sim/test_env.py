@@ -60,17 +60,17 @@ def test_reset_and_step_under_vmap(env_fns, name):
 
 @pytest.mark.parametrize("name", EVERY_TASK)
 def test_blowup_resets_only_that_env(env_fns, name):
-    _blowup_resets_only_that_env(env_fns, name, "jax")
+    _blowup_resets_only_that_env(env_fns, name)  # the registry test's compiled env
 
 
 def test_a_blowup_in_the_c_engine_resets_only_that_env(env_fns):
-    _blowup_resets_only_that_env(env_fns, "drawer", "cpp")
+    _blowup_resets_only_that_env(env_fns, "drawer", impl="cpp")
 
 
-def _blowup_resets_only_that_env(env_fns, name: str, impl: str) -> None:
+def _blowup_resets_only_that_env(env_fns, name: str, **overrides) -> None:
     """A NaN velocity in env 1 of 4: that env alone is counted, truncated, scored 0 and reset
     with a new object; the others step as they would have."""
-    env, reset, step = env_fns(name, impl=impl)
+    env, reset, step = env_fns(name, **overrides)
     state = reset(jax.random.split(jax.random.PRNGKey(2), 4))
     actions = jnp.zeros((4, env.action_size))
     clean = step(state, actions)
@@ -294,20 +294,26 @@ def _press_onto_carcass_top(contacts: str, impl: str = "jax", params=None) -> fl
     env = tasks.make("drawer", contacts=contacts, start_jitter=0.0, impl=impl, params=params)
     top = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "carcass_top")
 
-    @jax.jit
-    def run(key):
-        state = env.step(env.reset(key), jnp.zeros(7))  # kinematics of the reset pose
-        surface = state.data.geom_xpos[top] + jnp.array([0.0, 0.0, 1.0]) * \
+    def upper_face(state):
+        return state.data.geom_xpos[top] + jnp.array([0.0, 0.0, 1.0]) * \
             state.info.fields.geom_size[top, 2]
 
-        def steer(state, target):
-            toward = (target - env.tcp_pose(state.data)[0]) / env.config.max_delta_pos
-            return env.step(state, jnp.zeros(7).at[:3].set(jnp.clip(toward, -1, 1))), None
+    @jax.jit
+    def run(key):
+        state = env.reset(key)
 
-        above, into = surface + jnp.array([0.0, 0.0, 0.15]), surface - jnp.array([0.0, 0.0, 0.05])
-        targets = jnp.concatenate([jnp.tile(above, (25, 1)), jnp.tile(into, (15, 1))])
-        state, _ = jax.lax.scan(steer, state, targets)
-        return env.tcp_pose(state.data)[0][2] - surface[2]
+        def steer(state, step):
+            still, offset = step
+            target = upper_face(state) + jnp.array([0.0, 0.0, 1.0]) * offset
+            toward = (target - env.tcp_pose(state.data)[0]) / env.config.max_delta_pos
+            action = jnp.where(still, 0.0, jnp.clip(toward, -1, 1))
+            return env.step(state, jnp.zeros(7).at[:3].set(action)), None
+
+        # Step 0 stands still (the reset pose's kinematics), so the program holds one step.
+        offsets = jnp.concatenate([jnp.zeros(1), jnp.full(25, 0.15), jnp.full(15, -0.05)])
+        still = jnp.arange(offsets.shape[0]) == 0
+        state, _ = jax.lax.scan(steer, state, (still, offsets))
+        return env.tcp_pose(state.data)[0][2] - upper_face(state)[2]
 
     return float(run(jax.random.PRNGKey(0)))
 
