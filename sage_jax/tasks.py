@@ -33,6 +33,7 @@ def _task(name: str, concept: str, instructions: str | tuple[str, ...], goal_sig
 
 
 _CABINET_PARTS = ("open the upper drawer", "open the lower drawer", "open the cabinet door")
+_WARDROBE_PARTS = ("open the left door", "open the right door", "open the bottom drawer")
 
 
 TASKS: dict[str, Task] = {t.name: t for t in (
@@ -52,6 +53,9 @@ TASKS: dict[str, Task] = {t.name: t for t in (
     *(_task(f"storage_furniture_{part}", "storage_furniture", _CABINET_PARTS,
             params={"target": {"part": float(i)}})
       for i, part in enumerate(("upper_drawer", "lower_drawer", "door"))),
+    # Held out from every choice made on storage_furniture (GRPO's `balance_parts`): two
+    # doors and a drawer.
+    _task("wardrobe", "wardrobe", _WARDROBE_PARTS),
 )}
 
 

@@ -744,6 +744,17 @@ class Bucket(Blueprint):
             mount=BodyPose(pos=jnp.zeros(3), quat=jnp.asarray(_FRONT_HORIZONTAL, jnp.float32))),)
 
 
+# A cabinet front's panels and bar handles (storage_furniture, wardrobe).
+_CABINET_FRONT = {"thickness": (0.015, 0.022), "handle_margin": (0.04, 0.06)}
+_CABINET_HANDLE = {"length": (0.08, 0.12), "radius": (0.008, 0.011), "standoff": (0.035, 0.05)}
+
+
+def _chosen_part(blueprint: Blueprint, p: Params) -> jax.Array:
+    """The part `target.part` picks (its integer part, clipped to the parts); [] int32."""
+    return jnp.clip(jnp.floor(p["target"]["part"]), 0, len(blueprint.parts) - 1).astype(
+        jnp.int32)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class StorageFurniture(Blueprint):
     """A cabinet: two drawers stacked in its upper half, a door over its lower half (hinged on
@@ -757,11 +768,10 @@ class StorageFurniture(Blueprint):
     param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
         "carcass": {"width": (0.42, 0.56), "height": (0.40, 0.52), "depth": (0.34, 0.44),
                     **_CARCASS},
-        "front": {"thickness": (0.015, 0.022), "handle_margin": (0.04, 0.06)},
+        "front": dict(_CABINET_FRONT),
         "joint": {"slide": (0.18, 0.26), "hinge": assets.HINGE.param_ranges["range"],
                   "hinge_side": (-1.0, 1.0)},
-        "handle": {"length": (0.08, 0.12), "radius": (0.008, 0.011),
-                   "standoff": (0.035, 0.05)},
+        "handle": dict(_CABINET_HANDLE),
         "target": {"part": (0.0, 3.0)},
         "pose": POSE_RANGES,
     })
@@ -769,8 +779,7 @@ class StorageFurniture(Blueprint):
         ("upper_drawer", PRISMATIC), ("lower_drawer", PRISMATIC), ("door", REVOLUTE))
 
     def target(self, p):
-        return jnp.clip(jnp.floor(p["target"]["part"]), 0, len(self.parts) - 1).astype(
-            jnp.int32)
+        return _chosen_part(self, p)
 
     def base_geoms(self, p):
         c = p["carcass"]
@@ -793,4 +802,54 @@ class StorageFurniture(Blueprint):
             drawer_part("lower_drawer", zero, 0.625 * h, half_w, half_h, depth, t, j["slide"]),
             door_part("door", zero, 0.25 * h, 0.5 * w, 0.25 * h, t, _side(j["hinge_side"]),
                       j["hinge"], f["handle_margin"], zero),
+        )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Wardrobe(Blueprint):
+    """A cabinet closed by two doors side by side over its upper part, each hinged on its outer
+    edge so they open away from each other, above a drawer across its bottom; bar handles by
+    the doors' meeting edges and on the drawer. `target.part` picks the part the task acts on
+    (0 left door, on the object's +y side; 1 right door; 2 drawer). Origin: the bottom of the
+    carcass's front face."""
+
+    name: str = "wardrobe"
+    template: str = "wardrobe"
+    handle: assets.Asset = dataclasses.field(default_factory=assets.BarHandle)
+    param_ranges: RangeTree = dataclasses.field(default_factory=lambda: {
+        "carcass": {"width": (0.48, 0.58), "height": (0.42, 0.52), "depth": (0.34, 0.42),
+                    **_CARCASS},
+        "front": dict(_CABINET_FRONT),
+        "joint": {"slide": (0.16, 0.24), "hinge": assets.HINGE.param_ranges["range"]},
+        "handle": dict(_CABINET_HANDLE),
+        "target": {"part": (0.0, 3.0)},
+        "pose": POSE_RANGES,
+    })
+    parts: tuple[tuple[str, str], ...] = (
+        ("left_door", REVOLUTE), ("right_door", REVOLUTE), ("drawer", PRISMATIC))
+
+    def target(self, p):
+        return _chosen_part(self, p)
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        hd, w, h, wall = 0.5 * c["depth"], c["width"], c["height"], c["wall"]
+        z = 0.0 * w
+        return {**super().base_geoms(p),
+                "carcass_shelf": _box([hd, z, 0.3 * h], [hd, 0.5 * w - wall, 0.5 * wall])}
+
+    def part_specs(self, p):
+        c, f, j = p["carcass"], p["front"], p["joint"]
+        w, h, wall, t = c["width"], c["height"], c["wall"], f["thickness"]
+        door_z, door_half_h = 0.65 * h, 0.35 * h
+
+        def door(prefix, side):  # side +1: hinged on its -y edge (the right door)
+            return door_part(prefix, -side * 0.25 * w, door_z, 0.25 * w, door_half_h, t,
+                             jnp.asarray(side), j["hinge"], f["handle_margin"], 0.0 * w)
+
+        return (
+            door("left_door", -1.0),
+            door("right_door", 1.0),
+            drawer_part("drawer", 0.0 * w, 0.15 * h, 0.5 * w - wall, 0.15 * h - wall,
+                        c["depth"] - wall, t, j["slide"]),
         )

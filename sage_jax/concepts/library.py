@@ -16,7 +16,8 @@ from sage_jax.concepts import blueprints as bp
 
 CONCEPTS: dict[str, bp.Blueprint] = {b.name: b for b in (
     bp.PrismaticDrawer(), bp.RevoluteDoor(), bp.Microwave(), bp.Laptop(), bp.Faucet(),
-    bp.KitchenPot(), bp.Bucket(), bp.StorageFurniture(), bp.SlidingWindow(), bp.Kettle())}
+    bp.KitchenPot(), bp.Bucket(), bp.StorageFurniture(), bp.SlidingWindow(), bp.Kettle(),
+    bp.Wardrobe())}
 
 TRAIN, TEST = "train", "test"
 

@@ -16,11 +16,12 @@ import numpy as np
 from sage_jax import observation, tasks
 from sage_jax.concepts import classes, library
 
-# The library's concepts in a fixed order: the dataset's concept labels index it, and so does
-# a newly trained head (StructuralConfig.concepts).
-CONCEPT_IDS = tuple(sorted(library.CONCEPTS))
+# The categories' concepts in a fixed order: the dataset's concept labels index it, and so does
+# a newly trained head (StructuralConfig.concepts). A concept no category draws from (a task's
+# object only, such as the wardrobe) stays out of the expert's vocabulary.
+CONCEPT_IDS = tuple(sorted({c.concept for c in library.CATEGORIES.values()}))
 # Free-parameter vectors are zero-padded to the longest concept's.
-MAX_PARAMS = max(sum(len(g) for g in b.param_ranges.values()) for b in library.CONCEPTS.values())
+MAX_PARAMS = max(sum(len(g) for g in library.get(c).param_ranges.values()) for c in CONCEPT_IDS)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -113,3 +113,30 @@ def test_v_star_jit_vmap():
         jax.random.split(jax.random.PRNGKey(0), 8))
     v = jax.jit(jax.vmap(bp.interaction_direction, in_axes=(0, 0, None)))(ps, ps.handle_pos, 1.0)
     assert v.shape == (8, 3)
+
+
+def test_the_wardrobes_doors_open_away_from_each_other_above_its_drawer():
+    """Left door (+y half), right door (-y half), each swinging out about its outer edge; the
+    drawer below both slides straight out (-x). Object frame: the pose is the identity."""
+    b = library.get("wardrobe")
+    p = b.sample(jax.random.PRNGKey(0))
+    p = {**p, "pose": {k: jnp.float32(0.0) for k in p["pose"]}}
+    w, h = float(p["carcass"]["width"]), float(p["carcass"]["height"])
+
+    def handle(part, fraction):
+        q = {**p, "target": {"part": jnp.float32(part)}}
+        ps = b.structural_params(q)
+        kp = bp.KinematicParams(q=jnp.float32(fraction) * ps.joint_range[1])
+        return np.asarray(b.grasp_set(q, ps, kp).pos.mean(0)), ps
+
+    for part, side in ((0, 1.0), (1, -1.0)):
+        shut, ps = handle(part, 0.0)
+        opened, _ = handle(part, 0.5)
+        assert bool(ps.revolute) and shut[2] > 0.3 * h
+        assert 0.0 < side * shut[1] < 0.25 * w  # the handle by the meeting edges
+        assert side * float(ps.axis_origin[1]) == pytest.approx(0.5 * w, abs=1e-5)
+        assert opened[0] < shut[0] - 0.05 and side * opened[1] > side * shut[1] + 0.05
+    shut, ps = handle(2, 0.0)
+    opened, _ = handle(2, 0.5)
+    assert not bool(ps.revolute) and shut[2] < 0.3 * h
+    np.testing.assert_allclose(opened - shut, [-0.5 * float(ps.joint_range[1]), 0, 0], atol=1e-5)
