@@ -164,19 +164,20 @@ def baselines_and_arms(run_dirs: list[pathlib.Path], threshold: float = THRESHOL
     """Per task, the per-step sparse baseline, the terminal one and (seeds, guided members):
     a baseline run on its own (a sweep with no guided setting) replaces the zip's first
     setting where it ran longer, so a sparse baseline can be continued past the guided arm's
-    budget."""
+    budget; a sweep of guided settings alone is paired with the baseline run beside it."""
     sparse, terminal, guided = {}, {}, {}
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
         members = member_steps(cfg, rows, threshold)
         seeds = cfg.sweep.seeds
+        baseline = [m for m in members if not is_guided(m["values"])]
         if cfg.sage.reward.success == "terminal":
             terminal.setdefault(cfg.task, []).append(members)
-        elif any(is_guided(m["values"]) for m in members):
-            sparse.setdefault(cfg.task, []).append(members[:seeds])
-            guided[cfg.task] = (seeds, members[seeds:])
-        else:
-            sparse.setdefault(cfg.task, []).append(members)
+            continue
+        if baseline:
+            sparse.setdefault(cfg.task, []).append(baseline[:seeds])
+        if len(baseline) < len(members):
+            guided[cfg.task] = (seeds, [m for m in members if is_guided(m["values"])])
     return ({t: _longest(c) for t, c in sparse.items()},
             {t: _longest(c) for t, c in terminal.items()}, guided)
 

@@ -113,6 +113,15 @@ def test_a_longer_baseline_run_replaces_the_zips_sparse_setting(tmp_path):
     assert "window" in guidance_speedup.table([longer, short])  # order does not matter
 
 
+def test_a_guided_sweep_on_its_own_is_paired_with_the_baseline_beside_it(tmp_path):
+    guided = _run(tmp_path / "g", "wardrobe", ["sweep.seeds=2", "num_envs=64",
+                                               "sweep.reward.lambda_shape=[5]"], [2e6, 4e6])
+    sparse = _run(tmp_path / "s", "wardrobe", ["sweep.seeds=2", "num_envs=64",
+                                               "sweep.reward.lambda_shape=[0]"], [None, 8e6])
+    table = guidance_speedup.table([guided, sparse])
+    assert "| wardrobe | lambda_shape=5 | ≥10.00 / 8.00 | — | 2.00 / 4.00 |" in table
+
+
 def test_budgets_pair_each_setting_with_the_first_at_every_logged_budget(tmp_path):
     # settings: λ=0 (seeds 0, 1) reach 80 % at 2 M; λ=1 at 1 M; λ=5 never
     run = _run(tmp_path / "w", "microwave", ZIP, [2e6, 2e6, 1e6, 1e6, None, None])
