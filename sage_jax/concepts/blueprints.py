@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -749,14 +750,28 @@ _CABINET_FRONT = {"thickness": (0.015, 0.022), "handle_margin": (0.04, 0.06)}
 _CABINET_HANDLE = {"length": (0.08, 0.12), "radius": (0.008, 0.011), "standoff": (0.035, 0.05)}
 
 
-def _chosen_part(blueprint: Blueprint, p: Params) -> jax.Array:
-    """The part `target.part` picks (its integer part, clipped to the parts); [] int32."""
-    return jnp.clip(jnp.floor(p["target"]["part"]), 0, len(blueprint.parts) - 1).astype(
-        jnp.int32)
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Cabinet(Blueprint):
+    """A carcass with several parts, of which `target.part` picks the one the task acts on, and
+    boards across its inside at `boards` (geom name, height as a fraction of the carcass's)."""
+
+    boards: ClassVar[tuple[tuple[str, float], ...]] = ()
+
+    def target(self, p):
+        """The part `target.part` picks (its integer part, clipped to the parts); [] int32."""
+        return jnp.clip(jnp.floor(p["target"]["part"]), 0, len(self.parts) - 1).astype(
+            jnp.int32)
+
+    def base_geoms(self, p):
+        c = p["carcass"]
+        hd, w, h, wall = 0.5 * c["depth"], c["width"], c["height"], c["wall"]
+        board = [hd, 0.5 * w - wall, 0.5 * wall]
+        return {**super().base_geoms(p),
+                **{name: _box([hd, 0.0 * w, height * h], board) for name, height in self.boards}}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class StorageFurniture(Blueprint):
+class StorageFurniture(_Cabinet):
     """A cabinet: two drawers stacked in its upper half, a door over its lower half (hinged on
     the side `joint.hinge_side` picks), bar handles on all three. `target.part` picks the part
     the task acts on (its integer part: 0 upper drawer, 1 lower drawer, 2 door). Origin: the
@@ -777,18 +792,8 @@ class StorageFurniture(Blueprint):
     })
     parts: tuple[tuple[str, str], ...] = (
         ("upper_drawer", PRISMATIC), ("lower_drawer", PRISMATIC), ("door", REVOLUTE))
-
-    def target(self, p):
-        return _chosen_part(self, p)
-
-    def base_geoms(self, p):
-        c = p["carcass"]
-        hd, w, h, wall = 0.5 * c["depth"], c["width"], c["height"], c["wall"]
-        z = 0.0 * w
-        shelf = [hd, 0.5 * w - wall, 0.5 * wall]
-        return {**super().base_geoms(p),
-                "carcass_shelf": _box([hd, z, 0.5 * h], shelf),
-                "carcass_rail": _box([hd, z, 0.75 * h], shelf)}
+    boards: ClassVar[tuple[tuple[str, float], ...]] = (
+        ("carcass_shelf", 0.5), ("carcass_rail", 0.75))
 
     def part_specs(self, p):
         c, f, j = p["carcass"], p["front"], p["joint"]
@@ -806,7 +811,7 @@ class StorageFurniture(Blueprint):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class Wardrobe(Blueprint):
+class Wardrobe(_Cabinet):
     """A cabinet closed by two doors side by side over its upper part, each hinged on its outer
     edge so they open away from each other, above a drawer across its bottom; bar handles by
     the doors' meeting edges and on the drawer. `target.part` picks the part the task acts on
@@ -827,16 +832,7 @@ class Wardrobe(Blueprint):
     })
     parts: tuple[tuple[str, str], ...] = (
         ("left_door", REVOLUTE), ("right_door", REVOLUTE), ("drawer", PRISMATIC))
-
-    def target(self, p):
-        return _chosen_part(self, p)
-
-    def base_geoms(self, p):
-        c = p["carcass"]
-        hd, w, h, wall = 0.5 * c["depth"], c["width"], c["height"], c["wall"]
-        z = 0.0 * w
-        return {**super().base_geoms(p),
-                "carcass_shelf": _box([hd, z, 0.3 * h], [hd, 0.5 * w - wall, 0.5 * wall])}
+    boards: ClassVar[tuple[tuple[str, float], ...]] = (("carcass_shelf", 0.3),)
 
     def part_specs(self, p):
         c, f, j = p["carcass"], p["front"], p["joint"]
