@@ -27,11 +27,18 @@ def file_of(classname: str) -> str:
     return classname
 
 
-def file_times(junit_xml: str | pathlib.Path) -> dict[str, tuple[int, float]]:
-    """{test file: (tests run, seconds summed)} from a junit report; skipped tests are left out."""
+def read_report(junit_xml: str | pathlib.Path) -> ET.Element:
+    """The report's `testsuite` element; a clear error where there is no report."""
+    if not pathlib.Path(junit_xml).is_file():
+        raise SystemExit(f"suite_times: no junit report at {junit_xml}")
     root = ET.parse(junit_xml).getroot()
+    return root if root.tag == "testsuite" else root.find("testsuite")
+
+
+def file_times(suite: ET.Element) -> dict[str, tuple[int, float]]:
+    """{test file: (tests run, seconds summed)} of a `testsuite`; skipped tests are left out."""
     totals: dict[str, list] = collections.defaultdict(lambda: [0, 0.0])
-    for case in root.iter("testcase"):
+    for case in suite.iter("testcase"):
         if case.find("skipped") is not None:
             continue
         entry = totals[file_of(case.get("classname", ""))]
@@ -61,13 +68,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("junit_xml", help="pytest's --junitxml report")
     parser.add_argument("--top", type=int, default=20, help="files listed before the rest's row")
     args = parser.parse_args(argv)
-    if not pathlib.Path(args.junit_xml).is_file():
-        raise SystemExit(f"suite_times: no junit report at {args.junit_xml}")
-    root = ET.parse(args.junit_xml).getroot()
-    suite = root if root.tag == "testsuite" else root.find("testsuite")
-    wall = float(suite.get("time", 0.0))
-    print(f"CPU: {report.cpu_model()}; pytest wall time {wall:,.0f} s\n")
-    print(markdown_table(file_times(args.junit_xml), args.top))
+    suite = read_report(args.junit_xml)
+    print(f"CPU: {report.cpu_model()}; pytest wall time {float(suite.get('time', 0.0)):,.0f} s\n")
+    print(markdown_table(file_times(suite), args.top))
 
 
 if __name__ == "__main__":

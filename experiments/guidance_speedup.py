@@ -169,15 +169,15 @@ def baselines_and_arms(run_dirs: list[pathlib.Path], threshold: float = THRESHOL
     for run_dir in run_dirs:
         cfg, rows = load(run_dir)
         members = member_steps(cfg, rows, threshold)
-        seeds = cfg.sweep.seeds
-        baseline = [m for m in members if not is_guided(m["values"])]
         if cfg.sage.reward.success == "terminal":
             terminal.setdefault(cfg.task, []).append(members)
             continue
+        baseline = [m for m in members if not is_guided(m["values"])]
+        arms = [m for m in members if is_guided(m["values"])]
         if baseline:
-            sparse.setdefault(cfg.task, []).append(baseline[:seeds])
-        if len(baseline) < len(members):
-            guided[cfg.task] = (seeds, [m for m in members if is_guided(m["values"])])
+            sparse.setdefault(cfg.task, []).append(baseline[:cfg.sweep.seeds])
+        if arms:
+            guided[cfg.task] = (cfg.sweep.seeds, arms)
     return ({t: _longest(c) for t, c in sparse.items()},
             {t: _longest(c) for t, c in terminal.items()}, guided)
 

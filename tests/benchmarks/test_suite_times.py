@@ -23,13 +23,14 @@ def junit(tmp_path):
 
 
 def test_cases_are_summed_per_file_and_skipped_ones_left_out(junit):
-    times = suite_times.file_times(junit)
+    times = suite_times.file_times(suite_times.read_report(junit))
     assert times == {"tests/sim/test_env.py": (2, 7.5), "tests/test_io.py": (1, 1.0),
                      "tests/algos/test_gae.py": (1, 0.25)}
 
 
 def test_the_table_ranks_files_and_folds_the_rest_into_one_row(junit):
-    table = suite_times.markdown_table(suite_times.file_times(junit), top=1).splitlines()
+    table = suite_times.markdown_table(
+        suite_times.file_times(suite_times.read_report(junit)), top=1).splitlines()
     assert table[2] == "| tests/sim/test_env.py | 2 | 8 |"
     assert table[3] == "| the other 2 files | 2 | 1 |"
     assert table[4] == "| **sum over the workers** | 4 | 9 |"
